@@ -1,0 +1,425 @@
+"""The shared world of every scenario: road, traffic, ego car, indicators, rendering.
+
+:class:`TwoLaneHighwayEnv` is a highway-env ``AbstractEnv``; the scenarios subclass it and
+define which indicator subsets the two networks observe (``NETWORKS``), their rewards
+(``_rewards``, named parts ``lateral`` and ``longitudinal``), ``_is_terminated`` and the
+start state. One policy step is one 40 Hz simulation step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pygame
+from gymnasium import spaces
+from highway_env.envs.common.abstract import AbstractEnv
+from highway_env.envs.common.action import ActionType
+from highway_env.envs.common.graphics import EnvViewer
+from highway_env.envs.common.observation import ObservationType
+from highway_env.vehicle.objects import Landmark
+
+from hrl_highway.envs import validation as check
+from hrl_highway.envs.ego import ACCELERATION_INCREMENTS, STEERING_INCREMENTS_DEG, EgoCar
+from hrl_highway.envs.indicators import INDEX, NAMES, SUBSETS, IndicatorNoise, box, true_bounds
+from hrl_highway.envs.road import KMH, LANE_NAMES, LEFT, RIGHT, TwoLaneHighway
+from hrl_highway.envs.traffic import CAR_LENGTH, CAR_WIDTH, TRAFFIC_MODELS, TrafficFlow
+
+N_STEERING, N_ACCELERATION = len(STEERING_INCREMENTS_DEG), len(ACCELERATION_INCREMENTS)
+RAD2DEG = 180.0 / math.pi
+
+
+class IncrementAction(ActionType):
+    """``MultiDiscrete([9, 9])``: (steering-increment index, acceleration-increment index)."""
+
+    def space(self) -> spaces.MultiDiscrete:
+        return spaces.MultiDiscrete([N_STEERING, N_ACCELERATION])
+
+    @property
+    def vehicle_class(self) -> type:
+        return EgoCar
+
+    @staticmethod
+    def indices(action) -> tuple[int, int]:
+        """Validate an action and return its two indices; raise ``ValueError`` if it is invalid."""
+        try:
+            first, second = action
+            i, j = int(first), int(second)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"action must be two integer indices (steering in 0..{N_STEERING - 1}, "
+                f"acceleration in 0..{N_ACCELERATION - 1}), got {action!r}"
+            ) from None
+        if not (0 <= i < N_STEERING and 0 <= j < N_ACCELERATION) or i != first or j != second:
+            raise ValueError(
+                f"action {action!r} is outside MultiDiscrete([{N_STEERING}, {N_ACCELERATION}]): "
+                f"steering index must be in 0..{N_STEERING - 1}, acceleration index in 0..{N_ACCELERATION - 1}"
+            )
+        return i, j
+
+    def act(self, action) -> None:
+        i, j = self.indices(action)
+        self.controlled_vehicle.apply_increments(i, j)
+
+
+class IndicatorObservation(ObservationType):
+    """``Dict(lateral=Box, longitudinal=Box)``: the noisy indicator subsets of the two networks."""
+
+    def __init__(self, env: TwoLaneHighwayEnv, lateral: str, longitudinal: str) -> None:
+        super().__init__(env)
+        self.lateral_index = SUBSETS[lateral]
+        self.longitudinal_index = SUBSETS[longitudinal]
+
+    def space(self) -> spaces.Dict:
+        low, high, m = self.env.bounds_low, self.env.bounds_high, self.env.config["noise_scale"]
+        return spaces.Dict(
+            {
+                "lateral": box(self.lateral_index, low, high, m),
+                "longitudinal": box(self.longitudinal_index, low, high, m),
+            }
+        )
+
+    def observe(self) -> dict[str, np.ndarray]:
+        noisy = self.env.noisy_indicators()
+        return {
+            "lateral": noisy[self.lateral_index].astype(np.float32),
+            "longitudinal": noisy[self.longitudinal_index].astype(np.float32),
+        }
+
+
+class TwoLaneHighwayEnv(AbstractEnv):
+    """Base class of the scenarios on the paper's two-lane highway.
+
+    Scenario classes set ``NETWORKS = (lateral_subset, longitudinal_subset)`` (keys of
+    :data:`hrl_highway.envs.indicators.SUBSETS`) and implement ``_rewards``, ``_is_terminated``
+    and, where the start differs, ``_start_lane``.
+    """
+
+    NETWORKS: tuple[str, str] = ("master", "master")
+    #: highway-env keys we keep, checked only loosely (rendering)
+    _RENDER_KEYS = (
+        "screen_width", "screen_height", "centering_position", "scaling", "show_trajectories",
+        "render_agent", "offscreen_rendering", "manual_control", "real_time_rendering",
+    )
+
+    @classmethod
+    def default_config(cls) -> dict:
+        config = super().default_config()
+        for key in ("observation", "action", "other_vehicles_type"):
+            config.pop(key, None)
+        config.update(
+            {
+                "simulation_frequency": 40,  # [Hz] the paper's system frequency
+                "policy_frequency": 40,  # [Hz] one decision per simulation step
+                "duration": 5000,  # [steps] t_max, then the episode is truncated
+                "lane_width": 3.75,  # [m]
+                "speed_limits": {"left": [100.0, 120.0], "right": [60.0, 100.0]},  # [km/h] [lower, upper]
+                "traffic_density": 20.0,  # [cars/km/lane]
+                "traffic_model": "toledo",  # "toledo" | "idm" (highway-env's IDM)
+                "traffic_window": [250.0, 250.0],  # [m] simulated traffic behind, ahead of the ego car
+                "sensing_range": 200.0,  # [m] farther cars are reported as phantoms
+                "noise_scale": 1.0,  # [-] M, multiplies the max noise of the state table
+                "steering_limit": 10.0,  # [deg] bound of the front-wheel angle
+                "acceleration_limits": [-6.0, 3.0],  # [m/s^2] bounds of the acceleration state
+                "max_speed": 150.0,  # [km/h] top speed of the ego car
+                "start_lane": "random",  # "left" | "right" | "random"
+                "destination_lane": "random",  # "left" | "right" | "random" | "same" (as the start)
+                "destination_distance": [500.0, 1000.0],  # [m] ahead of the start
+                "road_length": 20_000.0,  # [m]
+                "screen_width": 800,  # [px]
+                "screen_height": 200,  # [px]
+                "scaling": 5.0,  # [px/m]
+                "centering_position": [0.3, 0.5],
+            }
+        )
+        return config
+
+    @classmethod
+    def config_rules(cls) -> dict[str, check.Rule]:
+        """One validation rule per allowed config key (scenarios extend this)."""
+        rules = {key: check.anything() for key in cls._RENDER_KEYS}
+        rules.update(
+            {
+                "neighbour_vehicles_connected_lanes": check.boolean(),
+                "simulation_frequency": check.integer(1),
+                "policy_frequency": check.integer(1),
+                "duration": check.integer(1),
+                "lane_width": check.number(2.5, 5.0),
+                "speed_limits": check.speed_limits(),
+                "traffic_density": check.number(0.0, 60.0),
+                "traffic_model": check.choice(*TRAFFIC_MODELS),
+                "traffic_window": check.interval(minimum=50.0),
+                "sensing_range": check.number(10.0, strict_minimum=True),
+                "noise_scale": check.number(0.0),
+                "steering_limit": check.number(0.0, 45.0, strict_minimum=True),
+                "acceleration_limits": check.interval(strict=True),
+                "max_speed": check.number(30.0, 300.0),
+                "start_lane": check.choice("left", "right", "random"),
+                "destination_lane": check.choice("left", "right", "random", "same"),
+                "destination_distance": check.interval(minimum=0.0),
+                "road_length": check.number(1000.0),
+            }
+        )
+        return rules
+
+    def configure(self, config: dict | None) -> None:
+        merged = dict(self.config)
+        if config:
+            merged.update(config)
+        check.validate(merged, self.config_rules(), type(self).__name__)
+        if merged["policy_frequency"] != merged["simulation_frequency"]:
+            raise ValueError(
+                "config key 'policy_frequency': must equal 'simulation_frequency' "
+                f"({merged['simulation_frequency']} Hz): the policies act at every simulation step"
+            )
+        lo, hi = merged["acceleration_limits"]
+        if not lo < 0.0 < hi:
+            raise ValueError(f"config key 'acceleration_limits': got {[lo, hi]!r}, allowed: lower < 0 < upper")
+        window = merged["traffic_window"]
+        if merged["sensing_range"] > min(window):
+            raise ValueError(
+                f"config key 'sensing_range': got {merged['sensing_range']!r}, allowed: at most "
+                f"min(traffic_window) = {min(window)} m, so that neighbours within range are simulated"
+            )
+        super().configure(config)
+        self._derive_constants()
+
+    def _derive_constants(self) -> None:
+        c = self.config
+        self.dt = 1.0 / c["simulation_frequency"]
+        self.lane_limits_kmh = (tuple(c["speed_limits"]["left"]), tuple(c["speed_limits"]["right"]))
+        self.bounds_low, self.bounds_high = true_bounds(
+            lane_width=c["lane_width"],
+            sensing_range=c["sensing_range"],
+            steering_limit_deg=c["steering_limit"],
+            acceleration_limits=tuple(c["acceleration_limits"]),
+            max_speed_kmh=c["max_speed"],
+            max_destination=c["destination_distance"][1],
+            road_length=c["road_length"],
+        )
+        limit_values = [self.lane_limits_kmh[LEFT][1], self.lane_limits_kmh[LEFT][0],
+                        self.lane_limits_kmh[RIGHT][1], self.lane_limits_kmh[RIGHT][0]]
+        self.bounds_high[[INDEX["V_LU"], INDEX["V_LL"], INDEX["V_RU"], INDEX["V_RL"]]] = np.maximum(
+            200.0, np.array(limit_values)
+        )
+
+    def define_spaces(self) -> None:
+        self.observation_type = IndicatorObservation(self, *self.NETWORKS)
+        self.action_type = IncrementAction(self)
+        self.observation_space = self.observation_type.space()
+        self.action_space = self.action_type.space()
+
+    # ------------------------------------------------------------------ scene
+    def _start_lane(self) -> int:
+        choice = self.config["start_lane"]
+        if choice == "random":
+            return int(self.np_random.integers(2))
+        return LANE_NAMES.index(choice)
+
+    def _start_speed(self, lane: int) -> float:
+        """Random start speed within the lane's limits [m/s]."""
+        lo, hi = self.lane_limits_kmh[lane]
+        return float(self.np_random.uniform(lo, hi)) * KMH
+
+    def _reset(self) -> None:
+        c = self.config
+        self.road = TwoLaneHighway(
+            lane_width=c["lane_width"],
+            speed_limits_kmh=self.lane_limits_kmh,
+            length=c["road_length"],
+            start=-c["traffic_window"][0] - 500.0,
+            np_random=self.np_random,
+        )
+        lane = self._start_lane()
+        speed = self._start_speed(lane)
+        ego = EgoCar(
+            self.road,
+            [0.0, self.road.lane_center(lane)],
+            speed=speed,
+            steering_limit_deg=c["steering_limit"],
+            acceleration_limits=tuple(c["acceleration_limits"]),
+            max_speed=c["max_speed"] * KMH,
+        )
+        self.road.ego = ego
+        self.vehicle = ego
+        self.traffic = TrafficFlow(
+            self.road,
+            self.np_random,
+            density=c["traffic_density"],
+            window=tuple(c["traffic_window"]),
+            sensing_range=c["sensing_range"],
+            model=c["traffic_model"],
+        )
+        v_fast = self.lane_limits_kmh[lane][1] * KMH
+        v_slow = self.lane_limits_kmh[lane][0] * KMH
+        clearance = (self.traffic.safe_gap(v_fast, speed), self.traffic.safe_gap(speed, v_slow))
+        self.traffic.populate(0.0, lane, clearance)
+        self.start_lane = lane
+        dest_choice = c["destination_lane"]
+        if dest_choice == "random":
+            self.destination_lane = int(self.np_random.integers(2))
+        elif dest_choice == "same":
+            self.destination_lane = lane
+        else:
+            self.destination_lane = LANE_NAMES.index(dest_choice)
+        self.destination_x = float(self.np_random.uniform(*c["destination_distance"]))
+        self.road.objects = [Landmark(self.road, [self.destination_x, self.road.lane_center(self.destination_lane)])]
+        self.noise = IndicatorNoise(c["noise_scale"], self.np_random)
+        self._indicator_step = -1
+        self._outcome_step = -1
+        self._scan()
+
+    # ------------------------------------------------------------------ dynamics
+    def _simulate(self, action=None) -> None:
+        """Apply the action's increments and advance traffic and ego car by one 40 Hz step."""
+        if action is not None:
+            self.action_type.act(action)
+        self._advance()
+
+    def _advance(self) -> None:
+        """One simulation step of the world with the ego car's current actuator states."""
+        self.traffic.step(self.dt, self.vehicle)
+        self.vehicle.step(self.dt)
+        self.steps += 1
+        self._scan()
+
+    def _scan(self) -> None:
+        """Find the ego car's neighbours and check for a collision with them."""
+        ego, traffic = self.vehicle, self.traffic
+        self._neighbours = (traffic.neighbours(LEFT, ego.x), traffic.neighbours(RIGHT, ego.x))
+        crashed = False
+        for lane, (front, back) in enumerate(self._neighbours):
+            y = self.road.lane_center(lane)
+            for k in (front, back):
+                if k >= 0 and ego.overlaps(float(traffic.x[k]), y, CAR_LENGTH, CAR_WIDTH):
+                    crashed = True
+        ego.crashed = ego.crashed or crashed
+
+    # ------------------------------------------------------------------ indicators
+    def indicator_values(self) -> np.ndarray:
+        """The 26 noise-free indicators as an array in table order (cached per step)."""
+        if self._indicator_step == self.steps:
+            return self._indicators
+        ego, traffic, road = self.vehicle, self.traffic, self.road
+        y_left, y_mid, y_right = road.line_y
+        lane = road.lane_of(ego.y)
+        (lu_lo, lu_hi), (ru_lo, ru_hi) = self.lane_limits_kmh
+        rng = traffic.sensing_range
+        values = [
+            ego.steering * RAD2DEG,
+            ego.u * 3.6,
+            ego.acceleration,
+            (ego.psi + math.pi) % (2.0 * math.pi) * RAD2DEG - 180.0,
+            ego.y - y_left,
+            ego.y - y_mid,
+            y_right - ego.y,
+            float(lane),
+            lu_hi, lu_lo, ru_hi, ru_lo,
+        ]
+        half = 0.5 * (ego.LENGTH + CAR_LENGTH)
+        x, v, a = traffic.x, traffic.v, traffic.a
+        for lane_index, (front, back) in enumerate(self._neighbours):
+            upper = self.lane_limits_kmh[lane_index][1]
+            for k, sign in ((front, 1.0), (back, -1.0)):
+                gap = sign * (x[k] - ego.x) - half if k >= 0 else rng
+                if gap >= rng:
+                    values += [rng, upper, 0.0]
+                else:
+                    values += [float(gap), float(v[k]) * 3.6, float(a[k])]
+        values += [float(self.destination_lane), self.destination_x - ego.x]
+        self._indicators = np.minimum(np.maximum(np.array(values), self.bounds_low), self.bounds_high)
+        self._indicator_step = self.steps
+        return self._indicators
+
+    def noisy_indicators(self) -> np.ndarray:
+        """The 26 indicators as observed, with sensing noise."""
+        return self.noise(self.indicator_values())
+
+    def indicators(self) -> dict[str, float]:
+        """The 26 noise-free indicators keyed by the names of the state table, in its units."""
+        return dict(zip(NAMES, self.indicator_values().tolist(), strict=True))
+
+    # ------------------------------------------------------------------ outcome
+    def current_lane(self) -> int:
+        """Lane containing the ego car's centre (0 = left, 1 = right)."""
+        return self.road.lane_of(self.vehicle.y)
+
+    def off_road(self) -> bool:
+        """Whether the ego car's centre has crossed an edge line of the road."""
+        y_left, _, y_right = self.road.line_y
+        return not (y_left <= self.vehicle.y <= y_right)
+
+    def crossed_lane_lines(self, lane: int) -> bool:
+        """Whether the ego car's centre is outside the lines of ``lane``."""
+        lines = self.road.line_y
+        return not (lines[lane] <= self.vehicle.y <= lines[lane + 1])
+
+    def longitudinal_speed_reward(self, lane: int) -> float:
+        """The driving-in-lane longitudinal reward of SPEC section 4 for the current speed."""
+        speed = self.vehicle.u * 3.6
+        lower, upper = self.lane_limits_kmh[lane]
+        if lower <= speed <= upper:
+            return 2.0 - 0.01 * (upper - speed)
+        if -20.0 <= upper - speed <= 0.0:
+            return 0.5 + 0.01 * (upper - speed)
+        if -40.0 <= speed - lower <= 0.0:
+            return 0.5 + 0.01 * (speed - lower)
+        return 0.0
+
+    def _reward(self, action) -> float:
+        return float(sum(self._rewards(action).values()))
+
+    def _is_truncated(self) -> bool:
+        return self.steps >= self.config["duration"]
+
+    def _info(self, obs, action=None) -> dict:
+        info = super()._info(obs, action)
+        info["lane_departure"] = self.lane_departure()
+        info["lane"] = self.current_lane()
+        return info
+
+    def lane_departure(self) -> bool:
+        """Whether the ego car left where it may drive (scenarios define it)."""
+        return self.off_road()
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray | None:
+        """Render with highway-env's viewer plus the lanes' limits and the destination."""
+        if self.render_mode is None:
+            return super().render()
+        self.vehicle._sync()
+        if self.viewer is None:
+            self.viewer = EnvViewer(self)
+        self.enable_auto_render = True
+        self.viewer.display()
+        self._draw_overlay(self.viewer.sim_surface)
+        if not self.viewer.offscreen:
+            self.viewer.screen.blit(self.viewer.sim_surface, (0, 0))
+            pygame.display.flip()
+            self.viewer.handle_events()
+        if self.render_mode == "rgb_array":
+            return self.viewer.get_image()
+        return None
+
+    def _draw_overlay(self, surface) -> None:
+        """Speed limits at each lane and the distance to the destination."""
+        if not pygame.font.get_init():
+            pygame.font.init()
+        font = pygame.font.Font(None, 18)
+        x_text = 5
+        for lane in (LEFT, RIGHT):
+            lower, upper = self.lane_limits_kmh[lane]
+            _, y_pix = surface.pos2pix(self.vehicle.x, self.road.lane_center(lane) - 0.5 * self.road.lane_width)
+            label = font.render(f"{LANE_NAMES[lane]} lane {lower:g}-{upper:g} km/h", True, (255, 255, 255))
+            surface.blit(label, (x_text, y_pix + 2))
+        status = f"V {self.vehicle.u * 3.6:5.1f} km/h   destination {self.destination_x - self.vehicle.x:6.0f} m " \
+                 f"({LANE_NAMES[self.destination_lane]} lane)"
+        surface.blit(font.render(status, True, (255, 255, 255)), (x_text, surface.get_height() - 16))
+
+
+def make_env(env_id: str, **kwargs) -> gym.Env:
+    """``gymnasium.make`` after registering this project's ids (for subprocess workers)."""
+    import hrl_highway.envs  # noqa: F401  (registration)
+
+    return gym.make(env_id, **kwargs)

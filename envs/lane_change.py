@@ -1,0 +1,132 @@
+"""Left and right lane changes, handing over to a driving-in-lane policy after completion.
+
+The ego car starts in the source lane (right for a left change, left for a right change).
+Completion is the moment its centre crosses the middle line; from then on the driving-in-lane
+policy of the new lane (config ``handover_policy``, a callable from that policy's observation
+to an action; by default :class:`~hrl_highway.envs.controllers.LaneKeepingController`) drives
+for ``handover_steps`` steps inside the same env step. The change is a success if in those
+steps the car neither collides nor crosses a line of its new lane, else a failure; either way
+the episode ends there.
+
+Rewards (SPEC section 4), lateral and longitudinal alike: +100 on success, -100 on failure —
+the handover failing, a collision before completion, or the centre crossing the far-side line
+(the outer edge of the source lane) before completion — and -0.5 for every other step. Both
+networks observe the lane change's 17 indicators.
+"""
+
+from __future__ import annotations
+
+from hrl_highway.envs import validation as check
+from hrl_highway.envs.controllers import LaneKeepingController
+from hrl_highway.envs.highway import IndicatorObservation, TwoLaneHighwayEnv
+from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
+
+RUNNING, SUCCESS, FAILURE = "running", "success", "failure"
+
+
+class LaneChangeEnv(TwoLaneHighwayEnv):
+    """A lane change from ``SOURCE_LANE`` to ``TARGET_LANE`` (subclasses set both)."""
+
+    SOURCE_LANE: int = RIGHT
+    TARGET_LANE: int = LEFT
+
+    @classmethod
+    def default_config(cls) -> dict:
+        config = super().default_config()
+        config.update(
+            {
+                "handover_policy": None,  # callable(obs) -> action of the new lane's driving-in-lane policy
+                "handover_steps": 200,  # [steps] 5 s judged after completion
+            }
+        )
+        return config
+
+    @classmethod
+    def config_rules(cls) -> dict[str, check.Rule]:
+        rules = super().config_rules()
+        rules["handover_policy"] = check.callable_or_none()
+        rules["handover_steps"] = check.integer(1)
+        return rules
+
+    @property
+    def NETWORKS(self) -> tuple[str, str]:
+        name = f"lane_change_{LANE_NAMES[self.TARGET_LANE]}"
+        return name, name
+
+    def _start_lane(self) -> int:
+        return self.SOURCE_LANE
+
+    def _reset(self) -> None:
+        super()._reset()
+        target = LANE_NAMES[self.TARGET_LANE]
+        self.handover_policy = self.config["handover_policy"] or LaneKeepingController(
+            target, lane_width=self.config["lane_width"]
+        )
+        self._handover_observation = IndicatorObservation(self, f"lk_{target}_sp", f"lk_{target}_ap")
+        self.status = RUNNING
+        self.completed = False
+        self.handover_steps_driven = 0
+        self.far_side_crossing = False
+
+    def _crossed_middle(self) -> bool:
+        y, y_mid = self.vehicle.y, self.road.line_y[1]
+        return y < y_mid if self.TARGET_LANE == LEFT else y > y_mid
+
+    def _crossed_far_side(self) -> bool:
+        y_left, _, y_right = self.road.line_y
+        return self.vehicle.y > y_right if self.TARGET_LANE == LEFT else self.vehicle.y < y_left
+
+    def _simulate(self, action=None) -> None:
+        super()._simulate(action)
+        if self.status != RUNNING:
+            return
+        if self.vehicle.crashed:
+            self.status = FAILURE
+        elif self._crossed_far_side():
+            self.far_side_crossing = True
+            self.status = FAILURE
+        elif self._crossed_middle():
+            self.completed = True
+            self.status = SUCCESS if self._hand_over() else FAILURE
+
+    def _hand_over(self) -> bool:
+        """Let the driving-in-lane policy of the new lane drive; True if it stays safe."""
+        for _ in range(self.config["handover_steps"]):
+            self.action_type.act(self.handover_policy(self._handover_observation.observe()))
+            self._advance()
+            self.handover_steps_driven += 1
+            self._automatic_rendering()
+            if self.vehicle.crashed or self.crossed_lane_lines(self.TARGET_LANE):
+                return False
+        return True
+
+    def lane_departure(self) -> bool:
+        if self.completed:
+            return self.crossed_lane_lines(self.TARGET_LANE)
+        return self.far_side_crossing
+
+    def _rewards(self, action) -> dict[str, float]:
+        r = {RUNNING: -0.5, SUCCESS: 100.0, FAILURE: -100.0}[self.status]
+        return {"lateral": r, "longitudinal": r}
+
+    def _is_terminated(self) -> bool:
+        return self.status != RUNNING
+
+    def _info(self, obs, action=None) -> dict:
+        info = super()._info(obs, action)
+        info["completed"] = self.completed
+        if self.status != RUNNING or self._is_truncated():
+            info["success"] = self.status == SUCCESS
+        return info
+
+
+class LaneChangeLeftEnv(LaneChangeEnv):
+    """``hrl_highway/LaneChangeLeft-v0``: from the right (low-speed) lane to the left lane."""
+
+    SOURCE_LANE, TARGET_LANE = RIGHT, LEFT
+
+
+class LaneChangeRightEnv(LaneChangeEnv):
+    """``hrl_highway/LaneChangeRight-v0``: from the left (high-speed) lane to the right lane."""
+
+    SOURCE_LANE, TARGET_LANE = LEFT, RIGHT
