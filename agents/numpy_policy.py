@@ -1,0 +1,482 @@
+"""
+Torch-free inference of frozen SB3 on-policy actors.
+
+The frozen maneuver networks run inside env workers (subprocesses) at 40 Hz. Calling
+``model.predict`` there costs a torch dispatch per layer and requires torch in every worker;
+:class:`NumpyPolicy` instead evaluates the actor (``mlp_extractor.policy_net`` + ``action_net``)
+with plain numpy and returns the deterministic action, identical to
+``model.predict(obs, deterministic=True)``.
+
+Recommended use in env workers:
+
+* export once, in the training process: ``NumpyPolicy.from_model(model).save_npz("lane_change.npz")``
+  (or ``NumpyPolicy.from_zip("lane_change.zip").save_npz(...)``);
+* in the worker, ``NumpyPolicy.load_npz("lane_change.npz")`` at construction: this never imports torch;
+* if only the SB3 ``.zip`` is at hand, call :meth:`NumpyPolicy.from_zip` once at construction
+  (it imports torch to read ``policy.pth``, a torch-serialised state dict), never per step:
+  :meth:`predict` itself never touches torch.
+
+Supported: ``MlpPolicy`` of A2C / PPO / MaskableA2C / MaskablePPO (``ActorCriticPolicy`` or
+``MaskableActorCriticPolicy`` with the default ``FlattenExtractor``), Tanh / ReLU / ELU activations,
+``Discrete`` and ``MultiDiscrete`` action spaces, float ``Box`` observations (SB3 applies no preprocessing
+to those besides a cast to float32). Observation normalisation done by a ``VecNormalize`` wrapper is not
+part of the policy and must be applied by the caller.
+
+Run ``python -m hrl_highway.agents.numpy_policy`` for a timing comparison with ``model.predict``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover - typing only, keeps this module torch-free at import time
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.policies import BasePolicy
+
+#: Version of the ``.npz`` layout written by :meth:`NumpyPolicy.save_npz`.
+NPZ_FORMAT_VERSION = 1
+
+#: Activation names understood by :class:`NumpyPolicy`, keyed by the torch module class name.
+TORCH_ACTIVATIONS = {"Tanh": "tanh", "ReLU": "relu", "ELU": "elu"}
+
+
+class NumpyPolicy:
+    """
+    Deterministic numpy forward pass of the actor of an SB3 actor-critic ``MlpPolicy``.
+
+    The network is ``obs -> [Linear -> activation] * k -> Linear (action_net) -> logits``;
+    the action is the argmax of the logits (per sub-space for ``MultiDiscrete``), which is what
+    SB3's ``CategoricalDistribution.mode()`` / ``MultiCategoricalDistribution.mode()`` return.
+
+    :param weights: Weight matrices in torch layout ``(out_features, in_features)``, hidden layers first,
+        ``action_net`` last
+    :param biases: Bias vectors, one per weight matrix
+    :param activation: ``"tanh"``, ``"relu"`` or ``"elu"``, applied after every layer but the last
+    :param nvec: Number of actions of each sub-space (``[n]`` for ``Discrete(n)``)
+    :param obs_shape: Shape of one observation (flattened before the first layer, as ``FlattenExtractor``)
+    :param discrete: True for a ``Discrete`` action space (scalar actions), False for ``MultiDiscrete``
+    :param elu_alpha: ``alpha`` of the ELU activation
+    :param dtype: Floating point type of the computation; ``np.float32`` (default) matches torch
+    """
+
+    def __init__(
+        self,
+        weights: Sequence[np.ndarray],
+        biases: Sequence[np.ndarray],
+        activation: str,
+        nvec: Sequence[int],
+        obs_shape: Sequence[int],
+        discrete: bool,
+        elu_alpha: float = 1.0,
+        dtype: type[np.floating] | np.dtype = np.float32,
+    ) -> None:
+        if activation not in TORCH_ACTIVATIONS.values():
+            raise ValueError(
+                f"Unsupported activation {activation!r}, expected one of {sorted(TORCH_ACTIVATIONS.values())}"
+            )
+        if len(weights) == 0 or len(weights) != len(biases):
+            raise ValueError(
+                f"Expected as many weights as biases (at least one), got {len(weights)} and {len(biases)}"
+            )
+        self.dtype = np.dtype(dtype)
+        self.activation = activation
+        self.elu_alpha = float(elu_alpha)
+        self.nvec = np.asarray(nvec, dtype=np.int64).reshape(-1)
+        self.obs_shape = tuple(int(d) for d in obs_shape)
+        self.discrete = bool(discrete)
+        if self.discrete and self.nvec.size != 1:
+            raise ValueError(f"A Discrete action space has a single sub-space, got nvec={self.nvec}")
+        # Weights are kept transposed, (in, out), so that a forward pass is `x @ w + b` for (b, in) inputs
+        self._weights_t = [np.ascontiguousarray(np.asarray(w, dtype=self.dtype).T) for w in weights]
+        self._biases = [np.asarray(b, dtype=self.dtype).reshape(-1) for b in biases]
+        n_in = int(np.prod(self.obs_shape))
+        for i, (w, b) in enumerate(zip(self._weights_t, self._biases, strict=True)):
+            if w.shape[0] != n_in or b.shape != (w.shape[1],):
+                raise ValueError(
+                    f"Layer {i}: weight {w.T.shape} / bias {b.shape} do not chain with input size {n_in}"
+                )
+            n_in = w.shape[1]
+        if n_in != int(self.nvec.sum()):
+            raise ValueError(
+                f"The last layer has {n_in} outputs but the action space needs {int(self.nvec.sum())} logits"
+            )
+        ends = np.cumsum(self.nvec)
+        self._sub_slices = [slice(int(e - n), int(e)) for e, n in zip(ends, self.nvec, strict=True)]
+        self._equal_sub_spaces = bool(np.all(self.nvec == self.nvec[0]))
+
+    # ------------------------------------------------------------------ construction
+
+    @classmethod
+    def from_model(
+        cls, model: BaseAlgorithm | BasePolicy, dtype: type[np.floating] | np.dtype = np.float32
+    ) -> NumpyPolicy:
+        """
+        Extract the actor of an in-memory SB3 model (or of its policy).
+
+        :param model: An A2C / PPO / MaskableA2C / MaskablePPO model, or its ``policy``
+        :param dtype: Floating point type of the numpy computation
+        :return: The numpy policy
+        """
+        from stable_baselines3.common.torch_layers import FlattenExtractor
+        from torch import nn
+
+        policy = getattr(model, "policy", model)
+        if not isinstance(policy.pi_features_extractor, FlattenExtractor):
+            raise ValueError(
+                f"Only the default FlattenExtractor is supported, got {type(policy.pi_features_extractor).__name__}"
+            )
+        _check_spaces(policy.observation_space, policy.action_space)
+        weights, biases, activations = [], [], []
+        for layer in policy.mlp_extractor.policy_net:
+            if isinstance(layer, nn.Linear):
+                weights.append(layer.weight.detach().cpu().numpy())
+                biases.append(layer.bias.detach().cpu().numpy())
+            elif type(layer).__name__ in TORCH_ACTIVATIONS:
+                activations.append(layer)
+            else:
+                raise ValueError(f"Unsupported layer {layer!r} in mlp_extractor.policy_net")
+        names = {type(layer).__name__ for layer in activations}
+        if len(names) > 1:
+            raise ValueError(f"Mixed activations are not supported: {sorted(names)}")
+        # Without hidden layers there is no activation module: use the policy's declared one (unused anyway)
+        activation_name = names.pop() if names else policy.activation_fn.__name__
+        alphas = {float(layer.alpha) for layer in activations if isinstance(layer, nn.ELU)}
+        if len(alphas) > 1:
+            raise ValueError(f"ELU layers with different alphas are not supported: {sorted(alphas)}")
+        if not isinstance(policy.action_net, nn.Linear):
+            raise ValueError(f"action_net must be a Linear layer, got {policy.action_net!r}")
+        weights.append(policy.action_net.weight.detach().cpu().numpy())
+        biases.append(policy.action_net.bias.detach().cpu().numpy())
+        return cls._from_spaces(
+            weights,
+            biases,
+            activation_name,
+            policy.observation_space,
+            policy.action_space,
+            alphas.pop() if alphas else 1.0,
+            dtype,
+        )
+
+    @classmethod
+    def from_zip(
+        cls, path: str | os.PathLike, dtype: type[np.floating] | np.dtype = np.float32
+    ) -> NumpyPolicy:
+        """
+        Extract the actor from an SB3 ``.zip`` saved by ``model.save()`` (any on-policy algorithm class).
+
+        ``policy.pth`` inside the archive is a torch-serialised state dict, so this imports torch
+        (inside the function). Call it once, e.g. at env-worker construction, or better export with
+        :meth:`save_npz` and use :meth:`load_npz`, which never imports torch.
+
+        :param path: Path to the ``.zip`` archive
+        :param dtype: Floating point type of the numpy computation
+        :return: The numpy policy
+        """
+        from stable_baselines3.common.save_util import load_from_zip_file
+        from stable_baselines3.common.torch_layers import FlattenExtractor
+
+        data, params, _ = load_from_zip_file(path, device="cpu")
+        assert data is not None
+        policy_kwargs: dict[str, Any] = data.get("policy_kwargs", {}) or {}
+        extractor = policy_kwargs.get("features_extractor_class", FlattenExtractor)
+        if extractor is not FlattenExtractor:
+            raise ValueError(f"Only the default FlattenExtractor is supported, got {extractor.__name__}")
+        state = params["policy"]
+        # ActorCriticPolicy's default activation_fn, used by A2C / PPO unless policy_kwargs override it
+        activation_fn = policy_kwargs.get("activation_fn")
+        activation_name = "Tanh" if activation_fn is None else activation_fn.__name__
+        prefix = "mlp_extractor.policy_net."
+        indices = sorted({int(k[len(prefix) :].split(".")[0]) for k in state if k.startswith(prefix)})
+        weights = [state[f"{prefix}{i}.weight"].cpu().numpy() for i in indices]
+        biases = [state[f"{prefix}{i}.bias"].cpu().numpy() for i in indices]
+        weights.append(state["action_net.weight"].cpu().numpy())
+        biases.append(state["action_net.bias"].cpu().numpy())
+        return cls._from_spaces(
+            weights, biases, activation_name, data["observation_space"], data["action_space"], 1.0, dtype
+        )
+
+    @classmethod
+    def _from_spaces(
+        cls,
+        weights: list[np.ndarray],
+        biases: list[np.ndarray],
+        torch_activation: str,
+        observation_space: Any,
+        action_space: Any,
+        elu_alpha: float,
+        dtype: type[np.floating] | np.dtype,
+    ) -> NumpyPolicy:
+        from gymnasium import spaces
+
+        _check_spaces(observation_space, action_space)
+        if torch_activation not in TORCH_ACTIVATIONS:
+            raise ValueError(
+                f"Unsupported activation {torch_activation}, expected one of {sorted(TORCH_ACTIVATIONS)}"
+            )
+        discrete = isinstance(action_space, spaces.Discrete)
+        nvec = [int(action_space.n)] if discrete else [int(n) for n in action_space.nvec]
+        return cls(
+            weights,
+            biases,
+            TORCH_ACTIVATIONS[torch_activation],
+            nvec=nvec,
+            obs_shape=observation_space.shape,
+            discrete=discrete,
+            elu_alpha=elu_alpha,
+            dtype=dtype,
+        )
+
+    # ------------------------------------------------------------------ npz export
+
+    def save_npz(self, path: str | os.PathLike) -> None:
+        """
+        Save the actor as a plain numpy ``.npz`` (no pickle): ``weight_<i>`` (torch layout, out x in),
+        ``bias_<i>``, ``n_layers``, ``activation``, ``elu_alpha``, ``nvec``, ``obs_shape``, ``discrete``,
+        ``format_version``.
+
+        :param path: Destination file (numpy appends ``.npz`` if missing)
+        """
+        arrays: dict[str, np.ndarray] = {}
+        for i, (w, b) in enumerate(zip(self._weights_t, self._biases, strict=True)):
+            arrays[f"weight_{i}"] = np.ascontiguousarray(w.T)
+            arrays[f"bias_{i}"] = b
+        np.savez(
+            path,
+            format_version=np.array(NPZ_FORMAT_VERSION),
+            n_layers=np.array(len(self._weights_t)),
+            activation=np.array(self.activation),
+            elu_alpha=np.array(self.elu_alpha),
+            nvec=self.nvec,
+            obs_shape=np.array(self.obs_shape, dtype=np.int64),
+            discrete=np.array(self.discrete),
+            **arrays,
+        )
+
+    @classmethod
+    def load_npz(
+        cls, path: str | os.PathLike, dtype: type[np.floating] | np.dtype | None = None
+    ) -> NumpyPolicy:
+        """
+        Load a policy written by :meth:`save_npz`. Never imports torch.
+
+        :param path: The ``.npz`` file
+        :param dtype: Floating point type of the computation; default: the dtype of the stored weights
+        :return: The numpy policy
+        """
+        with np.load(path, allow_pickle=False) as f:
+            version = int(f["format_version"])
+            if version != NPZ_FORMAT_VERSION:
+                raise ValueError(f"Unsupported NumpyPolicy npz format version {version}")
+            n_layers = int(f["n_layers"])
+            weights = [f[f"weight_{i}"] for i in range(n_layers)]
+            biases = [f[f"bias_{i}"] for i in range(n_layers)]
+            return cls(
+                weights,
+                biases,
+                activation=str(f["activation"]),
+                nvec=f["nvec"].tolist(),
+                obs_shape=f["obs_shape"].tolist(),
+                discrete=bool(f["discrete"]),
+                elu_alpha=float(f["elu_alpha"]),
+                dtype=weights[0].dtype if dtype is None else dtype,
+            )
+
+    # ------------------------------------------------------------------ inference
+
+    def logits(self, obs: np.ndarray) -> np.ndarray:
+        """
+        Unnormalised action logits (``action_net`` output).
+
+        :param obs: One observation of shape ``obs_shape`` or a batch ``(b, *obs_shape)``
+        :return: ``(sum(nvec),)`` for a single observation, ``(b, sum(nvec))`` for a batch
+        """
+        x, single = self._as_batch(obs)
+        logits = self._forward(x)
+        return logits[0] if single else logits
+
+    def predict(self, obs: np.ndarray, action_masks: np.ndarray | None = None) -> np.ndarray:
+        """
+        Deterministic action, as ``model.predict(obs, deterministic=True)[0]``.
+
+        :param obs: One observation of shape ``obs_shape`` or a batch ``(b, *obs_shape)``
+        :param action_masks: Optional boolean masks (True = allowed), shape ``(sum(nvec),)`` or
+            ``(b, sum(nvec))``; masked logits are set to ``-inf`` before the argmax
+            (as sb3-contrib's ``MaskableCategorical``)
+        :return: Discrete: ``()`` for one observation, ``(b,)`` for a batch;
+            MultiDiscrete: ``(len(nvec),)`` / ``(b, len(nvec))``; dtype int64
+        :raises ValueError: on a shape mismatch or a mask allowing no action in some sub-space
+        """
+        x, single = self._as_batch(obs)
+        logits = self._forward(x)
+        if action_masks is not None:
+            masks = np.asarray(action_masks, dtype=bool)
+            if masks.size != logits.size:
+                raise ValueError(
+                    f"Action masks of shape {masks.shape} do not match {logits.shape[0]} x {logits.shape[1]} logits"
+                )
+            masks = masks.reshape(logits.shape)
+            for j, sub in enumerate(self._sub_slices):
+                empty = np.flatnonzero(~masks[:, sub].any(axis=1))
+                if empty.size > 0:
+                    raise ValueError(
+                        f"Action mask allows no action for batch index {int(empty[0])}, sub-action {j}"
+                    )
+            logits = np.where(masks, logits, -np.inf)
+        if self._equal_sub_spaces:
+            # Fast path (Discrete, or MultiDiscrete with equal sizes): one argmax over a (b, k, n) view
+            actions = logits.reshape(logits.shape[0], self.nvec.size, int(self.nvec[0])).argmax(axis=2)
+        else:
+            actions = np.stack([logits[:, sub].argmax(axis=1) for sub in self._sub_slices], axis=1)
+        actions = actions.astype(np.int64, copy=False)
+        if self.discrete:
+            actions = actions[:, 0]
+        return actions[0] if single else actions
+
+    __call__ = predict
+
+    def _as_batch(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
+        obs = np.asarray(obs)
+        if obs.shape == self.obs_shape:
+            return obs.reshape(1, -1).astype(self.dtype, copy=False), True
+        if obs.ndim == len(self.obs_shape) + 1 and obs.shape[1:] == self.obs_shape:
+            return obs.reshape(obs.shape[0], -1).astype(self.dtype, copy=False), False
+        raise ValueError(
+            f"Observation of shape {obs.shape} does not match {self.obs_shape} or (batch, *{self.obs_shape})"
+        )
+
+    def _forward(self, x: np.ndarray) -> np.ndarray:
+        """Logits of a flattened batch ``(b, prod(obs_shape))``."""
+        last = len(self._weights_t) - 1
+        for i, (w, b) in enumerate(zip(self._weights_t, self._biases, strict=True)):
+            x = x @ w
+            x += b
+            if i < last:
+                x = self._activate(x)
+        return x
+
+    def _activate(self, x: np.ndarray) -> np.ndarray:
+        if self.activation == "tanh":
+            return np.tanh(x, out=x)
+        if self.activation == "relu":
+            return np.maximum(x, 0, out=x)
+        # ELU(x) = x if x > 0 else alpha * expm1(x), computed as max(x, 0) + alpha * expm1(min(x, 0)):
+        # bit-identical on each branch (one of the two terms is exactly 0) and no overflow in expm1
+        neg = np.minimum(x, 0)
+        np.expm1(neg, out=neg)
+        if self.elu_alpha != 1.0:
+            neg *= self.elu_alpha
+        np.maximum(x, 0, out=x)
+        x += neg
+        return x
+
+    def __repr__(self) -> str:
+        sizes = [w.shape[0] for w in self._weights_t] + [self._weights_t[-1].shape[1]]
+        space = f"Discrete({self.nvec[0]})" if self.discrete else f"MultiDiscrete({self.nvec.tolist()})"
+        return f"NumpyPolicy(layers={sizes}, activation={self.activation!r}, actions={space}, dtype={self.dtype})"
+
+
+def _check_spaces(observation_space: Any, action_space: Any) -> None:
+    from gymnasium import spaces
+
+    if not isinstance(observation_space, spaces.Box) or not np.issubdtype(
+        observation_space.dtype, np.floating
+    ):
+        raise ValueError(
+            f"Only float Box observation spaces are supported (no preprocessing), got {observation_space}"
+        )
+    if not isinstance(action_space, (spaces.Discrete, spaces.MultiDiscrete)):
+        raise ValueError(f"Only Discrete and MultiDiscrete action spaces are supported, got {action_space}")
+    if isinstance(action_space, spaces.Discrete) and int(action_space.start) != 0:
+        raise ValueError(f"Discrete action spaces with start != 0 are not supported, got {action_space}")
+    if isinstance(action_space, spaces.MultiDiscrete) and (
+        np.asarray(action_space.nvec).ndim != 1 or np.any(np.asarray(action_space.start) != 0)
+    ):
+        raise ValueError(
+            f"Only one-dimensional MultiDiscrete spaces with start 0 are supported, got {action_space}"
+        )
+
+
+def benchmark_numpy_vs_torch(n_calls: int = 2000, seed: int = 0, torch_threads: int = 1) -> dict[str, float]:
+    """
+    Time one deterministic action on a single observation, NumpyPolicy vs SB3, for the maneuver-network shape:
+    17 inputs, policy net 2 x 256 ELU, ``MultiDiscrete([9, 9])`` actions (an untrained ``A2C`` ``MlpPolicy``).
+
+    Run with ``python -m hrl_highway.agents.numpy_policy``. Prints and returns mean microseconds per call for
+    ``NumpyPolicy.predict``, ``model.predict(obs, deterministic=True)`` and, as a lower bound for any torch path,
+    the raw actor forward ``action_net(policy_net(x)).argmax`` under ``torch.inference_mode()``.
+
+    :param n_calls: Timed calls per variant (after 100 warm-up calls)
+    :param seed: Seed of the model and of the observations
+    :param torch_threads: ``torch.set_num_threads`` value (env workers use 1)
+    :return: ``{"numpy_us": ..., "sb3_predict_us": ..., "torch_forward_us": ...}``
+    """
+    import gymnasium as gym
+    import torch as th
+    from gymnasium import spaces
+    from stable_baselines3 import A2C
+
+    th.set_num_threads(torch_threads)
+
+    class _ManeuverShapedEnv(gym.Env):
+        observation_space = spaces.Box(-np.inf, np.inf, (17,), np.float32)
+        action_space = spaces.MultiDiscrete([9, 9])
+
+        def reset(self, *, seed: int | None = None, options: dict | None = None):
+            super().reset(seed=seed)
+            return np.zeros(17, np.float32), {}
+
+        def step(self, action):
+            return np.zeros(17, np.float32), 0.0, True, False, {}
+
+    model = A2C(
+        "MlpPolicy",
+        _ManeuverShapedEnv(),
+        policy_kwargs=dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=th.nn.ELU),
+        seed=seed,
+        device="cpu",
+    )
+    np_policy = NumpyPolicy.from_model(model)
+    observations = np.random.default_rng(seed).normal(size=(n_calls, 17)).astype(np.float32)
+
+    def time_per_call(fn) -> float:
+        for obs in observations[:100]:
+            fn(obs)
+        start = time.perf_counter()
+        for obs in observations:
+            fn(obs)
+        return (time.perf_counter() - start) / n_calls * 1e6
+
+    policy = model.policy
+
+    def torch_forward(obs: np.ndarray) -> np.ndarray:
+        with th.inference_mode():
+            logits = policy.action_net(policy.mlp_extractor.policy_net(th.from_numpy(obs)[None]))
+            return th.stack([s.argmax(dim=1) for s in th.split(logits, [9, 9], dim=1)], dim=1)[0].numpy()
+
+    # Sanity check before timing: same actions
+    for obs in observations[:200]:
+        assert np.array_equal(np_policy.predict(obs), model.predict(obs, deterministic=True)[0])
+    results = {
+        "numpy_us": time_per_call(np_policy.predict),
+        "sb3_predict_us": time_per_call(lambda obs: model.predict(obs, deterministic=True)),
+        "torch_forward_us": time_per_call(torch_forward),
+    }
+    print(
+        f"Single observation, 17 -> 256 -> 256 (ELU) -> MultiDiscrete([9, 9]), {n_calls} calls, "
+        f"torch threads={torch_threads}, numpy {np.__version__}, torch {th.__version__}:\n"
+        f"  NumpyPolicy.predict                      {results['numpy_us']:8.1f} us/call\n"
+        f"  model.predict(deterministic=True)        {results['sb3_predict_us']:8.1f} us/call"
+        f"  ({results['sb3_predict_us'] / results['numpy_us']:.1f}x)\n"
+        f"  raw torch actor forward (inference_mode) {results['torch_forward_us']:8.1f} us/call"
+        f"  ({results['torch_forward_us'] / results['numpy_us']:.1f}x)"
+    )
+    return results
+
+
+if __name__ == "__main__":
+    benchmark_numpy_vs_torch()

@@ -1,0 +1,221 @@
+"""Tests of :class:`hrl_highway.agents.numpy_policy.NumpyPolicy`: same actions as ``model.predict(deterministic=True)``."""
+
+import subprocess
+import sys
+import textwrap
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from hrl_highway.agents.maskable_a2c import MaskableA2C
+from hrl_highway.agents.numpy_policy import NumpyPolicy
+from stable_baselines3 import A2C, PPO
+
+th.set_num_threads(1)
+
+N_OBS = 1000
+
+
+class SpacesEnv(gym.Env):
+    """Does nothing: only carries the spaces the model is built for."""
+
+    def __init__(self, observation_space: spaces.Space, action_space: spaces.Space):
+        self.observation_space = observation_space
+        self.action_space = action_space
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action):
+        return self.observation_space.sample(), 0.0, True, False, {}
+
+    def action_masks(self) -> np.ndarray:
+        n = (
+            self.action_space.n
+            if isinstance(self.action_space, spaces.Discrete)
+            else int(self.action_space.nvec.sum())
+        )
+        return np.ones(n, bool)
+
+
+def make_model(algo=A2C, action_space=None, activation=th.nn.ELU, net_arch=(64, 64), obs_shape=(17,), seed=0):
+    action_space = spaces.MultiDiscrete([9, 9]) if action_space is None else action_space
+    env = SpacesEnv(spaces.Box(-np.inf, np.inf, obs_shape, np.float32), action_space)
+    kwargs = dict(n_steps=8, batch_size=8) if algo is PPO else {}
+    model = algo(
+        "MlpPolicy",
+        env,
+        seed=seed,
+        device="cpu",
+        policy_kwargs=dict(net_arch=dict(pi=list(net_arch), vf=[32]), activation_fn=activation),
+        **kwargs,
+    )
+    # Perturb the (orthogonal, 0.01-gain) initial weights so that logits are O(1) and actions vary a lot,
+    # as in a trained policy
+    gen = th.Generator().manual_seed(seed)
+    with th.no_grad():
+        for p in model.policy.parameters():
+            p.add_(0.3 * th.randn(p.shape, generator=gen))
+    return model
+
+
+def random_obs(n: int = N_OBS, shape=(17,), seed: int = 1) -> np.ndarray:
+    return (3.0 * np.random.default_rng(seed).standard_normal((n, *shape))).astype(np.float32)
+
+
+CASES = [
+    pytest.param(A2C, spaces.MultiDiscrete([9, 9]), th.nn.ELU, id="a2c-multidiscrete-elu"),
+    pytest.param(A2C, spaces.Discrete(7), th.nn.Tanh, id="a2c-discrete-tanh"),
+    pytest.param(PPO, spaces.MultiDiscrete([3, 5, 2]), th.nn.ReLU, id="ppo-multidiscrete-unequal-relu"),
+    pytest.param(PPO, spaces.Discrete(5), th.nn.ELU, id="ppo-discrete-elu"),
+    pytest.param(MaskableA2C, spaces.MultiDiscrete([9, 9]), th.nn.ELU, id="maskable_a2c-multidiscrete-elu"),
+    pytest.param(MaskableA2C, spaces.Discrete(9), th.nn.ReLU, id="maskable_a2c-discrete-relu"),
+]
+
+
+@pytest.mark.parametrize("algo, action_space, activation", CASES)
+def test_same_actions_as_model_predict(algo, action_space, activation) -> None:
+    model = make_model(algo, action_space, activation)
+    np_policy = NumpyPolicy.from_model(model)
+    obs = random_obs()
+    expected, _ = model.predict(obs, deterministic=True)
+    # Batched
+    batched = np_policy.predict(obs)
+    assert batched.shape == expected.shape and batched.dtype == np.int64
+    np.testing.assert_array_equal(batched, expected)
+    # Single observations, one by one (shape and value of each action as model.predict on one obs)
+    for o, e in zip(obs, expected, strict=True):
+        single = np_policy.predict(o)
+        assert single.shape == model.predict(o, deterministic=True)[0].shape == e.shape
+        np.testing.assert_array_equal(single, e)
+    # The comparison is not vacuous: the policy picks many different actions
+    assert len(np.unique(expected.reshape(N_OBS, -1), axis=0)) >= 4
+    # Logits equal the torch ones up to float32 rounding
+    with th.no_grad():
+        torch_logits = model.policy.action_net(
+            model.policy.mlp_extractor.forward_actor(th.as_tensor(obs))
+        ).numpy()
+    np.testing.assert_allclose(np_policy.logits(obs), torch_logits, rtol=1e-4, atol=1e-4)
+
+
+def test_multidimensional_box_observation_is_flattened() -> None:
+    model = make_model(A2C, spaces.Discrete(4), th.nn.Tanh, obs_shape=(3, 5))
+    np_policy = NumpyPolicy.from_model(model)
+    obs = random_obs(200, shape=(3, 5))
+    np.testing.assert_array_equal(np_policy.predict(obs), model.predict(obs, deterministic=True)[0])
+    assert np_policy.predict(obs[0]).shape == ()
+    with pytest.raises(ValueError, match="does not match"):
+        np_policy.predict(obs.reshape(200, 15))
+
+
+def test_discrete_action_masks_match_maskable_predict() -> None:
+    model = make_model(MaskableA2C, spaces.Discrete(9), th.nn.ELU)
+    np_policy = NumpyPolicy.from_model(model)
+    obs = random_obs()
+    rng = np.random.default_rng(2)
+    masks = rng.random((N_OBS, 9)) < 0.3
+    masks[np.arange(N_OBS), rng.integers(9, size=N_OBS)] = True
+    expected, _ = model.predict(obs, deterministic=True, action_masks=masks)
+    actions = np_policy.predict(obs, action_masks=masks)
+    np.testing.assert_array_equal(actions, expected)
+    assert masks[np.arange(N_OBS), actions].all()
+    assert np.any(actions != np_policy.predict(obs))  # masking changed some choices
+    for i in range(20):
+        assert np_policy.predict(obs[i], action_masks=masks[i]) == expected[i]
+    bad = masks[:3].copy()
+    bad[2] = False
+    with pytest.raises(ValueError, match="no action for batch index 2"):
+        np_policy.predict(obs[:3], action_masks=bad)
+
+
+def test_multidiscrete_action_masks() -> None:
+    model = make_model(MaskableA2C, spaces.MultiDiscrete([9, 9]), th.nn.ELU)
+    np_policy = NumpyPolicy.from_model(model)
+    obs = random_obs(300)
+    masks = np.random.default_rng(3).random((300, 18)) < 0.5
+    masks[:, 0] = masks[:, 9] = True
+    expected, _ = model.predict(obs, deterministic=True, action_masks=masks)
+    np.testing.assert_array_equal(np_policy.predict(obs, action_masks=masks), expected)
+
+
+def test_npz_round_trip(tmp_path) -> None:
+    model = make_model(A2C, spaces.MultiDiscrete([9, 9]), th.nn.ELU, net_arch=(256, 256))
+    np_policy = NumpyPolicy.from_model(model)
+    np_policy.save_npz(tmp_path / "policy.npz")
+    loaded = NumpyPolicy.load_npz(tmp_path / "policy.npz")
+    obs = random_obs()
+    np.testing.assert_array_equal(loaded.logits(obs), np_policy.logits(obs))  # bit-identical
+    np.testing.assert_array_equal(loaded.predict(obs), model.predict(obs, deterministic=True)[0])
+    assert (loaded.activation, loaded.nvec.tolist(), loaded.obs_shape, loaded.discrete) == (
+        "elu",
+        [9, 9],
+        (17,),
+        False,
+    )
+    with np.load(tmp_path / "policy.npz", allow_pickle=False) as f:  # plain arrays, no pickled objects
+        assert f["weight_0"].shape == (256, 17) and f["weight_2"].shape == (18, 256)
+    # float64 variant: same logits up to float32 rounding
+    np.testing.assert_allclose(
+        NumpyPolicy.load_npz(tmp_path / "policy.npz", dtype=np.float64).logits(obs),
+        np_policy.logits(obs),
+        rtol=1e-4,
+        atol=1e-4,
+    )
+
+
+def test_from_zip_equals_from_model(tmp_path) -> None:
+    for algo, action_space, activation in [
+        (PPO, spaces.Discrete(6), th.nn.ReLU),
+        (MaskableA2C, spaces.MultiDiscrete([4, 4]), th.nn.ELU),
+    ]:
+        model = make_model(algo, action_space, activation)
+        model.save(tmp_path / "model.zip")
+        from_zip = NumpyPolicy.from_zip(tmp_path / "model.zip")
+        obs = random_obs(300)
+        np.testing.assert_array_equal(from_zip.logits(obs), NumpyPolicy.from_model(model).logits(obs))
+        np.testing.assert_array_equal(from_zip.predict(obs), model.predict(obs, deterministic=True)[0])
+    # Default activation (no activation_fn in policy_kwargs) is SB3's Tanh
+    model = A2C(
+        "MlpPolicy", SpacesEnv(spaces.Box(-1, 1, (5,), np.float32), spaces.Discrete(3)), seed=0, device="cpu"
+    )
+    model.save(tmp_path / "default.zip")
+    assert NumpyPolicy.from_zip(tmp_path / "default.zip").activation == "tanh"
+
+
+def test_npz_inference_does_not_import_torch(tmp_path) -> None:
+    model = make_model(A2C, spaces.MultiDiscrete([9, 9]), th.nn.ELU)
+    NumpyPolicy.from_model(model).save_npz(tmp_path / "policy.npz")
+    obs = random_obs(5)
+    np.save(tmp_path / "obs.npy", obs)
+    script = textwrap.dedent(
+        f"""
+        import sys
+        import numpy as np
+        from hrl_highway.agents.numpy_policy import NumpyPolicy
+        policy = NumpyPolicy.load_npz({str(tmp_path / "policy.npz")!r})
+        actions = policy.predict(np.load({str(tmp_path / "obs.npy")!r}))
+        assert "torch" not in sys.modules, "torch was imported"
+        print(actions.tolist())
+        """
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, check=True, timeout=60
+    )
+    assert eval(out.stdout) == model.predict(obs, deterministic=True)[0].tolist()
+
+
+def test_unsupported_models_are_rejected() -> None:
+    box_actions = A2C(
+        "MlpPolicy", SpacesEnv(spaces.Box(-1, 1, (3,), np.float32), spaces.Box(-1, 1, (2,))), device="cpu"
+    )
+    with pytest.raises(ValueError, match="Discrete and MultiDiscrete"):
+        NumpyPolicy.from_model(box_actions)
+    int_obs = A2C("MlpPolicy", SpacesEnv(spaces.Box(0, 9, (3,), np.int64), spaces.Discrete(2)), device="cpu")
+    with pytest.raises(ValueError, match="float Box"):
+        NumpyPolicy.from_model(int_obs)
+    leaky = make_model(A2C, spaces.Discrete(3), th.nn.LeakyReLU)
+    with pytest.raises(ValueError, match="Unsupported layer"):
+        NumpyPolicy.from_model(leaky)
