@@ -1,0 +1,468 @@
+"""
+Vectorized-environment layouts for training the maneuver learners.
+
+Three layouts build the same ``VecEnv`` API (auto-reset, ``terminal_observation`` and
+``TimeLimit.truncated`` in ``info``, ``reset_infos``) over ``n_envs`` copies of one environment:
+
+* ``"dummy"``: SB3's :class:`~stable_baselines3.common.vec_env.DummyVecEnv`, all envs in this process;
+* ``"subproc"``: SB3's :class:`~stable_baselines3.common.vec_env.SubprocVecEnv`, one process per env;
+* ``"multi"``: :class:`MultiEnvSubprocVecEnv` (this module), ``n_workers`` processes that each step a
+  contiguous block of envs one after the other. On a machine with few cores this avoids the
+  context switches and per-env pipe round trips of one process per env.
+
+:func:`make_maneuver_vec_env` builds any of them with SB3's :func:`~stable_baselines3.common.env_util.make_vec_env`
+(every env is wrapped in a ``Monitor``). ``python -m hrl_highway.agents.benchmark`` measures them.
+"""
+
+import importlib
+import multiprocessing as mp
+import os
+import traceback
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+from stable_baselines3.common.vec_env.base_vec_env import (
+    CloudpickleWrapper,
+    VecEnvIndices,
+    VecEnvObs,
+    VecEnvStepReturn,
+)
+from stable_baselines3.common.vec_env.patch_gym import _patch_env
+from stable_baselines3.common.vec_env.subproc_vec_env import _stack_obs
+
+#: Layout used by :func:`make_maneuver_vec_env` (and ``ManeuverA2C`` given an env id) by default.
+#: Chosen by ``python -m hrl_highway.agents.benchmark``: fastest on the 2-core machine, see the module docs.
+DEFAULT_VEC_ENV = "multi"
+
+VEC_ENV_LAYOUTS = ("dummy", "subproc", "multi")
+
+
+def default_n_workers(n_envs: int) -> int:
+    """
+    Number of worker processes :class:`MultiEnvSubprocVecEnv` uses when none is given:
+    the number of CPU cores this process may run on, at most ``n_envs``.
+
+    :param n_envs: Number of environments to distribute
+    :return: Number of workers
+    """
+    try:
+        n_cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        n_cores = os.cpu_count() or 1
+    return max(1, min(n_envs, n_cores))
+
+
+def _preload_in_forkserver(start_method: str) -> None:
+    """
+    Ask the ``forkserver`` to import this module (hence SB3 and gymnasium) once, so that every worker
+    forks from a server that has them already instead of importing them itself (seconds per worker).
+    Only has an effect before the process's forkserver starts; other start methods are left alone.
+
+    :param start_method: The start method about to be used
+    """
+    if start_method == "forkserver":
+        mp.get_context("forkserver").set_forkserver_preload([__name__])
+
+
+def _worker(  # noqa: C901
+    remote: mp.connection.Connection,
+    parent_remote: mp.connection.Connection,
+    env_fns_wrapper: CloudpickleWrapper,
+) -> None:
+    """
+    Loop of one worker process of :class:`MultiEnvSubprocVecEnv`: the protocol of SB3's ``SubprocVecEnv``
+    worker, for a block of envs. Every command gets one answer ``(ok, payload)``; when a command raises,
+    ``ok`` is False and ``payload`` is ``(exception, formatted traceback)``, so the parent can re-raise it.
+    Commands that address envs carry the block-local indices of the envs.
+    """
+    # Import here to avoid a circular import (as SB3's worker does)
+    from stable_baselines3.common.env_util import is_wrapped
+
+    parent_remote.close()
+    envs: list[gym.Env] = []
+    observation_space: spaces.Space | None = None
+    while True:
+        try:
+            cmd, data = remote.recv()
+        except (EOFError, KeyboardInterrupt):
+            break
+        try:
+            if not envs and cmd != "close":
+                # Build the envs lazily inside the try so that a failing constructor is reported, not a hang
+                envs = [_patch_env(env_fn()) for env_fn in env_fns_wrapper.var]
+                observation_space = envs[0].observation_space
+            if cmd == "step":
+                observations, rewards, dones, infos, reset_infos = [], [], [], [], {}
+                for local_idx, (env, action) in enumerate(zip(envs, data, strict=True)):
+                    observation, reward, terminated, truncated, info = env.step(action)
+                    # convert to SB3 VecEnv api
+                    done = terminated or truncated
+                    info["TimeLimit.truncated"] = truncated and not terminated
+                    if done:
+                        # save final observation where user can get it, then reset
+                        info["terminal_observation"] = observation
+                        observation, reset_infos[local_idx] = env.reset()
+                    observations.append(observation)
+                    rewards.append(reward)
+                    dones.append(done)
+                    infos.append(info)
+                answer: Any = (_stack_obs(observations, observation_space), np.stack(rewards), np.stack(dones), infos, reset_infos)
+            elif cmd == "reset":
+                observations, reset_infos_list = [], []
+                for env, (seed, options) in zip(envs, data, strict=True):
+                    maybe_options = {"options": options} if options else {}
+                    observation, reset_info = env.reset(seed=seed, **maybe_options)
+                    observations.append(observation)
+                    reset_infos_list.append(reset_info)
+                answer = (_stack_obs(observations, observation_space), reset_infos_list)
+            elif cmd == "render":
+                answer = [env.render() for env in envs]
+            elif cmd == "close":
+                for env in envs:
+                    env.close()
+                remote.send((True, None))
+                remote.close()
+                break
+            elif cmd == "get_spaces":
+                answer = (envs[0].observation_space, envs[0].action_space)
+            elif cmd == "env_method":
+                indices, method_name, args, kwargs = data
+                answer = [envs[i].get_wrapper_attr(method_name)(*args, **kwargs) for i in indices]
+            elif cmd == "get_attr":
+                indices, attr_name = data
+                answer = [envs[i].get_wrapper_attr(attr_name) for i in indices]
+            elif cmd == "has_attr":
+                answer = True
+                for env in envs:
+                    try:
+                        env.get_wrapper_attr(data)
+                    except AttributeError:
+                        answer = False
+            elif cmd == "set_attr":
+                indices, attr_name, value = data
+                for i in indices:
+                    setattr(envs[i], attr_name, value)
+                answer = None
+            elif cmd == "is_wrapped":
+                indices, wrapper_class = data
+                answer = [is_wrapped(envs[i], wrapper_class) for i in indices]
+            else:
+                raise NotImplementedError(f"`{cmd}` is not implemented in the worker")
+            remote.send((True, answer))
+        except KeyboardInterrupt:
+            break
+        except Exception as error:  # report to the parent instead of dying silently
+            text = traceback.format_exc()
+            try:
+                remote.send((False, (error, text)))
+            except Exception:  # the exception itself cannot be pickled
+                remote.send((False, (RuntimeError(str(error)), text)))
+
+
+class MultiEnvSubprocVecEnv(VecEnv):
+    """
+    Vectorized env that runs ``len(env_fns)`` environments in ``n_workers`` subprocesses, each worker
+    stepping a contiguous block of environments sequentially (env ``i`` lives in the worker whose block
+    contains ``i``; blocks differ in size by at most one).
+
+    Behaviour is that of SB3's :class:`~stable_baselines3.common.vec_env.SubprocVecEnv` (same order of
+    envs, auto-reset with ``info["terminal_observation"]`` and ``info["TimeLimit.truncated"]``,
+    ``reset_infos``, seeds and options used at the next ``reset()``), only the process layout differs.
+    An exception raised by an env in a worker is re-raised in this process (same type, with the worker's
+    traceback as a note). Workers only run environments; they never use torch.
+
+    :param env_fns: Functions that create the environments (called inside the workers)
+    :param n_workers: Number of worker processes; ``None`` means one per usable CPU core,
+        at most one per env (:func:`default_n_workers`)
+    :param start_method: Start method of the subprocesses, as for ``SubprocVecEnv``:
+        ``None`` means ``"forkserver"`` where available, else ``"spawn"``
+    """
+
+    def __init__(
+        self,
+        env_fns: list[Callable[[], gym.Env]],
+        n_workers: int | None = None,
+        start_method: str | None = None,
+    ):
+        self.waiting = False
+        self.closed = False
+        n_envs = len(env_fns)
+        if n_envs == 0:
+            raise ValueError("MultiEnvSubprocVecEnv needs at least one env function")
+        if n_workers is None:
+            n_workers = default_n_workers(n_envs)
+        if not 1 <= n_workers <= n_envs:
+            raise ValueError(f"n_workers must be between 1 and the number of envs ({n_envs}), got {n_workers}")
+        self.n_workers = n_workers
+
+        if start_method is None:
+            # Fork is not a thread safe method (see SB3 issue #217)
+            forkserver_available = "forkserver" in mp.get_all_start_methods()
+            start_method = "forkserver" if forkserver_available else "spawn"
+        _preload_in_forkserver(start_method)
+        ctx = mp.get_context(start_method)
+
+        # Contiguous blocks of env indices, one per worker
+        self._blocks: list[np.ndarray] = np.array_split(np.arange(n_envs), n_workers)
+        self._slices = [slice(int(block[0]), int(block[-1]) + 1) for block in self._blocks]
+        # Global env index -> (worker index, index inside the worker's block)
+        self._env_location = [(worker, local) for worker, block in enumerate(self._blocks) for local in range(len(block))]
+
+        self.remotes, self.work_remotes = zip(*[ctx.Pipe() for _ in range(n_workers)], strict=True)
+        self.processes = []
+        for work_remote, remote, block in zip(self.work_remotes, self.remotes, self._blocks, strict=True):
+            block_fns = [env_fns[i] for i in block]
+            args = (work_remote, remote, CloudpickleWrapper(block_fns))
+            # daemon=True: if the main process crashes, we should not cause things to hang
+            process = ctx.Process(target=_worker, args=args, daemon=True)  # type: ignore[attr-defined]
+            process.start()
+            self.processes.append(process)
+            work_remote.close()
+
+        self.remotes[0].send(("get_spaces", None))
+        observation_space, action_space = self._recv(0)
+        # Build the other workers' envs now too (in parallel), so that errors surface at construction
+        for worker in range(1, n_workers):
+            self.remotes[worker].send(("get_spaces", None))
+        for worker in range(1, n_workers):
+            self._recv(worker)
+
+        super().__init__(n_envs, observation_space, action_space)
+
+    def _recv(self, worker: int) -> Any:
+        """
+        Receive the answer of one worker; re-raise a worker-side exception here.
+
+        :param worker: Index of the worker
+        :return: The payload of the answer
+        """
+        try:
+            ok, payload = self.remotes[worker].recv()
+        except EOFError as error:
+            raise RuntimeError(f"Worker {worker} of MultiEnvSubprocVecEnv died") from error
+        if not ok:
+            error, text = payload
+            note = f"Raised in worker {worker} of MultiEnvSubprocVecEnv:\n{text}"
+            if not hasattr(error, "add_note"):  # Python < 3.11
+                raise RuntimeError(note) from error
+            error.add_note(note)
+            raise error
+        return payload
+
+    def step_async(self, actions: np.ndarray) -> None:
+        for remote, env_slice in zip(self.remotes, self._slices, strict=True):
+            remote.send(("step", actions[env_slice]))
+        self.waiting = True
+
+    def step_wait(self) -> VecEnvStepReturn:
+        results = [self._recv(worker) for worker in range(self.n_workers)]
+        self.waiting = False
+        observations, rewards, dones, infos = [], [], [], []
+        for env_slice, (observation, reward, done, info, reset_infos) in zip(self._slices, results, strict=True):
+            observations.append(observation)
+            rewards.append(reward)
+            dones.append(done)
+            infos.extend(info)
+            for local_idx, reset_info in reset_infos.items():
+                self.reset_infos[env_slice.start + local_idx] = reset_info
+        return _concat_obs(observations, self.observation_space), np.concatenate(rewards), np.concatenate(dones), infos
+
+    def reset(self) -> VecEnvObs:
+        for remote, env_slice in zip(self.remotes, self._slices, strict=True):
+            remote.send(("reset", list(zip(self._seeds[env_slice], self._options[env_slice], strict=True))))
+        results = [self._recv(worker) for worker in range(self.n_workers)]
+        observations = []
+        for env_slice, (observation, reset_infos) in zip(self._slices, results, strict=True):
+            observations.append(observation)
+            self.reset_infos[env_slice] = reset_infos
+        # Seeds and options are only used once
+        self._reset_seeds()
+        self._reset_options()
+        return _concat_obs(observations, self.observation_space)
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        if self.waiting:
+            for remote in self.remotes:
+                remote.recv()
+        for remote in self.remotes:
+            try:
+                remote.send(("close", None))
+                remote.recv()
+            except (BrokenPipeError, EOFError):  # worker already gone
+                pass
+        for process in self.processes:
+            process.join()
+        for remote in self.remotes:
+            remote.close()
+        self.closed = True
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        if self.render_mode != "rgb_array":
+            return super().get_images()  # warns, as SubprocVecEnv does
+        for remote in self.remotes:
+            remote.send(("render", None))
+        return [image for worker in range(self.n_workers) for image in self._recv(worker)]
+
+    def _per_worker(self, indices: VecEnvIndices) -> tuple[list[int], dict[int, list[int]]]:
+        """
+        Group env indices by worker.
+
+        :param indices: Global env indices (``None`` for all, an int, or an iterable)
+        :return: The list of requested global indices, and for each concerned worker its block-local indices
+        """
+        global_indices = list(self._get_indices(indices))
+        groups: dict[int, list[int]] = {}
+        for idx in global_indices:
+            worker, local = self._env_location[idx]
+            groups.setdefault(worker, []).append(local)
+        return global_indices, groups
+
+    def _ask(self, cmd: str, indices: VecEnvIndices, *payload: Any) -> list[Any]:
+        """
+        Send an indexed command to the concerned workers and collect the per-env answers in the order asked.
+
+        :param cmd: Worker command
+        :param indices: Global env indices
+        :param payload: Rest of the command's data
+        :return: One answer per requested index
+        """
+        global_indices, groups = self._per_worker(indices)
+        for worker, local_indices in groups.items():
+            self.remotes[worker].send((cmd, (local_indices, *payload)))
+        answers = {worker: iter(self._recv(worker)) for worker in groups}
+        return [next(answers[self._env_location[idx][0]]) for idx in global_indices]
+
+    def has_attr(self, attr_name: str) -> bool:
+        """Check if an attribute exists for a vectorized environment. (see base class)."""
+        for remote in self.remotes:
+            remote.send(("has_attr", attr_name))
+        return all([self._recv(worker) for worker in range(self.n_workers)])
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """Return attribute from vectorized environment (see base class)."""
+        return self._ask("get_attr", indices, attr_name)
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set attribute inside vectorized environments (see base class)."""
+        _, groups = self._per_worker(indices)
+        for worker, local_indices in groups.items():
+            self.remotes[worker].send(("set_attr", (local_indices, attr_name, value)))
+        for worker in groups:
+            self._recv(worker)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        """Call instance methods of vectorized environments."""
+        return self._ask("env_method", indices, method_name, method_args, method_kwargs)
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        """Check if worker environments are wrapped with a given wrapper"""
+        return self._ask("is_wrapped", indices, wrapper_class)
+
+
+def _concat_obs(parts: list[VecEnvObs], space: spaces.Space) -> VecEnvObs:
+    """
+    Concatenate the stacked observations of consecutive blocks of envs along the env axis.
+
+    :param parts: One stacked observation per block (array, dict or tuple of arrays)
+    :param space: The observation space of one env
+    :return: The stacked observation of all envs
+    """
+    if len(parts) == 1:
+        return parts[0]
+    if isinstance(space, spaces.Dict):
+        return {key: np.concatenate([part[key] for part in parts]) for key in space.spaces.keys()}  # type: ignore[call-overload]
+    if isinstance(space, spaces.Tuple):
+        return tuple(np.concatenate([part[i] for part in parts]) for i in range(len(space.spaces)))  # type: ignore[index]
+    return np.concatenate(parts)  # type: ignore[arg-type]
+
+
+class _RegisteredEnvMaker:
+    """
+    Picklable env factory for a registered gymnasium env: it carries the ``EnvSpec`` resolved in the
+    parent, so that subprocesses started with ``forkserver``/``spawn`` (which have not imported the module
+    that registered the id) can build the env too.
+
+    :param env_spec: The resolved spec
+    """
+
+    def __init__(self, env_spec: gym.envs.registration.EnvSpec):
+        self.env_spec = env_spec
+
+    def __call__(self, **env_kwargs: Any) -> gym.Env:
+        return gym.make(self.env_spec, **env_kwargs)
+
+
+def resolve_env_spec(env_id: str) -> gym.envs.registration.EnvSpec:
+    """
+    Look up a gymnasium env id in the registry. ``"module:EnvId-v0"`` imports ``module`` first
+    (gymnasium's syntax); an unregistered ``"hrl_highway/..."`` id imports ``hrl_highway.envs``, which registers them.
+
+    :param env_id: The env id
+    :return: Its ``EnvSpec``
+    """
+    module, _, name = env_id.rpartition(":")
+    if module:
+        importlib.import_module(module)
+    if name not in gym.registry and name.startswith("hrl_highway/"):
+        importlib.import_module("hrl_highway.envs")
+    return gym.spec(name)
+
+
+def make_maneuver_vec_env(
+    env_id: str | Callable[..., gym.Env],
+    n_envs: int = 32,
+    n_workers: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    seed: int | None = None,
+    vec_env: str = DEFAULT_VEC_ENV,
+    start_method: str | None = None,
+    monitor_dir: str | None = None,
+) -> VecEnv:
+    """
+    Build ``n_envs`` monitored copies of an environment in one of the layouts of this module,
+    with SB3's :func:`~stable_baselines3.common.env_util.make_vec_env` (which wraps each env in a ``Monitor``
+    and passes ``seed + rank`` to each env at the first reset). Unlike ``make_vec_env``, ``render_mode``
+    is not set to ``"rgb_array"`` unless ``env_kwargs`` asks for it.
+
+    :param env_id: A registered gymnasium env id (``"module:EnvId"`` imports ``module`` first),
+        or a callable returning an env (e.g. the env class)
+    :param n_envs: Number of environments
+    :param n_workers: Worker processes of the ``"multi"`` layout (``None``: one per usable core); ignored otherwise
+    :param env_kwargs: Keyword arguments of the env constructor (e.g. ``{"lane": "right"}``)
+    :param seed: Seed of the first reset of env 0 (env ``i`` gets ``seed + i``); ``None`` for random
+    :param vec_env: ``"multi"`` (:class:`MultiEnvSubprocVecEnv`), ``"subproc"`` (SB3's ``SubprocVecEnv``,
+        one process per env) or ``"dummy"`` (SB3's ``DummyVecEnv``, no subprocess)
+    :param start_method: Start method of the subprocesses (``None``: ``"forkserver"`` where available)
+    :param monitor_dir: Folder for the ``Monitor`` CSV files (``None``: no files)
+    :return: The vectorized env
+    """
+    env_fn = _RegisteredEnvMaker(resolve_env_spec(env_id)) if isinstance(env_id, str) else env_id
+    vec_env_kwargs: dict[str, Any]
+    if vec_env == "dummy":
+        vec_env_cls: type[VecEnv] = DummyVecEnv
+        vec_env_kwargs = {}
+    elif vec_env == "subproc":
+        _preload_in_forkserver(start_method or ("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"))
+        vec_env_cls = SubprocVecEnv
+        vec_env_kwargs = {"start_method": start_method}
+    elif vec_env == "multi":
+        vec_env_cls = MultiEnvSubprocVecEnv
+        vec_env_kwargs = {"n_workers": n_workers, "start_method": start_method}
+    else:
+        raise ValueError(f"vec_env must be one of {VEC_ENV_LAYOUTS}, got {vec_env!r}")
+    return make_vec_env(
+        env_fn,
+        n_envs=n_envs,
+        seed=seed,
+        monitor_dir=monitor_dir,
+        env_kwargs=env_kwargs,
+        vec_env_cls=vec_env_cls,  # type: ignore[arg-type]
+        vec_env_kwargs=vec_env_kwargs,
+    )
