@@ -18,8 +18,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from hrl_highway.envs.ego import ACCELERATION_INCREMENTS, NO_CHANGE, STEERING_INCREMENTS_DEG, BicycleParameters
+from hrl_highway.envs.ego import (
+    ACCELERATION_INCREMENTS,
+    NO_CHANGE,
+    STEERING_INCREMENTS_DEG,
+    BicycleParameters,
+)
 from hrl_highway.envs.road import LANE_NAMES
 
 _STEP_DEG = float(STEERING_INCREMENTS_DEG[1] - STEERING_INCREMENTS_DEG[0])

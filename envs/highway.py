@@ -19,7 +19,6 @@ from highway_env.envs.common.action import ActionType
 from highway_env.envs.common.graphics import EnvViewer
 from highway_env.envs.common.observation import ObservationType
 from highway_env.vehicle.objects import Landmark
-
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.ego import ACCELERATION_INCREMENTS, STEERING_INCREMENTS_DEG, EgoCar
 from hrl_highway.envs.indicators import INDEX, NAMES, SUBSETS, IndicatorNoise, box, true_bounds
@@ -117,6 +116,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
                 "speed_limits": {"left": [100.0, 120.0], "right": [60.0, 100.0]},  # [km/h] [lower, upper]
                 "traffic_density": 20.0,  # [cars/km/lane]
                 "traffic_model": "toledo",  # "toledo" | "idm" (highway-env's IDM)
+                "traffic_update_interval": 0.1,  # [s] drivers revise their acceleration this often
                 "traffic_window": [250.0, 250.0],  # [m] simulated traffic behind, ahead of the ego car
                 "sensing_range": 200.0,  # [m] farther cars are reported as phantoms
                 "noise_scale": 1.0,  # [-] M, multiplies the max noise of the state table
@@ -149,6 +149,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
                 "speed_limits": check.speed_limits(),
                 "traffic_density": check.number(0.0, 60.0),
                 "traffic_model": check.choice(*TRAFFIC_MODELS),
+                "traffic_update_interval": check.number(0.0, 1.0, strict_minimum=True),
                 "traffic_window": check.interval(minimum=50.0),
                 "sensing_range": check.number(10.0, strict_minimum=True),
                 "noise_scale": check.number(0.0),
@@ -250,11 +251,14 @@ class TwoLaneHighwayEnv(AbstractEnv):
             window=tuple(c["traffic_window"]),
             sensing_range=c["sensing_range"],
             model=c["traffic_model"],
+            update_interval=c["traffic_update_interval"],
+            dt=self.dt,
         )
         v_fast = self.lane_limits_kmh[lane][1] * KMH
         v_slow = self.lane_limits_kmh[lane][0] * KMH
         clearance = (self.traffic.safe_gap(v_fast, speed), self.traffic.safe_gap(speed, v_slow))
         self.traffic.populate(0.0, lane, clearance)
+        self.traffic.maintain(ego)
         self.start_lane = lane
         dest_choice = c["destination_lane"]
         if dest_choice == "random":

@@ -47,10 +47,14 @@ Continuous traffic
 ------------------
 Cars live in a window of ``window = (behind, ahead)`` metres around the ego car. Each lane holds
 ``round(density * (behind + ahead) / 1000)`` cars: a car that leaves the window at one end is
-removed and a new one enters at the other end, beyond the last car by at least the safe gap
-:meth:`TrafficFlow.safe_gap`. Should a lane have no car within ``sensing_range`` ahead of or
-behind the ego car, one is spawned at 80-95 % of the sensing range (safely) so that the ego car
-always has neighbours. Desired speeds are uniform within the lane's limits.
+removed once it is ``SPAWN_MARGIN`` beyond the window, and while a lane has fewer cars inside the
+window than it should, new ones enter out of the ego car's sensing range on the side they come
+from (behind if their desired speed is above the ego car's speed, ahead otherwise), at a spot
+whose gaps to both neighbours are at least the safe gap :meth:`TrafficFlow.safe_gap`, no
+faster than their leader. Should a lane have no car within 85 % of
+``sensing_range`` ahead of or behind the ego car, one is spawned at 50-85 % of it (where the
+gaps to its neighbours are safe) so that the ego car always has neighbours within range.
+Desired speeds are uniform within the lane's limits.
 """
 
 from __future__ import annotations
@@ -60,7 +64,6 @@ from dataclasses import dataclass
 import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
-
 from hrl_highway.envs.road import KMH, TwoLaneHighway
 
 CAR_LENGTH = Vehicle.LENGTH  # [m] highway-env's car length, for every car of the project
@@ -115,7 +118,7 @@ def toledo_acceleration(
     """
     g = np.maximum(gap, 0.1)
     headway = g / np.maximum(v, 0.1)
-    a_free = np.clip(p.free_flow_sensitivity * (v_des - v), -p.comfort_deceleration, p.max_acceleration)
+    a_free = np.minimum(np.maximum(p.free_flow_sensitivity * (v_des - v), -p.comfort_deceleration), p.max_acceleration)
     vv = np.maximum(v, 0.1)
     closing = dv < 0.0
     a_cf = np.where(
@@ -128,7 +131,7 @@ def toledo_acceleration(
         closing, np.minimum(a_cf, a_lead - 0.5 * dv * dv / g), np.minimum(a_free, -p.reopen_deceleration)
     )
     a = np.where(headway > p.h_upper, a_free, np.where(headway < p.h_lower, a_emergency, a_cf))
-    return np.clip(a, -p.max_deceleration, p.max_acceleration)
+    return np.minimum(np.maximum(a, -p.max_deceleration), p.max_acceleration)
 
 
 def idm_acceleration(
@@ -142,7 +145,7 @@ def idm_acceleration(
     a_max, b = p["a_max"], p["b"]
     s_star = p["distance_wanted"] + np.maximum(v * p["time_wanted"] - v * dv / (2.0 * np.sqrt(a_max * b)), 0.0)
     a = a_max * (1.0 - (np.maximum(v, 0.0) / v_des) ** p["delta"] - (s_star / np.maximum(gap, 0.1)) ** 2)
-    return np.clip(a, -TOLEDO_PARAMETERS.max_deceleration, a_max)
+    return np.minimum(np.maximum(a, -TOLEDO_PARAMETERS.max_deceleration), a_max)
 
 
 class TrafficFlow:
@@ -154,9 +157,12 @@ class TrafficFlow:
     :param window: ``(behind, ahead)`` extent of the simulated window around the ego car [m]
     :param sensing_range: distance within which the ego car must always have neighbours [m]
     :param model: ``"toledo"`` or ``"idm"``
+    :param update_interval: time between two revisions of the drivers' accelerations [s]
+    :param dt: simulation time step [s]
     """
 
     SPAWN_MARGIN = 100.0  # [m] cars are removed this far outside the window; new ones enter within it
+    SPAWN_TRIES = 4  # candidate spots tried when a neighbour must be spawned within sensing range
 
     def __init__(
         self,
@@ -166,6 +172,8 @@ class TrafficFlow:
         window: tuple[float, float] = (250.0, 250.0),
         sensing_range: float = 200.0,
         model: str = "toledo",
+        update_interval: float = 0.1,
+        dt: float = 1.0 / 40.0,
     ) -> None:
         if model not in TRAFFIC_MODELS:
             raise ValueError(f"traffic model must be one of {TRAFFIC_MODELS}, got {model!r}")
@@ -180,6 +188,8 @@ class TrafficFlow:
         self.lane_limits = limits
         self.lane_y = np.array([road.lane_center(0), road.lane_center(1)])
         self.length = CAR_LENGTH
+        self._update_every = max(1, int(round(update_interval / dt)))
+        self._tick = 0
         self._empty()
         self._mirrors: dict[int, Vehicle] = {}
         road.traffic = self
@@ -287,29 +297,39 @@ class TrafficFlow:
     def step(self, dt: float, ego) -> None:
         """Advance every car by ``dt`` seconds; followers of the ego car react to it.
 
+        Drivers revise their acceleration every ``update_interval`` seconds (MITSIM-style
+        update interval, so reaction times are between 0 and that interval); the window is
+        maintained at the same moments. Positions and speeds integrate at every step.
+
         :param dt: time step [s]
         :param ego: the ego car (``x``, ``y``, ``speed``, ``acceleration``, ``LENGTH``, ``WIDTH``)
         """
+        if self._tick % self._update_every == 0:
+            self._update_accelerations(ego)
+            self.maintain(ego)
+        self._tick += 1
+        v = self.v
+        v_new = np.maximum(v + self.a * dt, 0.0)
+        self.x = self.x + 0.5 * dt * (v + v_new)
+        self.v = v_new
+
+    def _update_accelerations(self, ego) -> None:
         x, v = self.x, self.v
         n = len(x)
-        if n:
-            gap = np.full(n, FREE_GAP)
-            dv = np.zeros(n)
-            a_lead = np.zeros(n)
-            gap[:-1] = x[1:] - x[:-1] - CAR_LENGTH
-            dv[:-1] = v[1:] - v[:-1]
-            a_lead[:-1] = self.a[1:]
-            no_leader = self.no_leader
-            gap[no_leader] = FREE_GAP
-            dv[no_leader] = 0.0
-            a_lead[no_leader] = 0.0
-            self._ego_as_leader(ego, gap, dv, a_lead)
-            a = self.acceleration_model(v, self.v_des, gap, dv, a_lead)
-            v_new = np.maximum(v + a * dt, 0.0)
-            self.x = x + 0.5 * (v + v_new) * dt
-            self.v = v_new
-            self.a = a
-        self._maintain(ego)
+        if not n:
+            return
+        gap = np.full(n, FREE_GAP)
+        dv = np.zeros(n)
+        a_lead = np.zeros(n)
+        gap[:-1] = x[1:] - x[:-1] - CAR_LENGTH
+        dv[:-1] = v[1:] - v[:-1]
+        a_lead[:-1] = self.a[1:]
+        no_leader = self.no_leader
+        gap[no_leader] = FREE_GAP
+        dv[no_leader] = 0.0
+        a_lead[no_leader] = 0.0
+        self._ego_as_leader(ego, gap, dv, a_lead)
+        self.a = self.acceleration_model(v, self.v_des, gap, dv, a_lead)
 
     def _ego_as_leader(self, ego, gap: np.ndarray, dv: np.ndarray, a_lead: np.ndarray) -> None:
         """Make the closest car behind the ego car follow it in every lane the ego car touches."""
@@ -328,7 +348,7 @@ class TrafficFlow:
                 dv[k] = ego.speed - self.v[k]
                 a_lead[k] = ego.acceleration
 
-    def _maintain(self, ego) -> None:
+    def maintain(self, ego) -> None:
         """Remove cars that left the window and spawn new ones to keep the density steady."""
         lo, hi = ego.x - self.window[0], ego.x + self.window[1]
         margin = self.SPAWN_MARGIN
@@ -337,51 +357,53 @@ class TrafficFlow:
             if outside.any():
                 self._remove(outside)
         for lane in (0, 1):
-            deficit = self.cars_per_lane - int(self.lane_start[lane + 1] - self.lane_start[lane])
-            if deficit > 0:
-                sl = self.lane_slice(lane)
-                # new cars enter where the flow comes from: behind if the lane is faster than the ego car
-                from_behind = sl.stop > sl.start and float(self.v[sl].mean()) > ego.speed
-                for _ in range(deficit):
-                    if not (self._spawn_at_edge(lane, from_behind, lo, hi)
-                            or self._spawn_at_edge(lane, not from_behind, lo, hi)):
-                        break
+            sl = self.lane_slice(lane)
+            xs = self.x[sl]
+            deficit = self.cars_per_lane - int(np.count_nonzero((xs >= lo) & (xs <= hi)))
+            for _ in range(deficit):
+                # a new car enters where it comes from: behind if it is faster than the ego car
+                v_des = self._desired_speed(lane)
+                from_behind = v_des > ego.speed
+                if not (self._spawn_at_edge(lane, v_des, from_behind, ego)
+                        or self._spawn_at_edge(lane, v_des, not from_behind, ego)):
+                    break
             self._keep_neighbours(lane, ego)
 
-    def _spawn_at_edge(self, lane: int, behind: bool, lo: float, hi: float) -> bool:
-        """Spawn a car just outside one end of the window if there is room; True if spawned."""
-        sl = self.lane_slice(lane)
-        v_des = self._desired_speed(lane)
-        v = v_des
-        if behind:
-            x = lo
-            if sl.stop > sl.start:
-                v_lead = float(self.v[sl.start])
-                v = min(v_des, v_lead + 5.0)
-                x = min(lo, float(self.x[sl.start]) - CAR_LENGTH - self.safe_gap(v, v_lead))
-            if x < lo - self.SPAWN_MARGIN:
-                return False
-        else:
-            x = hi
-            if sl.stop > sl.start:
-                v_follow = float(self.v[sl.stop - 1])
-                x = max(hi, float(self.x[sl.stop - 1]) + CAR_LENGTH + self.safe_gap(v_follow, v_des))
-            if x > hi + self.SPAWN_MARGIN:
-                return False
+    def _spawn_at_edge(self, lane: int, v_des: float, behind: bool, ego) -> bool:
+        """Spawn a car out of the ego car's sensing range, behind or ahead, where the gaps to
+        its neighbours are safe (a few random spots are tried); True if spawned."""
+        lo = self.sensing_range + 10.0
+        hi = (self.window[0] if behind else self.window[1]) + self.SPAWN_MARGIN
+        sign = -1.0 if behind else 1.0
+        for distance in self.np_random.uniform(lo, hi, self.SPAWN_TRIES):
+            if self._try_spawn(lane, ego.x + sign * float(distance), v_des):
+                return True
+        return False
+
+    def _try_spawn(self, lane: int, x: float, v_des: float) -> bool:
+        """Insert a car at ``x`` (no faster than its future leader) if the spot is safe."""
+        leader, _ = self.neighbours(lane, x)
+        v = min(v_des, float(self.v[leader])) if leader >= 0 else v_des
+        if not self._is_safe_spot(lane, x, v):
+            return False
         self._insert(lane, x, v, v_des)
         return True
 
     def _keep_neighbours(self, lane: int, ego) -> None:
-        """Spawn a car near the sensing range if the ego car has no neighbour ahead or behind."""
-        front, back = self.neighbours(lane, ego.x)
-        for ahead, j in ((True, front), (False, back)):
-            if j >= 0 and abs(self.x[j] - ego.x) < self.sensing_range:
+        """Spawn a car within the sensing range if the ego car's nearest neighbour ahead or
+        behind in ``lane`` (not counting a car alongside) is beyond 85 % of it, so that one is
+        always within range."""
+        # look past a car alongside the ego car: it is about to become the car behind (or ahead)
+        front, _ = self.neighbours(lane, ego.x + CAR_LENGTH)
+        _, back = self.neighbours(lane, ego.x - CAR_LENGTH)
+        reach = self.sensing_range
+        for sign, j in ((1.0, front), (-1.0, back)):
+            if j >= 0 and abs(self.x[j] - ego.x) < 0.85 * reach:
                 continue
-            distance = self.sensing_range * float(self.np_random.uniform(0.8, 0.95))
-            x = ego.x + distance if ahead else ego.x - distance
             v_des = self._desired_speed(lane)
-            if self._is_safe_spot(lane, x, v_des):
-                self._insert(lane, x, v_des, v_des)
+            for distance in reach * self.np_random.uniform(0.5, 0.85, self.SPAWN_TRIES):
+                if self._try_spawn(lane, ego.x + sign * float(distance), v_des):
+                    break
 
     def _is_safe_spot(self, lane: int, x: float, v: float) -> bool:
         """Whether a car at ``x`` driving ``v`` keeps safe gaps to its future leader and follower."""

@@ -11,7 +11,6 @@ from __future__ import annotations
 import time
 
 import gymnasium as gym
-import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.envs import ENV_IDS
