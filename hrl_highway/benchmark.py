@@ -13,8 +13,13 @@ import time
 import gymnasium as gym
 
 import hrl_highway.envs  # noqa: F401  (registration)
-from hrl_highway.envs import ENV_IDS
 
+SCENARIO_IDS = (
+    "hrl_highway/LaneKeeping-v0",
+    "hrl_highway/LaneChangeLeft-v0",
+    "hrl_highway/LaneChangeRight-v0",
+    "hrl_highway/DrivingTask-v0",
+)
 STOCK_ID = "highway-v0"
 STOCK_CONFIG = {
     "lanes_count": 2,
@@ -44,7 +49,7 @@ def run(steps: int = 20_000, stock_steps: int = 2_000, noise_scale: float = 1.0)
     results = []
     stock = gym.make(STOCK_ID, config=STOCK_CONFIG)
     results.append((f"{STOCK_ID} (2 lanes, 20 cars, 40/40 Hz)", steps_per_second(stock, stock_steps)))
-    for env_id in ENV_IDS:
+    for env_id in SCENARIO_IDS:
         env = gym.make(env_id, config={"noise_scale": noise_scale})
         results.append((env_id, steps_per_second(env, steps)))
     reference = results[0][1]
