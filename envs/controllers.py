@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from hrl_highway.envs.ego import (
     ACCELERATION_INCREMENTS,
     NO_CHANGE,

@@ -19,6 +19,7 @@ from highway_env.envs.common.action import ActionType
 from highway_env.envs.common.graphics import EnvViewer
 from highway_env.envs.common.observation import ObservationType
 from highway_env.vehicle.objects import Landmark
+
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.ego import ACCELERATION_INCREMENTS, STEERING_INCREMENTS_DEG, EgoCar
 from hrl_highway.envs.indicators import INDEX, NAMES, SUBSETS, IndicatorNoise, box, true_bounds
@@ -171,8 +172,8 @@ class TwoLaneHighwayEnv(AbstractEnv):
         check.validate(merged, self.config_rules(), type(self).__name__)
         if merged["policy_frequency"] != merged["simulation_frequency"]:
             raise ValueError(
-                "config key 'policy_frequency': must equal 'simulation_frequency' "
-                f"({merged['simulation_frequency']} Hz): the policies act at every simulation step"
+                f"config key 'policy_frequency': got {merged['policy_frequency']!r}, allowed: "
+                f"{merged['simulation_frequency']} (= simulation_frequency; the policies act at every simulation step)"
             )
         lo, hi = merged["acceleration_limits"]
         if not lo < 0.0 < hi:
@@ -277,8 +278,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
     # ------------------------------------------------------------------ dynamics
     def _simulate(self, action=None) -> None:
         """Apply the action's increments and advance traffic and ego car by one 40 Hz step."""
-        if action is not None:
-            self.action_type.act(action)
+        self.action_type.act(action)
         self._advance()
 
     def _advance(self) -> None:
@@ -299,6 +299,11 @@ class TwoLaneHighwayEnv(AbstractEnv):
                 if k >= 0 and ego.overlaps(float(traffic.x[k]), y, CAR_LENGTH, CAR_WIDTH):
                     crashed = True
         ego.crashed = ego.crashed or crashed
+
+    def refresh(self) -> None:
+        """Recompute neighbours, collision state and indicators after editing the scene by hand."""
+        self._indicator_step = -1
+        self._scan()
 
     # ------------------------------------------------------------------ indicators
     def indicator_values(self) -> np.ndarray:

@@ -64,6 +64,7 @@ from dataclasses import dataclass
 import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
+
 from hrl_highway.envs.road import KMH, TwoLaneHighway
 
 CAR_LENGTH = Vehicle.LENGTH  # [m] highway-env's car length, for every car of the project
@@ -293,6 +294,26 @@ class TrafficFlow:
             self._next_id = k + len(xs)
         self._reindex()
 
+    def set_cars(self, lanes, xs, speeds, accelerations=None, desired_speeds=None) -> None:
+        """Replace the traffic by the given cars (hand-built scenes, tests).
+
+        :param lanes: lane of each car (0 = left, 1 = right)
+        :param xs: centre positions [m]
+        :param speeds: speeds [m/s]
+        :param accelerations: accelerations [m/s^2] (default 0)
+        :param desired_speeds: desired speeds [m/s] (default: the speeds)
+        """
+        lanes = np.asarray(lanes, dtype=np.int64)
+        n = len(lanes)
+        xs, speeds = np.asarray(xs, dtype=float), np.asarray(speeds, dtype=float)
+        acc = np.zeros(n) if accelerations is None else np.asarray(accelerations, dtype=float)
+        v_des = speeds.copy() if desired_speeds is None else np.asarray(desired_speeds, dtype=float)
+        order = np.lexsort((xs, lanes))
+        self.lane, self.x, self.v, self.a, self.v_des = lanes[order], xs[order], speeds[order], acc[order], v_des[order]
+        self.ids = np.arange(n, dtype=np.int64)
+        self._next_id = n
+        self._reindex()
+
     # ------------------------------------------------------------------ dynamics
     def step(self, dt: float, ego) -> None:
         """Advance every car by ``dt`` seconds; followers of the ego car react to it.
@@ -430,7 +451,6 @@ class TrafficFlow:
             lane = int(self.lane[i])
             if vehicle is None:
                 vehicle = Vehicle(self.road, [float(self.x[i]), float(self.lane_y[lane])], 0.0, float(self.v[i]))
-                vehicle.color = (100, 200, 255)
             vehicle.position[0] = float(self.x[i])
             vehicle.position[1] = float(self.lane_y[lane])
             vehicle.speed = float(self.v[i])

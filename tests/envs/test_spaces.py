@@ -1,0 +1,51 @@
+"""Every id passes gymnasium's and SB3's env checkers; observations stay inside their spaces."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from env_helpers import DRIVING_TASK, LANE_CHANGE_LEFT, LANE_CHANGE_RIGHT, LANE_KEEPING, SCENARIOS
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+SIZES = {
+    (LANE_KEEPING, "left"): (6, 7),
+    (LANE_KEEPING, "right"): (6, 7),
+    (LANE_CHANGE_LEFT, None): (17, 17),
+    (LANE_CHANGE_RIGHT, None): (17, 17),
+    (DRIVING_TASK, None): (26, 26),
+}
+
+
+@pytest.mark.parametrize("env_id", SCENARIOS)
+def test_gymnasium_and_sb3_checkers(env_id):
+    gym_check_env(gym.make(env_id).unwrapped, skip_render_check=True)
+    sb3_check_env(gym.make(env_id), warn=False)
+
+
+@pytest.mark.parametrize(("env_id", "lane"), list(SIZES))
+def test_spaces_have_the_sizes_of_the_state_table(env_id, lane):
+    config = {"lane": lane} if lane else {}
+    env = gym.make(env_id, config=config)
+    assert env.action_space == gym.spaces.MultiDiscrete([9, 9])
+    space = env.observation_space
+    assert (space["lateral"].shape[0], space["longitudinal"].shape[0]) == SIZES[(env_id, lane)]
+    assert space["lateral"].dtype == np.float32 and space["longitudinal"].dtype == np.float32
+
+
+@pytest.mark.parametrize("noise_scale", [0.0, 1.0, 10.0])
+@pytest.mark.parametrize("env_id", SCENARIOS)
+def test_random_rollouts_stay_inside_the_observation_space(env_id, noise_scale):
+    env = gym.make(env_id, config={"noise_scale": noise_scale})
+    env.action_space.seed(1)
+    obs, _ = env.reset(seed=1)
+    episodes = 0
+    for _ in range(1500):
+        assert env.observation_space.contains(obs), obs
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert np.isfinite(reward)
+        if terminated or truncated:
+            episodes += 1
+            obs, _ = env.reset()
+    assert episodes > 3  # random driving ends episodes: the bounds were checked across resets
