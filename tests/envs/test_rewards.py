@@ -1,0 +1,166 @@
+"""Each reward branch and termination of SPEC section 4, in constructed situations."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from env_helpers import (
+    DRIVING_TASK,
+    LANE_CHANGE_LEFT,
+    LANE_CHANGE_RIGHT,
+    LANE_KEEPING,
+    make,
+    place_ego,
+    scene,
+)
+
+W = 3.75
+KEEP = [4, 4]
+FAR = [(0, 400.0, 28.0), (1, 400.0, 22.0), (0, -400.0, 28.0), (1, -400.0, 22.0)]  # traffic out of the way
+
+
+@pytest.mark.parametrize(
+    ("lane", "speed_kmh", "expected"),
+    [
+        ("right", 80.0, 2.0 - 0.01 * 20.0),  # within the limits
+        ("right", 100.0, 2.0),  # at the upper limit
+        ("right", 110.0, 0.5 - 0.01 * 10.0),  # 10 km/h over
+        ("right", 125.0, 0.0),  # more than 20 over
+        ("right", 45.0, 0.5 - 0.01 * 15.0),  # 15 under the lower limit
+        ("right", 15.0, 0.0),  # more than 40 under
+        ("left", 105.0, 2.0 - 0.01 * 15.0),
+        ("left", 90.0, 0.5 - 0.01 * 10.0),
+    ],
+)
+def test_lane_keeping_longitudinal_reward_branches(lane, speed_kmh, expected):
+    env = make(LANE_KEEPING, lane=lane, noise_scale=0.0)
+    scene(env, FAR, ego_lane=0 if lane == "left" else 1, ego_speed=speed_kmh / 3.6)
+    _, reward, terminated, _, info = env.step(KEEP)
+    assert info["rewards"]["longitudinal"] == pytest.approx(expected, abs=1e-6)
+    assert info["rewards"]["lateral"] == 1.0
+    assert reward == pytest.approx(1.0 + expected, abs=1e-6)
+    assert not terminated
+
+
+@pytest.mark.parametrize(("lane", "y", "heading_deg"), [("right", 0.5 * W + 0.02, -5.0), ("left", -0.5 * W + 0.02, -5.0),
+                                                         ("left", 0.5 * W - 0.02, 5.0)])
+def test_lane_keeping_crossing_a_lane_line_gives_zero_and_ends(lane, y, heading_deg):
+    env = make(LANE_KEEPING, lane=lane, noise_scale=0.0)
+    scene(env, FAR, ego_y=y, ego_speed=25.0)
+    env.vehicle.psi = math.radians(heading_deg)
+    _, _, terminated, _, info = env.step(KEEP)
+    assert info["rewards"]["lateral"] == 0.0
+    assert info["lane_departure"] and terminated
+
+
+def test_lane_keeping_collision_gives_zero_longitudinal_and_ends():
+    env = make(LANE_KEEPING, lane="right", noise_scale=0.0)
+    scene(env, FAR + [(1, 4.5, 20.0)], ego_lane=1, ego_speed=25.0)
+    _, _, terminated, _, info = env.step(KEEP)
+    assert info["crashed"] and terminated
+    assert info["rewards"]["longitudinal"] == 0.0
+
+
+def test_lane_keeping_is_truncated_at_t_max():
+    env = make(LANE_KEEPING, lane="right", noise_scale=0.0, duration=5)
+    scene(env, FAR, ego_lane=1, ego_speed=25.0)
+    for _ in range(4):
+        assert env.step(KEEP)[3] is False
+    _, _, terminated, truncated, _ = env.step(KEEP)
+    assert truncated and not terminated
+
+
+def test_lane_change_running_step_costs_half_a_point():
+    env = make(LANE_CHANGE_LEFT, noise_scale=0.0)
+    scene(env, FAR, ego_lane=1, ego_speed=25.0)
+    _, reward, terminated, _, info = env.step(KEEP)
+    assert info["rewards"] == {"lateral": -0.5, "longitudinal": -0.5} and reward == -1.0
+    assert not terminated and info["completed"] is False and "success" not in info
+
+
+@pytest.mark.parametrize(("env_id", "start_y", "heading_deg", "target"), [
+    (LANE_CHANGE_LEFT, 0.5 * W + 0.02, -3.0, 0),
+    (LANE_CHANGE_RIGHT, 0.5 * W - 0.02, 3.0, 1),
+])
+def test_lane_change_success_after_completion_and_handover(env_id, start_y, heading_deg, target):
+    env = make(env_id, noise_scale=0.0)
+    scene(env, FAR, ego_y=start_y, ego_speed=25.0)
+    env.vehicle.psi = math.radians(heading_deg)
+    steps_before = env.steps
+    _, reward, terminated, _, info = env.step(KEEP)
+    assert info["completed"] and info["success"] and terminated
+    assert info["rewards"] == {"lateral": 100.0, "longitudinal": 100.0}
+    assert env.steps - steps_before == 1 + 200  # the handover drove 200 steps inside this step
+    assert info["lane"] == target and not info["lane_departure"]
+
+
+def test_lane_change_handover_failure_is_minus_100():
+    def veer_left(obs):
+        assert obs["lateral"].shape == (6,) and obs["longitudinal"].shape == (7,)  # lk_left subsets
+        return [8, 4]
+
+    env = make(LANE_CHANGE_LEFT, noise_scale=0.0, handover_policy=veer_left)
+    scene(env, FAR, ego_y=0.5 * W + 0.02, ego_speed=25.0)
+    env.vehicle.psi = math.radians(-3.0)
+    _, _, terminated, _, info = env.step(KEEP)
+    assert info["completed"] and not info["success"] and terminated
+    assert info["rewards"] == {"lateral": -100.0, "longitudinal": -100.0}
+    assert info["lane_departure"]
+
+
+def test_lane_change_collision_before_completion_is_minus_100():
+    env = make(LANE_CHANGE_LEFT, noise_scale=0.0)
+    scene(env, FAR + [(0, 1.0, 25.0)], ego_y=0.5 * W + 0.07, ego_speed=25.0)  # overlaps a car alongside
+    _, _, terminated, _, info = env.step(KEEP)
+    assert info["crashed"] and terminated and not info["completed"] and not info["success"]
+    assert info["rewards"] == {"lateral": -100.0, "longitudinal": -100.0}
+
+
+def test_lane_change_crossing_the_far_side_line_is_minus_100():
+    env = make(LANE_CHANGE_LEFT, noise_scale=0.0)
+    scene(env, FAR, ego_y=1.5 * W - 0.02, ego_speed=25.0)
+    env.vehicle.psi = math.radians(5.0)  # heading off the road on the right
+    _, _, terminated, _, info = env.step(KEEP)
+    assert terminated and info["lane_departure"] and not info["success"]
+    assert info["rewards"] == {"lateral": -100.0, "longitudinal": -100.0}
+
+
+def test_lane_change_truncation_reports_no_success():
+    env = make(LANE_CHANGE_LEFT, noise_scale=0.0, duration=3)
+    scene(env, FAR, ego_lane=1, ego_speed=25.0)
+    for _ in range(3):
+        _, _, terminated, truncated, info = env.step(KEEP)
+    assert truncated and not terminated and info["success"] is False
+
+
+@pytest.mark.parametrize(("lane", "expected"), [(0, 1.0), (1, 0.5)])
+def test_driving_task_lane_reward(lane, expected):
+    env = make(DRIVING_TASK, noise_scale=0.0)
+    scene(env, FAR, ego_lane=lane, ego_speed=25.0)
+    _, reward, terminated, _, info = env.step(KEEP)
+    assert reward == expected and info["rewards"] == {"lateral": expected, "longitudinal": expected}
+    assert not terminated and not info["reached_destination"]
+
+
+@pytest.mark.parametrize("right_lane", [True, False])
+def test_driving_task_destination_reached_or_missed(right_lane):
+    env = make(DRIVING_TASK, noise_scale=0.0)
+    lane = env.destination_lane if right_lane else 1 - env.destination_lane
+    scene(env, [], ego_x=env.destination_x - 0.3, ego_lane=lane, ego_speed=25.0)
+    _, reward, terminated, _, info = env.step(KEEP)
+    assert terminated
+    assert info["reached_destination"] is right_lane
+    assert reward == (200.0 if right_lane else 0.0)
+
+
+def test_driving_task_collision_and_leaving_the_road_give_zero_and_end():
+    env = make(DRIVING_TASK, noise_scale=0.0)
+    scene(env, FAR + [(1, 4.0, 20.0)], ego_lane=1, ego_speed=25.0)
+    _, reward, terminated, _, info = env.step(KEEP)
+    assert info["crashed"] and terminated and reward == 0.0
+    env = make(DRIVING_TASK, noise_scale=0.0)
+    scene(env, FAR, ego_y=-0.5 * W + 0.02, ego_speed=25.0)
+    place_ego(env, x=0.0, y=-0.5 * W + 0.02, speed=25.0, heading=math.radians(-5.0))
+    _, reward, terminated, _, info = env.step(KEEP)
+    assert terminated and reward == 0.0 and info["lane_departure"]
