@@ -84,3 +84,111 @@ class LaneKeepingController:
         demand = float(np.clip(demand, -6.0, 2.0))
         accel = int(np.clip(round((demand - acc) / _STEP_ACC), -NO_CHANGE, NO_CHANGE)) + NO_CHANGE
         return np.array([steer, accel], dtype=np.int64)
+
+
+class LaneChangeController:
+    r"""Lane-change stand-in policy: from the other lane into the ``direction`` lane.
+
+    It reads only the lane-change observation (the 17 indicators of the ``lane_change_<direction>``
+    subset, in the order of the state table; the SP-Net and AP-Net of a lane change share it, so
+    ``observation["lateral"]`` and ``observation["longitudinal"]`` are the same vector) and answers
+    an action of ``MultiDiscrete([9, 9])``.
+
+    Lateral: the speed-scheduled PD law of :class:`LaneKeepingController`, steering towards the
+    centre of the target lane; the lateral error is clipped to ``max_offset`` so that the first
+    second of the change asks for at most :math:`\omega^2 \cdot` ``max_offset`` of lateral
+    acceleration. Gap acceptance: while the car ahead in the target lane is closer than
+    ``min_gap + lead_time_gap * V`` or the car behind in it closer than
+    ``min_gap + lag_time * max(V_behind - V, 0)`` (both bumper to bumper, so a car alongside, at a
+    negative gap, is never accepted), the reference stays at the source lane centre and the car
+    waits; once the car's centre is ``commit_offset`` off that centre towards the target lane it
+    no longer waits. Longitudinal: towards a target speed inside the target lane's limits, never
+    closer to the nearer car ahead (in the source or the target lane) than a time gap. Each demand
+    is turned into the nearest allowed increment. It is no optimal policy, only a plausible,
+    deterministic stand-in for trained lane-change networks.
+
+    :param direction: the target lane, ``"left"`` (from the right lane) or ``"right"`` (from the left lane)
+    :param lane_width: lane width [m]
+    :param natural_frequency: omega of the lateral error dynamics [rad/s]
+    :param damping: zeta of the lateral error dynamics
+    :param max_offset: bound of the lateral error fed to the steering law [m]
+    :param target_fraction: target speed as a fraction of the way from the target lane's lower to its upper limit
+    :param time_gap: time gap kept to the nearer car ahead [s]
+    :param min_gap: standstill gap kept to the car ahead, and smallest gap accepted in the target lane [m]
+    :param lead_time_gap: time gap to the car ahead in the target lane needed to start moving over [s]
+    :param lag_time: time the car behind in the target lane may take to close its speed difference [s]
+    :param commit_offset: lateral progress after which the change no longer waits for a gap [m]
+    """
+
+    def __init__(
+        self,
+        direction: str,
+        lane_width: float = 3.75,
+        natural_frequency: float = 0.8,
+        damping: float = 1.0,
+        max_offset: float = 3.0,
+        target_fraction: float = 0.6,
+        time_gap: float = 1.5,
+        min_gap: float = 8.0,
+        lead_time_gap: float = 0.5,
+        lag_time: float = 3.0,
+        commit_offset: float = 0.75,
+    ) -> None:
+        # imported here: this class is appended to a module whose imports predate it
+        from hrl_highway.envs.indicators import NAMES, SUBSETS
+
+        if direction not in LANE_NAMES:
+            raise ValueError(f"direction must be one of {LANE_NAMES}, got {direction!r}")
+        self.direction = direction
+        self.lane_width = lane_width
+        self.natural_frequency = natural_frequency
+        self.damping = damping
+        self.max_offset = max_offset
+        self.target_fraction = target_fraction
+        self.time_gap = time_gap
+        self.min_gap = min_gap
+        self.lead_time_gap = lead_time_gap
+        self.lag_time = lag_time
+        self.commit_offset = commit_offset
+        #: -1 for a change to the left (towards -y), +1 to the right
+        self.side = -1.0 if direction == "left" else 1.0
+        names = [NAMES[i] for i in SUBSETS[f"lane_change_{direction}"]]
+        target, source = ("L", "R") if direction == "left" else ("R", "L")
+        self._index = {
+            key: names.index(name)
+            for key, name in {
+                "delta": "delta", "V": "V", "A": "A", "phi": "phi", "D_M": "D_M",
+                "upper": f"V_{target}U", "lower": f"V_{target}L",
+                "gap_target_front": f"D_{target}F", "v_target_front": f"V_{target}F",
+                "gap_target_back": f"D_{target}B", "v_target_back": f"V_{target}B",
+                "gap_source_front": f"D_{source}F", "v_source_front": f"V_{source}F",
+            }.items()
+        }
+
+    def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        obs = observation["lateral"]
+        x = {key: float(obs[i]) for key, i in self._index.items()}
+        v = x["V"]
+        half = 0.5 * self.lane_width
+        # lateral progress from the source lane centre (D_M = -side * w/2) towards the target lane
+        progress = self.side * x["D_M"] + half
+        lead_ok = x["gap_target_front"] >= self.min_gap + self.lead_time_gap * v / 3.6
+        lag_ok = x["gap_target_back"] >= self.min_gap + self.lag_time * max(x["v_target_back"] - v, 0.0) / 3.6
+        go = (lead_ok and lag_ok) or progress >= self.commit_offset
+        reference = self.side * half if go else -self.side * half  # D_M of the lane centre to steer to
+        offset = float(np.clip(x["D_M"] - reference, -self.max_offset, self.max_offset))
+        u = max(v / 3.6, 5.0)
+        k_e = self.natural_frequency**2 * _WHEELBASE / u**2
+        k_phi = 2.0 * self.damping * self.natural_frequency * _WHEELBASE / u
+        delta_star = -math.degrees(k_e * offset + k_phi * math.radians(x["phi"]))
+        steer = int(np.clip(round((delta_star - x["delta"]) / _STEP_DEG), -NO_CHANGE, NO_CHANGE)) + NO_CHANGE
+        # longitudinal: towards the target lane's speed, behind the nearer car ahead of both lanes
+        target = x["lower"] + self.target_fraction * (x["upper"] - x["lower"])
+        demand = float(np.clip(0.3 * (target - v) / 3.6, -3.0, 1.5))
+        wanted_gap = self.min_gap + self.time_gap * v / 3.6
+        for gap, v_front in ((x["gap_source_front"], x["v_source_front"]), (x["gap_target_front"], x["v_target_front"])):
+            if gap > 0.0:  # a car alongside (negative gap) is no leader
+                demand = min(demand, 0.15 * (gap - wanted_gap) + 0.6 * (v_front - v) / 3.6)
+        demand = float(np.clip(demand, -6.0, 2.0))
+        accel = int(np.clip(round((demand - x["A"]) / _STEP_ACC), -NO_CHANGE, NO_CHANGE)) + NO_CHANGE
+        return np.array([steer, accel], dtype=np.int64)

@@ -151,7 +151,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
                 "traffic_density": check.number(0.0, 60.0),
                 "traffic_model": check.choice(*TRAFFIC_MODELS),
                 "traffic_update_interval": check.number(0.0, 1.0, strict_minimum=True),
-                "traffic_window": check.interval(minimum=50.0),
+                "traffic_window": check.pair(50.0),
                 "sensing_range": check.number(10.0, strict_minimum=True),
                 "noise_scale": check.number(0.0),
                 "steering_limit": check.number(0.0, 45.0, strict_minimum=True),

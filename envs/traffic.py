@@ -21,9 +21,12 @@ behavior modeling*, Transportation Research Part C 15(2)) — Yang & Koutsopoulo
   law :math:`a = \alpha^\pm V^{\beta^\pm} g^{-\gamma^\pm} \Delta V`, with separate parameters for
   accelerating (:math:`\Delta V \ge 0`, superscript +) and decelerating (:math:`\Delta V < 0`, -),
   never above the free-flow acceleration;
-- emergency, :math:`h < h_{lower}`: :math:`a = \min(a_{cf}^-, a_{lead} - \tfrac{1}{2}\Delta V^2 / g)`
-  when closing in (the deceleration that matches the leader's speed within the current gap,
-  as in Yang & Koutsopoulos), a gentle :math:`-b_{open}` to reopen the gap otherwise.
+- emergency, :math:`h < h_{lower}`, or closing in so fast that matching the leader's speed needs
+  more than the comfortable deceleration (:math:`b_{req} = \tfrac{1}{2}\Delta V^2 / (g - s_0) >
+  b_{comfort}`, our addition: a headway rule alone lets a car approach a stopped one in free flow
+  until it is too late): :math:`a = \min(a_{cf}^-, a_{lead} - b_{req})` when closing in (the
+  deceleration that matches the leader's speed within the current gap, as in Yang &
+  Koutsopoulos), a gentle :math:`-b_{open}` to reopen the gap otherwise.
 
 All accelerations are clipped to :math:`[-b_{max}, a_{max}]`.
 
@@ -87,6 +90,7 @@ class ToledoParameters:
     beta_dec: float = 0.3  # speed exponent when decelerating
     gamma_dec: float = 0.9  # gap exponent when decelerating
     reopen_deceleration: float = 0.5  # [m/s^2] b_open, emergency regime while not closing in
+    standstill_margin: float = 2.0  # [m] gap kept when the kinematic deceleration stops a car
     comfort_deceleration: float = 2.0  # [m/s^2] b_comfort
     max_acceleration: float = 2.5  # [m/s^2] a_max
     max_deceleration: float = 8.0  # [m/s^2] b_max
@@ -128,10 +132,14 @@ def toledo_acceleration(
         p.alpha_acc * vv**p.beta_acc / g**p.gamma_acc * dv,
     )
     a_cf = np.minimum(a_cf, a_free)
+    # kinematic deceleration that matches the leader's speed before the standstill margin
+    b_required = np.where(closing, 0.5 * dv * dv / np.maximum(gap - p.standstill_margin, 0.1), 0.0)
+    emergency = (headway < p.h_lower) | (b_required > p.comfort_deceleration)
     a_emergency = np.where(
-        closing, np.minimum(a_cf, a_lead - 0.5 * dv * dv / g), np.minimum(a_free, -p.reopen_deceleration)
+        closing, np.minimum(np.minimum(a_cf, a_lead - b_required), a_free),
+        np.minimum(a_free, -p.reopen_deceleration),
     )
-    a = np.where(headway > p.h_upper, a_free, np.where(headway < p.h_lower, a_emergency, a_cf))
+    a = np.where(emergency, a_emergency, np.where(headway > p.h_upper, a_free, a_cf))
     return np.minimum(np.maximum(a, -p.max_deceleration), p.max_acceleration)
 
 

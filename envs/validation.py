@@ -85,6 +85,19 @@ def interval(minimum: float | None = None, strict: bool = False) -> Rule:
     return check
 
 
+def pair(minimum: float) -> Rule:
+    """Two numbers, each at least ``minimum``."""
+    text = f"two numbers, each >= {minimum}"
+
+    def check(key: str, value: Any) -> None:
+        if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 2:
+            _fail(key, value, text)
+        if not all(is_number(v) and v >= minimum for v in value):
+            _fail(key, value, text)
+
+    return check
+
+
 def speed_limits() -> Rule:
     """``{"left": [lower, upper], "right": [lower, upper]}`` in km/h, ``0 < lower < upper``."""
     pair = interval(minimum=0.0, strict=True)
