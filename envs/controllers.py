@@ -172,8 +172,10 @@ class LaneChangeController:
         half = 0.5 * self.lane_width
         # lateral progress from the source lane centre (D_M = -side * w/2) towards the target lane
         progress = self.side * x["D_M"] + half
-        lead_ok = x["gap_target_front"] >= self.min_gap + self.lead_time_gap * v / 3.6
-        lag_ok = x["gap_target_back"] >= self.min_gap + self.lag_time * max(x["v_target_back"] - v, 0.0) / 3.6
+        closing_front = max(v - x["v_target_front"], 0.0) / 3.6
+        closing_back = max(x["v_target_back"] - v, 0.0) / 3.6
+        lead_ok = x["gap_target_front"] >= self.min_gap + self.lead_time_gap * v / 3.6 + self.lag_time * closing_front
+        lag_ok = x["gap_target_back"] >= self.min_gap + self.lag_time * closing_back
         go = (lead_ok and lag_ok) or progress >= self.commit_offset
         reference = self.side * half if go else -self.side * half  # D_M of the lane centre to steer to
         offset = float(np.clip(x["D_M"] - reference, -self.max_offset, self.max_offset))
@@ -182,8 +184,9 @@ class LaneChangeController:
         k_phi = 2.0 * self.damping * self.natural_frequency * _WHEELBASE / u
         delta_star = -math.degrees(k_e * offset + k_phi * math.radians(x["phi"]))
         steer = int(np.clip(round((delta_star - x["delta"]) / _STEP_DEG), -NO_CHANGE, NO_CHANGE)) + NO_CHANGE
-        # longitudinal: towards the target lane's speed, behind the nearer car ahead of both lanes
-        target = x["lower"] + self.target_fraction * (x["upper"] - x["lower"])
+        # longitudinal: while waiting hold the speed (to pass or be passed by the target lane's cars),
+        # then towards the target lane's speed; always behind the nearer car ahead of both lanes
+        target = x["lower"] + self.target_fraction * (x["upper"] - x["lower"]) if go else v
         demand = float(np.clip(0.3 * (target - v) / 3.6, -3.0, 1.5))
         wanted_gap = self.min_gap + self.time_gap * v / 3.6
         for gap, v_front in ((x["gap_source_front"], x["v_source_front"]), (x["gap_target_front"], x["v_target_front"])):

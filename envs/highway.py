@@ -130,7 +130,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
                 "road_length": 20_000.0,  # [m]
                 "screen_width": 800,  # [px]
                 "screen_height": 200,  # [px]
-                "scaling": 5.0,  # [px/m]
+                "scaling": 6.0,  # [px/m]
                 "centering_position": [0.3, 0.5],
             }
         )
@@ -412,19 +412,21 @@ class TwoLaneHighwayEnv(AbstractEnv):
         return None
 
     def _draw_overlay(self, surface) -> None:
-        """Speed limits at each lane and the distance to the destination."""
+        """Speed limits beside each lane, speed and distance to the destination."""
         if not pygame.font.get_init():
             pygame.font.init()
-        font = pygame.font.Font(None, 18)
-        x_text = 5
-        for lane in (LEFT, RIGHT):
+        font = pygame.font.Font(None, 20)
+        white = (255, 255, 255)
+        y_left, _, y_right = self.road.line_y
+        for lane, y_line, above in ((LEFT, y_left, True), (RIGHT, y_right, False)):
             lower, upper = self.lane_limits_kmh[lane]
-            _, y_pix = surface.pos2pix(self.vehicle.x, self.road.lane_center(lane) - 0.5 * self.road.lane_width)
-            label = font.render(f"{LANE_NAMES[lane]} lane {lower:g}-{upper:g} km/h", True, (255, 255, 255))
-            surface.blit(label, (x_text, y_pix + 2))
-        status = f"V {self.vehicle.u * 3.6:5.1f} km/h   destination {self.destination_x - self.vehicle.x:6.0f} m " \
-                 f"({LANE_NAMES[self.destination_lane]} lane)"
-        surface.blit(font.render(status, True, (255, 255, 255)), (x_text, surface.get_height() - 16))
+            label = font.render(f"{LANE_NAMES[lane]} lane {lower:g}-{upper:g} km/h", True, white)
+            _, y_pix = surface.pos2pix(self.vehicle.x, y_line)
+            surface.blit(label, (5, y_pix - label.get_height() - 3 if above else y_pix + 3))
+        status = (f"V {self.vehicle.u * 3.6:5.1f} km/h   destination {self.destination_x - self.vehicle.x:6.0f} m "
+                  f"({LANE_NAMES[self.destination_lane]} lane)")
+        text = font.render(status, True, white)
+        surface.blit(text, (5, surface.get_height() - text.get_height() - 3))
 
 
 def make_env(env_id: str, **kwargs) -> gym.Env:

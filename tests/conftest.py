@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+# rgb_array rendering is offscreen and needs no display; SDL_VIDEODRIVER=dummy must not be set,
+# since highway-env's viewer then skips drawing altogether.
 
 try:  # keep torch to one thread: the machine has two cores and tests run beside each other
     import torch
