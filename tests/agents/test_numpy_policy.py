@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from stable_baselines3 import A2C, PPO
+
 from hrl_highway.agents.maskable_a2c import MaskableA2C
 from hrl_highway.agents.numpy_policy import NumpyPolicy
-from stable_baselines3 import A2C, PPO
 
 th.set_num_threads(1)
 
