@@ -605,7 +605,6 @@ class ManeuverA2C(OnPolicyAlgorithm):
                 episode = {"r": round(float(self._learner_returns[key][idx]), 6), "l": int(self._episode_lengths[idx]),
                            "t": elapsed}
                 learner.ep_info_buffer.append(episode)
-                learner._episode_num += 1
                 self._learner_returns[key][idx] = 0.0
             self._episode_lengths[idx] = 0
 
@@ -943,7 +942,6 @@ class ManeuverA2C(OnPolicyAlgorithm):
         model.seed = lateral.seed
         model.policy_class = lateral.policy_class
         model.policy_kwargs = {k: v for k, v in lateral.policy_kwargs.items() if k not in ("optimizer_class", "optimizer_kwargs")}
-        model._episode_num = lateral._episode_num
         model.__dict__.update({k: v for k, v in kwargs.items() if k in model.__dict__})
         if model.env is not None and model.seed is not None:
             # As SB3's load does (through _setup_model), the new env is seeded with the saved seed

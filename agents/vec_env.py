@@ -243,7 +243,7 @@ class MultiEnvSubprocVecEnv(VecEnv):
         """
         try:
             ok, payload = self.remotes[worker].recv()
-        except EOFError as error:
+        except (EOFError, ConnectionResetError) as error:
             raise RuntimeError(f"Worker {worker} of MultiEnvSubprocVecEnv died") from error
         if not ok:
             error, text = payload

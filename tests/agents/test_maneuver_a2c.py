@@ -7,13 +7,15 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
-from hrl_highway.agents.maneuver_a2c import LATERAL, LONGITUDINAL, ManeuverA2C, PrefixedLogger
-from hrl_highway.agents.vec_env import MultiEnvSubprocVecEnv, make_maneuver_vec_env
 from stable_baselines3 import A2C
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv
 from toy_envs import N_ACTIONS, TOY_ENV_ID, ToyManeuverEnv
+
+from hrl_highway.agents.maneuver_a2c import LATERAL, LONGITUDINAL, ManeuverA2C, PrefixedLogger
+from hrl_highway.agents.vec_env import MultiEnvSubprocVecEnv, make_maneuver_vec_env
 
 th.set_num_threads(1)
 
@@ -130,6 +132,20 @@ def test_save_load_round_trip_and_resume(trained):
     assert resumed.num_timesteps == 2400 + 200
     assert resumed.lateral.num_timesteps == resumed.longitudinal.num_timesteps == 2600
     assert resumed.lateral._n_updates == 2400 // (10 * N_ENVS) + 200 // (10 * 4)
+
+
+def test_sb3_evaluation_and_parameter_helpers(trained):
+    model, folder = trained
+    mean_reward, _ = evaluate_policy(model, make_env(n_envs=4, seed=5), n_eval_episodes=8, deterministic=True)
+    assert mean_reward > 5.0  # two learners, 5 steps, chance level 2 * 5 / 9
+    parameters = model.get_parameters()
+    assert sorted(parameters) == [
+        "lateral.policy", "lateral.policy.optimizer", "longitudinal.policy", "longitudinal.policy.optimizer"
+    ]
+    fresh = ManeuverA2C(make_env(), seed=9)
+    fresh.set_parameters(parameters)
+    obs = make_env(seed=8).reset()
+    np.testing.assert_array_equal(fresh.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
 
 
 def test_load_rejects_space_mismatch(trained):

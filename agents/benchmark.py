@@ -1,0 +1,169 @@
+"""
+Training-throughput benchmark of :class:`~hrl_highway.agents.maneuver_a2c.ManeuverA2C` against plain SB3
+``A2C`` (``MultiInputPolicy``) on the same maneuver env, for each vectorized-env layout of
+:mod:`hrl_highway.agents.vec_env`.
+
+Run::
+
+    python -m hrl_highway.agents.benchmark --env-id hrl_highway/LaneKeeping-v0 --env-kwargs '{"lane": "right"}'
+
+``--env-id`` also takes gymnasium's ``module:EnvId`` form, e.g. the toy env of the tests (from the repository
+root): ``--env-id tests.agents.toy_envs:hrl_highway_toy/ToyManeuver-v0 --env-kwargs '{"step_cost_us": 175}'``.
+"""
+
+import argparse
+import json
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3 import A2C
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import VecEnv
+
+from .maneuver_a2c import ManeuverA2C, paper_policy_kwargs
+from .vec_env import VEC_ENV_LAYOUTS, default_n_workers, make_maneuver_vec_env
+
+
+def _timed_learn(model: BaseAlgorithm, total_timesteps: int, warmup_timesteps: int) -> float:
+    """
+    Env steps per second of ``model.learn`` (after a warm-up ``learn`` that is not timed).
+
+    :param model: The algorithm
+    :param total_timesteps: Timed steps
+    :param warmup_timesteps: Untimed steps before
+    :return: Steps per second, all envs together
+    """
+    if warmup_timesteps > 0:
+        model.learn(warmup_timesteps)
+    start_steps = model.num_timesteps
+    start = time.perf_counter()
+    model.learn(total_timesteps, reset_num_timesteps=False)
+    return (model.num_timesteps - start_steps) / (time.perf_counter() - start)
+
+
+def _env_only_throughput(env: VecEnv, n_steps: int, seed: int) -> float:
+    """
+    Env steps per second of ``env.step`` with uniformly random actions (no learning).
+
+    :param env: The vectorized env
+    :param n_steps: Calls of ``env.step``
+    :param seed: Seed of the random actions
+    :return: Steps per second, all envs together
+    """
+    rng = np.random.default_rng(seed)
+    nvec = env.action_space.nvec  # type: ignore[attr-defined]
+    actions = [rng.integers(nvec, size=(env.num_envs, len(nvec))) for _ in range(n_steps)]
+    env.reset()
+    start = time.perf_counter()
+    for action in actions:
+        env.step(action)
+    return n_steps * env.num_envs / (time.perf_counter() - start)
+
+
+def benchmark_training_throughput(
+    env_id: str | Callable[..., gym.Env],
+    env_kwargs: dict[str, Any] | None = None,
+    n_envs: int = 32,
+    total_timesteps: int = 32_000,
+    layouts: Sequence[str] = ("multi", "subproc", "dummy"),
+    n_workers: int | None = None,
+    warmup_timesteps: int = 3_200,
+    repeats: int = 1,
+    seed: int = 0,
+    verbose: bool = True,
+) -> list[dict[str, Any]]:
+    """
+    Measure training throughput (env steps per second, all envs together) of ``ManeuverA2C`` with its
+    defaults and of plain SB3 ``A2C("MultiInputPolicy")`` with the same hyperparameters (``n_steps=10``,
+    learning rate 1e-4, ``ent_coef=0.01``, 2x256 ELU networks) on the same env, for each layout; both
+    run in this process with one torch thread. With ``repeats > 1`` the two are measured alternately
+    and the best of the repeats is kept, which damps the noise of a shared machine.
+
+    :param env_id: Env id (``"module:EnvId"`` imports ``module``) or env constructor
+    :param env_kwargs: Env constructor arguments
+    :param n_envs: Number of envs
+    :param total_timesteps: Timed training steps per measurement
+    :param layouts: Layouts of :func:`~hrl_highway.agents.vec_env.make_maneuver_vec_env` to measure
+    :param n_workers: Workers of the ``"multi"`` layout (``None``: one per usable core)
+    :param warmup_timesteps: Untimed training steps before each measurement
+    :param repeats: Measurements per algorithm and layout (the best is kept)
+    :param seed: Seed of the envs and algorithms
+    :param verbose: Print the table
+    :return: One row per layout: ``layout``, ``workers``, ``env_fps``, ``maneuver_a2c_fps``, ``a2c_fps``, ``ratio``
+    """
+    th.set_num_threads(1)
+    rows = []
+    for layout in layouts:
+        if layout not in VEC_ENV_LAYOUTS:
+            raise ValueError(f"Unknown layout {layout!r}; choose from {VEC_ENV_LAYOUTS}")
+        env = make_maneuver_vec_env(env_id, n_envs=n_envs, n_workers=n_workers, env_kwargs=env_kwargs, seed=seed,
+                                    vec_env=layout)
+        try:
+            env_fps = _env_only_throughput(env, n_steps=max(1, total_timesteps // (4 * n_envs)), seed=seed)
+            pair = ManeuverA2C(env, seed=seed)
+            plain = A2C(
+                "MultiInputPolicy", env, learning_rate=1e-4, n_steps=10, gamma=0.99, gae_lambda=1.0, ent_coef=0.01,
+                policy_kwargs=paper_policy_kwargs(), seed=seed,
+            )
+            pair_fps, plain_fps = 0.0, 0.0
+            for _ in range(repeats):
+                pair_fps = max(pair_fps, _timed_learn(pair, total_timesteps, warmup_timesteps))
+                plain_fps = max(plain_fps, _timed_learn(plain, total_timesteps, warmup_timesteps))
+        finally:
+            env.close()
+        workers = {"dummy": 0, "subproc": n_envs}.get(layout, n_workers or default_n_workers(n_envs))
+        rows.append(dict(layout=layout, workers=workers, env_fps=env_fps, maneuver_a2c_fps=pair_fps, a2c_fps=plain_fps,
+                         ratio=pair_fps / plain_fps))
+        if verbose:
+            print(f"  measured {layout}: ManeuverA2C {pair_fps:.0f} steps/s, A2C {plain_fps:.0f} steps/s", flush=True)
+    if verbose:
+        print(format_table(rows, n_envs))
+    return rows
+
+
+def format_table(rows: list[dict[str, Any]], n_envs: int) -> str:
+    """
+    :param rows: The rows of :func:`benchmark_training_throughput`
+    :param n_envs: Number of envs (for the title)
+    :return: A Markdown table
+    """
+    lines = [
+        f"Training throughput, env steps/s over all {n_envs} envs",
+        "",
+        "| layout | worker processes | env only (random actions) | ManeuverA2C | A2C MultiInputPolicy | ratio |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['layout']} | {row['workers']} | {row['env_fps']:.0f} | {row['maneuver_a2c_fps']:.0f} "
+            f"| {row['a2c_fps']:.0f} | {row['ratio']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Command-line entry point (see the module docstring)."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env-id", required=True, help="gymnasium env id, optionally as module:EnvId")
+    parser.add_argument("--env-kwargs", type=json.loads, default=None, help="env constructor arguments as JSON")
+    parser.add_argument("--n-envs", type=int, default=32)
+    parser.add_argument("--total-timesteps", type=int, default=32_000)
+    parser.add_argument("--warmup-timesteps", type=int, default=3_200)
+    parser.add_argument("--layouts", nargs="+", default=["multi", "subproc", "dummy"], choices=VEC_ENV_LAYOUTS)
+    parser.add_argument("--n-workers", type=int, default=None)
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    benchmark_training_throughput(
+        args.env_id, env_kwargs=args.env_kwargs, n_envs=args.n_envs, total_timesteps=args.total_timesteps,
+        layouts=args.layouts, n_workers=args.n_workers, warmup_timesteps=args.warmup_timesteps, repeats=args.repeats,
+        seed=args.seed,
+    )
+
+
+if __name__ == "__main__":
+    main()
