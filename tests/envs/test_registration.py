@@ -54,3 +54,21 @@ def test_subproc_vec_env_workers_build_the_env_by_its_qualified_id(start_method)
         assert rewards.shape == (2,) and all("rewards" in info for info in infos)
     finally:
         venv.close()
+
+
+def test_env_workers_need_no_torch():
+    code = (
+        "import sys, gymnasium as gym\n"
+        "import hrl_highway.envs\n"
+        "import hrl_highway.agents.numpy_policy\n"
+        "for env_id in hrl_highway.envs.ENV_IDS:\n"
+        "    if env_id.endswith('ManeuverSelection-v0'):\n"
+        "        continue\n"
+        "    env = gym.make(env_id)\n"
+        "    env.reset(seed=0)\n"
+        "    env.step(env.action_space.sample())\n"
+        "print('torch' in sys.modules)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "False"
