@@ -14,6 +14,7 @@ ENV_IDS = {
     "hrl_highway/LaneChangeLeft-v0": "hrl_highway.envs.lane_change:LaneChangeLeftEnv",
     "hrl_highway/LaneChangeRight-v0": "hrl_highway.envs.lane_change:LaneChangeRightEnv",
     "hrl_highway/DrivingTask-v0": "hrl_highway.envs.driving_task:DrivingTaskEnv",
+    "hrl_highway/ManeuverSelection-v0": "hrl_highway.envs.maneuver_selection:ManeuverSelectionEnv",
 }
 
 

@@ -129,9 +129,9 @@ class LaneChangeController:
         max_offset: float = 3.0,
         target_fraction: float = 0.6,
         time_gap: float = 1.5,
-        min_gap: float = 8.0,
+        min_gap: float = 5.0,
         lead_time_gap: float = 0.5,
-        lag_time: float = 3.0,
+        lag_time: float = 1.5,
         commit_offset: float = 0.75,
     ) -> None:
         # imported here: this class is appended to a module whose imports predate it
@@ -184,12 +184,16 @@ class LaneChangeController:
         k_phi = 2.0 * self.damping * self.natural_frequency * _WHEELBASE / u
         delta_star = -math.degrees(k_e * offset + k_phi * math.radians(x["phi"]))
         steer = int(np.clip(round((delta_star - x["delta"]) / _STEP_DEG), -NO_CHANGE, NO_CHANGE)) + NO_CHANGE
-        # longitudinal: while waiting hold the speed (to pass or be passed by the target lane's cars),
-        # then towards the target lane's speed; always behind the nearer car ahead of both lanes
+        # longitudinal: while waiting hold the speed (to pass or be passed by the target lane's cars)
+        # behind the car ahead in the source lane; once going, towards the target lane's speed behind
+        # the nearer car ahead of both lanes
         target = x["lower"] + self.target_fraction * (x["upper"] - x["lower"]) if go else v
         demand = float(np.clip(0.3 * (target - v) / 3.6, -3.0, 1.5))
         wanted_gap = self.min_gap + self.time_gap * v / 3.6
-        for gap, v_front in ((x["gap_source_front"], x["v_source_front"]), (x["gap_target_front"], x["v_target_front"])):
+        leaders = [(x["gap_source_front"], x["v_source_front"])]
+        if go:
+            leaders.append((x["gap_target_front"], x["v_target_front"]))
+        for gap, v_front in leaders:
             if gap > 0.0:  # a car alongside (negative gap) is no leader
                 demand = min(demand, 0.15 * (gap - wanted_gap) + 0.6 * (v_front - v) / 3.6)
         demand = float(np.clip(demand, -6.0, 2.0))

@@ -1,0 +1,470 @@
+r"""The master's options environment: maneuver selection over the driving task.
+
+``hrl_highway/ManeuverSelection-v0`` is the semi-MDP the master policy of Duan et al. (2020) learns on.
+One master step is one *option*: the master chooses a maneuver (``Discrete(3)``: 0 = driving in lane,
+1 = left lane change, 2 = right lane change) from the 26 noisy indicators (``Box(26)``), and that
+maneuver's frozen SP-Net (lateral, steering increments) and AP-Net (longitudinal, acceleration
+increments) drive the car of the driving task at 40 Hz until the option ends:
+
+- driving in lane (with the networks of the lane the car is in when the option starts): after
+  ``lane_keeping_duration`` steps, or earlier when the car's centre leaves that lane;
+- a lane change: at completion, the step at which the car's centre crosses the middle line
+  (the car is then in the target lane, and the master chooses what follows: the paper's hand-over
+  to the driving-in-lane policy is the master's next option here), or at failure: a collision or the
+  centre crossing the far-side line (both end the driving task, see below), or no completion
+  within ``lane_change_timeout`` steps;
+- any option: when the driving task ends (terminated: destination passed, collision, off the road;
+  truncated: ``duration`` steps since the reset); the master's step is then terminated / truncated.
+
+Reward: the option's discounted return :math:`\sum_{i<k} \gamma^i r_i` over the task rewards
+:math:`r_i` (SPEC section 4: +1 per step in the left lane, +0.5 in the right lane, +200 on reaching
+the destination in its lane, 0 on failure) of its ``k`` 40 Hz steps, with ``gamma`` the config key
+(0.99, the paper's). A semi-MDP learner discounts the next state's value by :math:`\gamma^k`
+(``info["option_steps"]``): see :mod:`hrl_highway.agents.semi_mdp`.
+
+Unavailable maneuvers (a left change in the left lane, a right change in the right lane) are masked
+by :meth:`ManeuverSelectionEnv.action_masks`; an unavailable one that is chosen anyway (an unmasked
+learner, an env checker) is driven as driving in lane, as highway-env's meta-actions do with a lane
+change towards a missing lane, and reported as ``info["maneuver_available"] = False``. It is not
+punished.
+
+Composition: the env owns a :class:`~hrl_highway.envs.driving_task.DrivingTaskEnv` (``env.task``)
+built from the driving task's config keys, which this env accepts flat beside its own; it shares the
+env's random generator, so ``reset(seed=...)`` fixes traffic, start, destination and sensing noise.
+Each 40 Hz step draws one noisy sensor reading: the maneuver networks observe their subsets of it,
+and the reading after an option's last step is the master's observation.
+
+Maneuver policies (config ``maneuver_policies``): a run folder with one sub-folder per stage
+(:data:`STAGES`) holding ``lateral.zip`` and ``longitudinal.zip`` (plain SB3 ``A2C`` files, as
+:class:`~hrl_highway.agents.maneuver_a2c.ManeuverA2C` saves them; ``lateral.npz`` /
+``longitudinal.npz`` exports of :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` beside them
+are used instead when they are not older than the zip), a dict stage -> callable(observation dict)
+-> action (stand-ins such as :func:`stand_in_policies`), or ``None``: the package's shipped policies
+in ``hrl_highway/pretrained/``. Networks run as :class:`NumpyPolicy` (no torch per step, nor at all
+with ``.npz`` exports).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from hrl_highway.agents.numpy_policy import NumpyPolicy
+from hrl_highway.envs import validation as check
+from hrl_highway.envs.controllers import LaneChangeController, LaneKeepingController
+from hrl_highway.envs.driving_task import DrivingTaskEnv
+from hrl_highway.envs.highway import N_ACCELERATION, N_STEERING
+from hrl_highway.envs.indicators import SUBSETS, box
+from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
+
+#: master actions, the paper's maneuvers
+DRIVING_IN_LANE, LEFT_LANE_CHANGE, RIGHT_LANE_CHANGE = 0, 1, 2
+MANEUVERS = ("driving_in_lane", "left_lane_change", "right_lane_change")
+#: maneuver-policy stages: driving in lane on each lane, lane change into each lane
+STAGES = ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right")
+#: indicator subsets (:data:`~hrl_highway.envs.indicators.SUBSETS` keys) the lateral and the
+#: longitudinal network of each stage observe
+STAGE_SUBSETS: dict[str, tuple[str, str]] = {
+    "lane_keeping_left": ("lk_left_sp", "lk_left_ap"),
+    "lane_keeping_right": ("lk_right_sp", "lk_right_ap"),
+    "lane_change_left": ("lane_change_left", "lane_change_left"),
+    "lane_change_right": ("lane_change_right", "lane_change_right"),
+}
+ROLES = ("lateral", "longitudinal")
+#: number of actions of each role's network: steering-increment and acceleration-increment indices
+ROLE_ACTIONS = {"lateral": N_STEERING, "longitudinal": N_ACCELERATION}
+
+#: how an option ended (``info["option_end"]``)
+COMPLETED, TIMEOUT, DURATION, LEFT_LANE, TERMINATED, TRUNCATED = (
+    "completed", "timeout", "duration", "left_lane", "terminated", "truncated",
+)
+
+ManeuverPolicy = Callable[[dict[str, np.ndarray]], Any]
+
+
+# ---------------------------------------------------------------------- maneuver policies
+class ManeuverNetworks:
+    """The frozen SP-Net and AP-Net of one stage as a policy: observation dict -> ``[steer, accel]``.
+
+    :param lateral: the SP-Net, on ``observation["lateral"]``, answering the steering-increment index
+    :param longitudinal: the AP-Net, on ``observation["longitudinal"]``, answering the acceleration-increment index
+    :param files: where each network was loaded from (for messages and inspection)
+    """
+
+    def __init__(self, lateral: NumpyPolicy, longitudinal: NumpyPolicy, files: dict[str, Path] | None = None) -> None:
+        self.lateral = lateral
+        self.longitudinal = longitudinal
+        self.files = dict(files or {})
+
+    def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        return np.array(
+            [int(self.lateral.predict(observation["lateral"])), int(self.longitudinal.predict(observation["longitudinal"]))],
+            dtype=np.int64,
+        )
+
+
+def stage_spaces(stage: str, role: str) -> tuple[int, int]:
+    """``(observation size, number of actions)`` the ``role`` network of ``stage`` must have."""
+    subset = STAGE_SUBSETS[stage][ROLES.index(role)]
+    return len(SUBSETS[subset]), ROLE_ACTIONS[role]
+
+
+def _describe(policy: NumpyPolicy) -> tuple[str, str]:
+    obs = f"Box(shape={policy.obs_shape})"
+    if policy.discrete:
+        return obs, f"Discrete({int(policy.nvec[0])})"
+    return obs, f"MultiDiscrete({policy.nvec.tolist()})"
+
+
+def load_network(folder: str | os.PathLike, stage: str, role: str) -> tuple[NumpyPolicy, Path]:
+    """Load and check the ``role`` network of ``stage`` from a run folder.
+
+    ``<folder>/<stage>/<role>.npz`` (a :meth:`NumpyPolicy.save_npz` export, loaded without torch) is used
+    when it exists and is not older than ``<role>.zip``; otherwise ``<role>.zip`` (an SB3 file) is read once
+    with :meth:`NumpyPolicy.from_zip`.
+
+    :param folder: the run folder
+    :param stage: one of :data:`STAGES`
+    :param role: ``"lateral"`` or ``"longitudinal"``
+    :return: the policy and the file it came from
+    :raises FileNotFoundError: naming the file when neither exists
+    :raises ValueError: naming both spaces and the file when the network does not fit the stage
+    """
+    base = Path(folder) / stage
+    zip_file, npz_file = base / f"{role}.zip", base / f"{role}.npz"
+    use_npz = npz_file.is_file() and (not zip_file.is_file() or npz_file.stat().st_mtime >= zip_file.stat().st_mtime)
+    if use_npz:
+        path = npz_file
+    elif zip_file.is_file():
+        path = zip_file
+    else:
+        raise FileNotFoundError(
+            f"maneuver policy file {zip_file} not found (nor {npz_file.name} beside it): the {role} network "
+            f"of stage {stage!r} is expected there"
+        )
+    try:
+        policy = NumpyPolicy.load_npz(path) if use_npz else NumpyPolicy.from_zip(path)
+    except (ValueError, KeyError, OSError) as error:
+        raise ValueError(f"cannot load the {role} network of stage {stage!r} from {path}: {error}") from error
+    n_obs, n_actions = stage_spaces(stage, role)
+    if policy.obs_shape != (n_obs,) or not policy.discrete or int(policy.nvec[0]) != n_actions:
+        got_obs, got_action = _describe(policy)
+        raise ValueError(
+            f"{path}: the {role} network of stage {stage!r} must take Box(shape=({n_obs},)) and output "
+            f"Discrete({n_actions}), but this model takes {got_obs} and outputs {got_action}"
+        )
+    return policy, path
+
+
+def load_maneuver_policies(folder: str | os.PathLike) -> dict[str, ManeuverNetworks]:
+    """All four stages' networks from a run folder (see :func:`load_network`).
+
+    :param folder: folder with the sub-folders of :data:`STAGES`
+    :return: stage -> :class:`ManeuverNetworks`
+    :raises FileNotFoundError: naming the missing folder or file
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"maneuver policy folder {folder} not found (expected sub-folders {list(STAGES)})")
+    policies = {}
+    for stage in STAGES:
+        if not (folder / stage).is_dir():
+            raise FileNotFoundError(
+                f"maneuver policy folder {folder / stage} not found: stage {stage!r} needs lateral.zip and "
+                f"longitudinal.zip there"
+            )
+        loaded = {role: load_network(folder, stage, role) for role in ROLES}
+        policies[stage] = ManeuverNetworks(
+            loaded["lateral"][0], loaded["longitudinal"][0], {role: loaded[role][1] for role in ROLES}
+        )
+    return policies
+
+
+def pretrained_folder() -> Path:
+    """The shipped policies' folder inside the installed package, ``hrl_highway/pretrained``."""
+    return Path(str(resources.files("hrl_highway") / "pretrained"))
+
+
+def stand_in_policies(lane_width: float = 3.75) -> dict[str, ManeuverPolicy]:
+    """Hand-written stand-ins for the four stages' networks (for tests and before training).
+
+    :param lane_width: lane width [m] of the road they drive on
+    :return: stage -> :class:`~hrl_highway.envs.controllers.LaneKeepingController` (driving in lane) or
+        :class:`~hrl_highway.envs.controllers.LaneChangeController` (lane changes)
+    """
+    return {
+        "lane_keeping_left": LaneKeepingController("left", lane_width=lane_width),
+        "lane_keeping_right": LaneKeepingController("right", lane_width=lane_width),
+        "lane_change_left": LaneChangeController("left", lane_width=lane_width),
+        "lane_change_right": LaneChangeController("right", lane_width=lane_width),
+    }
+
+
+def _maneuver_policies_rule() -> check.Rule:
+    def rule(key: str, value: Any) -> None:
+        if value is None or isinstance(value, (str, os.PathLike)):
+            return
+        if not isinstance(value, Mapping):
+            raise ValueError(
+                f"config key {key!r}: got {value!r}, allowed: None (shipped policies), a run folder (str or "
+                f"Path) or a dict stage -> callable(observation) -> action with the stages {list(STAGES)}"
+            )
+        missing = [s for s in STAGES if s not in value]
+        unknown = sorted(str(s) for s in value if s not in STAGES)
+        if missing or unknown:
+            raise ValueError(
+                f"config key {key!r}: the dict must have exactly the stages {list(STAGES)}; "
+                f"missing {missing}, unknown {unknown}"
+            )
+        for stage in STAGES:
+            if not callable(value[stage]):
+                raise ValueError(
+                    f"config key {key!r}: stage {stage!r} got {value[stage]!r}, allowed: a callable from the "
+                    f"observation dict to an action"
+                )
+
+    return rule
+
+
+def _gamma_rule(key: str, value: Any) -> None:
+    if not check.is_number(value) or not 0.0 < value <= 1.0:
+        raise ValueError(f"config key {key!r}: got {value!r}, allowed: a number in (0, 1]")
+
+
+# ---------------------------------------------------------------------- the options env
+class ManeuverSelectionEnv(gym.Env):
+    """``hrl_highway/ManeuverSelection-v0``: the master's choice of maneuver, one option per step.
+
+    :param config: highway-env style configuration: the keys of :meth:`default_config`, that is this env's
+        own keys and the driving task's (:class:`~hrl_highway.envs.driving_task.DrivingTaskEnv`)
+    :param render_mode: ``None``, ``"rgb_array"`` or ``"human"``, rendering the driving task
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 40}
+    #: this env's own config keys; all others belong to the driving task
+    OWN_KEYS = ("maneuver_policies", "lane_keeping_duration", "lane_change_timeout", "gamma")
+
+    def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
+        super().__init__()
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.metadata = dict(self.metadata)
+        self._record_video_wrapper = None
+        self._policies_source: Any = object()  # nothing loaded yet
+        self.policies: dict[str, ManeuverPolicy] = {}
+        self.config = self.default_config()
+        self.task: DrivingTaskEnv | None = None
+        self.configure(config)
+        self._noisy = self.task.noisy_indicators()
+
+    # ------------------------------------------------------------------ configuration
+    @classmethod
+    def default_config(cls) -> dict:
+        config = DrivingTaskEnv.default_config()
+        config.update(
+            {
+                "maneuver_policies": None,  # run folder | dict stage -> callable | None = hrl_highway/pretrained
+                "lane_keeping_duration": 40,  # [steps] 1 s of driving in lane per master decision
+                "lane_change_timeout": 400,  # [steps] 10 s, then an unfinished lane change ends
+                "gamma": 0.99,  # [-] per 40 Hz step, discount of the option's return (the master learner's)
+            }
+        )
+        return config
+
+    @classmethod
+    def config_rules(cls) -> dict[str, check.Rule]:
+        rules = DrivingTaskEnv.config_rules()
+        rules.update(
+            {
+                "maneuver_policies": _maneuver_policies_rule(),
+                "lane_keeping_duration": check.integer(1),
+                "lane_change_timeout": check.integer(1),
+                "gamma": _gamma_rule,
+            }
+        )
+        return rules
+
+    def configure(self, config: dict | None) -> None:
+        """Update the configuration (validated; takes effect at once, the next step needs a reset).
+
+        :param config: keys to change
+        :raises ValueError: naming the key, for unknown keys and bad values
+        :raises FileNotFoundError: naming the folder or file of missing maneuver policies
+        """
+        merged = dict(self.config)
+        if config:
+            merged.update(config)
+        check.validate(merged, self.config_rules(), type(self).__name__)
+        task_config = {key: value for key, value in merged.items() if key not in self.OWN_KEYS}
+        task = DrivingTaskEnv(config=task_config, render_mode=self.render_mode)  # validates the task's keys
+        self.policies = self._load_policies(merged["maneuver_policies"], merged["lane_width"])
+        if self.task is not None:
+            self.task.close()
+        self.task, self.config = task, merged
+        if self._record_video_wrapper is not None:
+            self.task.set_record_video_wrapper(self._record_video_wrapper)
+        self._stage_index = {stage: tuple(SUBSETS[s] for s in subsets) for stage, subsets in STAGE_SUBSETS.items()}
+        self.observation_space = box(SUBSETS["master"], task.bounds_low, task.bounds_high, merged["noise_scale"])
+        self.action_space = spaces.Discrete(len(MANEUVERS))
+
+    def _load_policies(self, source: Any, lane_width: float) -> dict[str, ManeuverPolicy]:
+        if source is self._policies_source or (isinstance(source, (str, os.PathLike)) and source == self._policies_source):
+            return self.policies
+        if source is None:
+            folder = pretrained_folder()
+            if not all((folder / stage).is_dir() for stage in STAGES):
+                raise FileNotFoundError(
+                    f"no shipped maneuver policies in {folder} (expected sub-folders {list(STAGES)}): train them "
+                    "with `make train-all` or `hrl-highway train STAGE`, pass a run folder as "
+                    "config['maneuver_policies'], or use stand-ins: "
+                    "config={'maneuver_policies': hrl_highway.envs.maneuver_selection.stand_in_policies()}"
+                )
+            policies: dict[str, ManeuverPolicy] = dict(load_maneuver_policies(folder))
+        elif isinstance(source, (str, os.PathLike)):
+            policies = dict(load_maneuver_policies(source))
+        else:
+            policies = {stage: source[stage] for stage in STAGES}
+        self._policies_source = source
+        return policies
+
+    @property
+    def option_gamma(self) -> float:
+        """Discount per 40 Hz step of the option returns (config ``gamma``); a semi-MDP learner must use
+        the same (:class:`~hrl_highway.agents.semi_mdp.SemiMDPMaskableA2C` checks it)."""
+        return float(self.config["gamma"])
+
+    # ------------------------------------------------------------------ masks, observations
+    def action_masks(self) -> np.ndarray:
+        """Available maneuvers: driving in lane always, a left change in the right lane, a right change in the left lane."""
+        lane = self.task.current_lane()
+        return np.array([True, lane == RIGHT, lane == LEFT], dtype=bool)
+
+    def indicators(self) -> dict[str, float]:
+        """The 26 noise-free indicators of the driving task, keyed by the state table's names."""
+        return self.task.indicators()
+
+    def _observation(self) -> np.ndarray:
+        return self._noisy.astype(np.float32)
+
+    # ------------------------------------------------------------------ gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        """Reset the driving task with this env's random generator.
+
+        :param seed: seed of the env's random generator (traffic, start, destination, noise)
+        :param options: ``{"config": {...}}`` reconfigures first, as in highway-env
+        """
+        super().reset(seed=seed)
+        if options and "config" in options:
+            self.configure(options["config"])
+        self.task.np_random = self.np_random  # one random stream for everything
+        _, info = self.task.reset()
+        self._noisy = self.task.noisy_indicators()
+        return self._observation(), info
+
+    def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Run the chosen maneuver's option to its end.
+
+        :param action: the master's choice, an integer in 0..2
+        :return: observation after the option, its discounted return, terminated, truncated, info
+        """
+        if np.ndim(action) > 1 or np.size(action) != 1:
+            raise ValueError(f"action must be one integer in 0..{len(MANEUVERS) - 1}, got {action!r}")
+        choice = int(np.asarray(action).reshape(-1)[0])
+        if choice != np.asarray(action).reshape(-1)[0] or not 0 <= choice < len(MANEUVERS):
+            raise ValueError(f"action must be one integer in 0..{len(MANEUVERS) - 1}, got {action!r}")
+        task = self.task
+        available = bool(self.action_masks()[choice])
+        maneuver = choice if available else DRIVING_IN_LANE
+        lane = task.current_lane()
+        if maneuver == DRIVING_IN_LANE:
+            stage, target, limit = f"lane_keeping_{LANE_NAMES[lane]}", lane, self.config["lane_keeping_duration"]
+        else:
+            target = LEFT if maneuver == LEFT_LANE_CHANGE else RIGHT
+            stage, limit = f"lane_change_{LANE_NAMES[target]}", self.config["lane_change_timeout"]
+        policy = self.policies[stage]
+        lateral_index, longitudinal_index = self._stage_index[stage]
+        gamma = self.config["gamma"]
+        dt = 1.0 / task.config["policy_frequency"]
+        rewards: list[float] = []
+        noisy = self._noisy
+        terminated = truncated = False
+        end = None
+        inner_action = None
+        while end is None:
+            inner_action = policy(
+                {"lateral": noisy[lateral_index].astype(np.float32), "longitudinal": noisy[longitudinal_index].astype(np.float32)}
+            )
+            task.time += dt
+            task._simulate(inner_action)
+            rewards.append(task.task_reward())
+            terminated, truncated = task._is_terminated(), task._is_truncated()
+            noisy = task.noisy_indicators()
+            if terminated:
+                end = TERMINATED
+            elif truncated:
+                end = TRUNCATED
+            elif maneuver == DRIVING_IN_LANE and task.current_lane() != lane:
+                end = LEFT_LANE
+            elif maneuver != DRIVING_IN_LANE and task.current_lane() == target:
+                end = COMPLETED
+            elif len(rewards) >= limit:
+                end = TIMEOUT if maneuver != DRIVING_IN_LANE else DURATION
+            else:
+                self._render_option_frame()
+        self._noisy = noisy
+        k = len(rewards)
+        discounted = float(np.dot(gamma ** np.arange(k), rewards))
+        info = task._info(None, inner_action)
+        info.update(
+            {
+                "option_steps": k,
+                "option_return_undiscounted": float(sum(rewards)),
+                "option_rewards": rewards,
+                "option_end": end,
+                "maneuver": stage,
+                "master_action": choice,
+                "maneuver_available": available,
+            }
+        )
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), discounted, terminated, truncated, info
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray | None:
+        """The driving task's frame (``rgb_array``) or window (``human``)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() without a render_mode: pass render_mode='rgb_array' or 'human' at construction")
+            return None
+        return self.task.render()
+
+    def set_record_video_wrapper(self, wrapper: gym.wrappers.RecordVideo) -> None:
+        """highway-env's hook: with it, the frames of every 40 Hz step of an option are recorded too."""
+        self._record_video_wrapper = wrapper
+        self.task.set_record_video_wrapper(wrapper)
+        self.metadata["render_fps"] = self.task.metadata["render_fps"]
+        wrapper.frames_per_sec = self.metadata["render_fps"]
+
+    def _render_option_frame(self) -> None:
+        """A frame of a step inside an option (its last step is rendered by the caller, as in highway-env)."""
+        if self.render_mode is None:
+            return
+        wrapper = self._record_video_wrapper
+        if wrapper is not None:
+            if getattr(wrapper, "recording", False):
+                wrapper._capture_frame()
+        elif self.render_mode == "human":
+            self.task.render()
+
+    def close(self) -> None:
+        if self.task is not None:
+            self.task.close()
+
