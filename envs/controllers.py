@@ -86,26 +86,34 @@ class LaneKeepingController:
         return np.array([steer, accel], dtype=np.int64)
 
 
+
 class LaneChangeController:
     r"""Lane-change stand-in policy: from the other lane into the ``direction`` lane.
 
     It reads only the lane-change observation (the 17 indicators of the ``lane_change_<direction>``
     subset, in the order of the state table; the SP-Net and AP-Net of a lane change share it, so
     ``observation["lateral"]`` and ``observation["longitudinal"]`` are the same vector) and answers
-    an action of ``MultiDiscrete([9, 9])``.
+    an action of ``MultiDiscrete([9, 9])``, so it can stand in for trained lane-change networks.
 
     Lateral: the speed-scheduled PD law of :class:`LaneKeepingController`, steering towards the
-    centre of the target lane; the lateral error is clipped to ``max_offset`` so that the first
-    second of the change asks for at most :math:`\omega^2 \cdot` ``max_offset`` of lateral
-    acceleration. Gap acceptance: while the car ahead in the target lane is closer than
-    ``min_gap + lead_time_gap * V`` or the car behind in it closer than
-    ``min_gap + lag_time * max(V_behind - V, 0)`` (both bumper to bumper, so a car alongside, at a
-    negative gap, is never accepted), the reference stays at the source lane centre and the car
-    waits; once the car's centre is ``commit_offset`` off that centre towards the target lane it
-    no longer waits. Longitudinal: towards a target speed inside the target lane's limits, never
-    closer to the nearer car ahead (in the source or the target lane) than a time gap. Each demand
-    is turned into the nearest allowed increment. It is no optimal policy, only a plausible,
-    deterministic stand-in for trained lane-change networks.
+    centre of the target lane; the lateral error is clipped to ``max_offset`` so that the start of
+    the change asks for at most :math:`\omega^2 \cdot` ``max_offset`` of lateral acceleration.
+
+    Gap acceptance (all gaps bumper to bumper, so a car alongside, at a negative gap, is never
+    accepted): the car moves over when the car behind in the target lane, closing in at
+    :math:`\Delta V_b`, can match the ego car's speed after ``reaction_time`` at ``deceleration``,
+    :math:`g_b \ge g_0 + \Delta V_b \tau + \Delta V_b^2 / (2 b)`, and the car ahead in it leaves
+    the ego car the time gap ``lead_time_gap`` plus what the ego car needs to brake to its speed,
+    :math:`g_f \ge g_0 + t_f V + \Delta V_f \tau + \Delta V_f^2 / (2 b)`. Until then the reference
+    stays at the source lane centre; once the car's centre is ``commit_offset`` off that centre it no
+    longer waits.
+
+    Longitudinal: while waiting, hold the speed (to pass, or be passed by, the target lane's cars)
+    behind the car ahead in the source lane at the time gap ``time_gap``; once moving over, towards a
+    target speed inside the target lane's limits, at ``time_gap`` behind the car ahead in the target
+    lane and at the short ``lead_time_gap`` behind the source lane's (which it is leaving). Each
+    demand is turned into the nearest allowed increment. It is no optimal policy, only a plausible,
+    deterministic one.
 
     :param direction: the target lane, ``"left"`` (from the right lane) or ``"right"`` (from the left lane)
     :param lane_width: lane width [m]
@@ -113,10 +121,11 @@ class LaneChangeController:
     :param damping: zeta of the lateral error dynamics
     :param max_offset: bound of the lateral error fed to the steering law [m]
     :param target_fraction: target speed as a fraction of the way from the target lane's lower to its upper limit
-    :param time_gap: time gap kept to the nearer car ahead [s]
-    :param min_gap: standstill gap kept to the car ahead, and smallest gap accepted in the target lane [m]
-    :param lead_time_gap: time gap to the car ahead in the target lane needed to start moving over [s]
-    :param lag_time: time the car behind in the target lane may take to close its speed difference [s]
+    :param time_gap: time gap kept to the car ahead [s]
+    :param min_gap: standstill gap ``g_0`` kept to the car ahead, and added to every accepted gap [m]
+    :param lead_time_gap: time gap ``t_f`` to the car ahead in the target lane needed to move over [s]
+    :param reaction_time: ``tau``, delay before a closing car brakes [s]
+    :param deceleration: ``b``, braking assumed to close a speed difference [m/s^2]
     :param commit_offset: lateral progress after which the change no longer waits for a gap [m]
     """
 
@@ -131,7 +140,8 @@ class LaneChangeController:
         time_gap: float = 1.5,
         min_gap: float = 5.0,
         lead_time_gap: float = 0.5,
-        lag_time: float = 1.5,
+        reaction_time: float = 1.0,
+        deceleration: float = 3.0,
         commit_offset: float = 0.75,
     ) -> None:
         # imported here: this class is appended to a module whose imports predate it
@@ -148,7 +158,8 @@ class LaneChangeController:
         self.time_gap = time_gap
         self.min_gap = min_gap
         self.lead_time_gap = lead_time_gap
-        self.lag_time = lag_time
+        self.reaction_time = reaction_time
+        self.deceleration = deceleration
         self.commit_offset = commit_offset
         #: -1 for a change to the left (towards -y), +1 to the right
         self.side = -1.0 if direction == "left" else 1.0
@@ -165,6 +176,11 @@ class LaneChangeController:
             }.items()
         }
 
+    def _closing_gap(self, closing_speed_kmh: float) -> float:
+        """Distance covered while closing ``closing_speed_kmh`` (reaction, then braking) [m]."""
+        dv = max(closing_speed_kmh, 0.0) / 3.6
+        return dv * self.reaction_time + dv * dv / (2.0 * self.deceleration)
+
     def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         obs = observation["lateral"]
         x = {key: float(obs[i]) for key, i in self._index.items()}
@@ -172,10 +188,10 @@ class LaneChangeController:
         half = 0.5 * self.lane_width
         # lateral progress from the source lane centre (D_M = -side * w/2) towards the target lane
         progress = self.side * x["D_M"] + half
-        closing_front = max(v - x["v_target_front"], 0.0) / 3.6
-        closing_back = max(x["v_target_back"] - v, 0.0) / 3.6
-        lead_ok = x["gap_target_front"] >= self.min_gap + self.lead_time_gap * v / 3.6 + self.lag_time * closing_front
-        lag_ok = x["gap_target_back"] >= self.min_gap + self.lag_time * closing_back
+        lead_ok = x["gap_target_front"] >= (
+            self.min_gap + self.lead_time_gap * v / 3.6 + self._closing_gap(v - x["v_target_front"])
+        )
+        lag_ok = x["gap_target_back"] >= self.min_gap + self._closing_gap(x["v_target_back"] - v)
         go = (lead_ok and lag_ok) or progress >= self.commit_offset
         reference = self.side * half if go else -self.side * half  # D_M of the lane centre to steer to
         offset = float(np.clip(x["D_M"] - reference, -self.max_offset, self.max_offset))
@@ -184,17 +200,18 @@ class LaneChangeController:
         k_phi = 2.0 * self.damping * self.natural_frequency * _WHEELBASE / u
         delta_star = -math.degrees(k_e * offset + k_phi * math.radians(x["phi"]))
         steer = int(np.clip(round((delta_star - x["delta"]) / _STEP_DEG), -NO_CHANGE, NO_CHANGE)) + NO_CHANGE
-        # longitudinal: while waiting hold the speed (to pass or be passed by the target lane's cars)
-        # behind the car ahead in the source lane; once going, towards the target lane's speed behind
-        # the nearer car ahead of both lanes
-        target = x["lower"] + self.target_fraction * (x["upper"] - x["lower"]) if go else v
-        demand = float(np.clip(0.3 * (target - v) / 3.6, -3.0, 1.5))
-        wanted_gap = self.min_gap + self.time_gap * v / 3.6
-        leaders = [(x["gap_source_front"], x["v_source_front"])]
+        # longitudinal
         if go:
-            leaders.append((x["gap_target_front"], x["v_target_front"]))
-        for gap, v_front in leaders:
+            target = x["lower"] + self.target_fraction * (x["upper"] - x["lower"])
+            leaders = [(x["gap_target_front"], x["v_target_front"], self.time_gap),
+                       (x["gap_source_front"], x["v_source_front"], self.lead_time_gap)]
+        else:
+            target = v
+            leaders = [(x["gap_source_front"], x["v_source_front"], self.time_gap)]
+        demand = float(np.clip(0.3 * (target - v) / 3.6, -3.0, 1.5))
+        for gap, v_front, time_gap in leaders:
             if gap > 0.0:  # a car alongside (negative gap) is no leader
+                wanted_gap = self.min_gap + time_gap * v / 3.6
                 demand = min(demand, 0.15 * (gap - wanted_gap) + 0.6 * (v_front - v) / 3.6)
         demand = float(np.clip(demand, -6.0, 2.0))
         accel = int(np.clip(round((demand - x["A"]) / _STEP_ACC), -NO_CHANGE, NO_CHANGE)) + NO_CHANGE

@@ -198,6 +198,12 @@ def test_lane_change_controller_waits_for_a_gap():
     obs = np.array([state[n] for n in names], dtype=np.float32)
     steer_blocked, _ = controller({"lateral": obs, "longitudinal": obs})
     assert steer_blocked == 4  # waits at the source lane centre
+    state.update({"D_LB": 30.0, "V_LB": 140.0})  # 30 m behind but 50 km/h faster: cannot brake in time
+    obs = np.array([state[n] for n in names], dtype=np.float32)
+    assert controller({"lateral": obs, "longitudinal": obs})[0] == 4
+    state.update({"D_LB": 30.0, "V_LB": 95.0})  # the same gap at 5 km/h closing speed is fine
+    obs = np.array([state[n] for n in names], dtype=np.float32)
+    assert controller({"lateral": obs, "longitudinal": obs})[0] < 4
 
 
 # ---------------------------------------------------------------------- config
