@@ -265,7 +265,8 @@ class ManeuverA2C(OnPolicyAlgorithm):
     ``MultiDiscrete([n_lat, n_lon])`` action (steering index, acceleration index) and reports
     ``info["rewards"] = {"lateral": r_lat, "longitudinal": r_lon}`` at every step; the scalar reward is
     only used for ``rollout/ep_rew_mean``. A flat baseline whose two observations are the same vector
-    works unchanged.
+    works unchanged. (A ``VecNormalize`` wrapper would normalize the observations of both learners, but its
+    reward normalization only reaches the scalar reward, not ``info["rewards"]``.)
 
     The defaults are the paper's: learning rate 1e-4, ``n_steps=10``, ``gamma=0.99``, ``gae_lambda=1.0``,
     ``ent_coef=0.01``, RMSprop (alpha 0.99, eps ``rms_prop_eps=1e-5`` as SB3's A2C), separate policy and

@@ -35,8 +35,10 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 from stable_baselines3.common.vec_env.patch_gym import _patch_env
 from stable_baselines3.common.vec_env.subproc_vec_env import _stack_obs
 
-#: Layout used by :func:`make_maneuver_vec_env` (and ``ManeuverA2C`` given an env id) by default.
-#: Chosen by ``python -m hrl_highway.agents.benchmark``: fastest on the 2-core machine, see the module docs.
+#: Layout used by :func:`make_maneuver_vec_env` (and ``ManeuverA2C`` given an env id) by default: the fastest
+#: for ManeuverA2C training with 32 envs on the 2-core machine in ``python -m hrl_highway.agents.benchmark``
+#: (LaneKeeping-v0: about 4,200-4,600 env steps/s, against 3,200-4,300 for "dummy" and about 1,900-2,400
+#: for "subproc", whose 32 processes mostly wait for the 2 cores).
 DEFAULT_VEC_ENV = "multi"
 
 VEC_ENV_LAYOUTS = ("dummy", "subproc", "multi")
