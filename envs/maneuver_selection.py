@@ -22,6 +22,18 @@ the destination in its lane, 0 on failure) of its ``k`` 40 Hz steps, with ``gamm
 (0.99, the paper's). A semi-MDP learner discounts the next state's value by :math:`\gamma^k`
 (``info["option_steps"]``): see :mod:`hrl_highway.agents.semi_mdp`.
 
+Option lengths (config, in 40 Hz steps): ``lane_keeping_duration = 40`` (1 s) lets the master
+reconsider about once per second while it drives in lane, often enough to take a gap that opens
+(at 20 km/h relative speed a gap changes by 5.6 m per second) and about a driver's decision time,
+while an episode of 500-1000 m is still some 20-60 decisions instead of 1000-2000 primitive steps,
+which is the point of the hierarchy. ``lane_change_timeout = 400`` (10 s) is about twice the
+duration of a typical lane change (the stand-in needs 2.5 s in free traffic) plus time to wait
+for a gap; a change that has not completed by then is stuck, and the master regains control in
+the source lane (the centre never crossed the middle line) instead of waiting up to ``duration``.
+With ``gamma = 0.99`` per 40 Hz step the master's horizon is about 100 steps (2.5 s), so the
++200 at a destination tens of seconds ahead weighs little until the car is near it; choose
+``gamma`` (and the learner's, which must match) with that in mind.
+
 Unavailable maneuvers (a left change in the left lane, a right change in the right lane) are masked
 by :meth:`ManeuverSelectionEnv.action_masks`; an unavailable one that is chosen anyway (an unmasked
 learner, an env checker) is driven as driving in lane, as highway-env's meta-actions do with a lane

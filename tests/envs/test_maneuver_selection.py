@@ -75,6 +75,12 @@ def test_action_masks_follow_the_lane(lane, masks):
     assert env.action_masks().tolist() == masks
 
 
+def test_reset_options_reconfigure_as_in_highway_env():
+    env = make(start_lane="right")
+    env.reset(seed=0, options={"config": {"start_lane": "left"}})
+    assert env.config["start_lane"] == "left" and env.action_masks().tolist() == [True, False, True]
+
+
 def test_masks_flip_after_a_completed_lane_change():
     env = make(seed=3, start_lane="right", **LIGHT)
     _, _, _, _, info = env.step(ms.LEFT_LANE_CHANGE)
