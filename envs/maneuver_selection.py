@@ -385,7 +385,13 @@ class ManeuverSelectionEnv(gym.Env):
         """Run the chosen maneuver's option to its end.
 
         :param action: the master's choice, an integer in 0..2
-        :return: observation after the option, its discounted return, terminated, truncated, info
+        :return: observation after the option, its discounted return, terminated, truncated, info: the driving
+            task's info after the option's last step (``speed``, ``crashed``, ``lane_departure``, ``lane``,
+            ``reached_destination``; ``rewards`` and ``action`` of that last step) plus ``option_steps`` (k),
+            ``option_rewards`` (the k task rewards), ``option_return_undiscounted``, ``option_end`` (one of
+            ``completed``, ``timeout``, ``duration``, ``left_lane``, ``terminated``, ``truncated``),
+            ``maneuver`` (the stage that drove), ``master_action`` and ``maneuver_available``
+        :raises ValueError: for an action outside ``Discrete(3)``
         """
         if np.ndim(action) > 1 or np.size(action) != 1:
             raise ValueError(f"action must be one integer in 0..{len(MANEUVERS) - 1}, got {action!r}")
