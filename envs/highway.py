@@ -115,7 +115,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
                 "duration": 5000,  # [steps] t_max, then the episode is truncated
                 "lane_width": 3.75,  # [m]
                 "speed_limits": {"left": [100.0, 120.0], "right": [60.0, 100.0]},  # [km/h] [lower, upper]
-                "traffic_density": 20.0,  # [cars/km/lane]
+                "traffic_density": 12.0,  # [cars/km/lane] busy but flowing (20 is about a lane's capacity)
                 "traffic_model": "toledo",  # "toledo" | "idm" (highway-env's IDM)
                 "traffic_update_interval": 0.1,  # [s] drivers revise their acceleration this often
                 "traffic_window": [250.0, 250.0],  # [m] simulated traffic behind, ahead of the ego car

@@ -177,7 +177,7 @@ class TrafficFlow:
         self,
         road: TwoLaneHighway,
         np_random: np.random.Generator,
-        density: float = 20.0,
+        density: float = 12.0,
         window: tuple[float, float] = (250.0, 250.0),
         sensing_range: float = 200.0,
         model: str = "toledo",
