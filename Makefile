@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install train-all test lint bench clean-venv
+.PHONY: install train-all test lint bench tensorboard clean-venv
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -33,3 +33,6 @@ bench: $(STAMP)
 
 clean-venv:
 	rm -rf $(VENV)
+
+tensorboard: $(STAMP)
+	$(BIN)/tensorboard --logdir runs

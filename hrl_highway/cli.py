@@ -1,9 +1,42 @@
-"""Command-line interface: ``hrl-highway <command>``."""
+"""Command-line interface of hrl-highway.
+
+    hrl-highway train-all [--profile default] [--run-dir runs] [--force]
+    hrl-highway train STAGE [--profile default] [--run-dir runs] [--force]
+    hrl-highway bench-env
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
+
+
+def _pipeline_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--profile", default="default",
+                        help="profile name in configs/ (default, paper, smoke) or a path to a YAML file")
+    parser.add_argument("--run-dir", type=Path, default=Path("runs"), help="run folder (default: runs)")
+    parser.add_argument("--force", action="store_true", help="retrain finished stages (old folders are kept aside)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+def _train_all(args: argparse.Namespace) -> int:
+    from hrl_highway.config import load_config
+    from hrl_highway.pipeline import train_all
+
+    train_all(load_config(args.profile), args.run_dir, force=args.force, progress=not args.no_progress)
+    return 0
+
+
+def _train(args: argparse.Namespace) -> int:
+    from hrl_highway.config import load_config
+    from hrl_highway.pipeline import summary_table, train_stage
+
+    config = load_config(args.profile)
+    record = train_stage(config.stages[args.stage], config, args.run_dir, force=args.force,
+                         progress=not args.no_progress)
+    print(summary_table({args.stage: record}))
+    return 0
 
 
 def _bench_env(args: argparse.Namespace) -> int:
@@ -13,31 +46,36 @@ def _bench_env(args: argparse.Namespace) -> int:
     return 0
 
 
-def _train_all(args: argparse.Namespace) -> int:
-    print(
-        "hrl-highway train-all: the training pipeline is not implemented yet "
-        "(the environments are; see README). Nothing was trained.",
-        file=sys.stderr,
-    )
-    return 1
-
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hrl-highway", description=__doc__)
+    from hrl_highway.config import STAGES
+
+    parser = argparse.ArgumentParser(prog="hrl-highway", description="Hierarchical RL for highway driving decisions.")
     commands = parser.add_subparsers(dest="command", required=True)
+    train_all = commands.add_parser("train-all", help="train every stage in order, evaluate, print a summary")
+    _pipeline_args(train_all)
+    train_all.set_defaults(func=_train_all)
+    train = commands.add_parser("train", help="train one stage (its prerequisites must be finished)")
+    train.add_argument("stage", choices=list(STAGES))
+    _pipeline_args(train)
+    train.set_defaults(func=_train)
     bench = commands.add_parser("bench-env", help="steps/s of every scenario against stock highway-env")
     bench.add_argument("--steps", type=int, default=20_000, help="steps per scenario (default 20000)")
     bench.add_argument("--stock-steps", type=int, default=2_000, help="steps of stock highway-v0 (default 2000)")
     bench.add_argument("--noise-scale", type=float, default=1.0, help="M of the scenarios (default 1)")
     bench.set_defaults(func=_bench_env)
-    train_all = commands.add_parser("train-all", help="train every policy of the paper (not implemented yet)")
-    train_all.set_defaults(func=_train_all)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("interrupted: the stage resumes from its last checkpoint when run again", file=sys.stderr)
+        return 130
+    except (ValueError, FileNotFoundError, RuntimeError) as error:
+        print(f"hrl-highway: error: {error}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
