@@ -9,6 +9,7 @@ stages:
     vec_env: dummy
     checkpoint_freq: 160
     eval_episodes: 2
+    log_interval: 1
     env_config: {duration: 100}
   lane_keeping_right:
     total_timesteps: 320
@@ -16,6 +17,7 @@ stages:
     vec_env: dummy
     checkpoint_freq: 160
     eval_episodes: 2
+    log_interval: 1
     env_config: {duration: 100}
   lane_change_right:
     total_timesteps: 320
@@ -23,6 +25,7 @@ stages:
     vec_env: dummy
     checkpoint_freq: 160
     eval_episodes: 2
+    log_interval: 1
     env_config: {duration: 100}
   lane_change_left:
     total_timesteps: 320
@@ -30,6 +33,7 @@ stages:
     vec_env: dummy
     checkpoint_freq: 160
     eval_episodes: 2
+    log_interval: 1
     env_config: {duration: 100}
   master:
     total_timesteps: 40
@@ -37,6 +41,7 @@ stages:
     vec_env: dummy
     checkpoint_freq: 20
     eval_episodes: 2
+    log_interval: 1
     env_config: {duration: 400, lane_keeping_duration: 40, destination_distance: [150.0, 200.0]}
   flat:
     total_timesteps: 320
@@ -44,4 +49,5 @@ stages:
     vec_env: dummy
     checkpoint_freq: 160
     eval_episodes: 2
+    log_interval: 1
     env_config: {duration: 100}

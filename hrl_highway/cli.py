@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 
@@ -24,7 +25,8 @@ def _train_all(args: argparse.Namespace) -> int:
     from hrl_highway.config import load_config
     from hrl_highway.pipeline import train_all
 
-    train_all(load_config(args.profile), args.run_dir, force=args.force, progress=not args.no_progress)
+    train_all(load_config(args.profile), args.run_dir, force=args.force, progress=not args.no_progress,
+              command=args.command_line)
     return 0
 
 
@@ -34,7 +36,7 @@ def _train(args: argparse.Namespace) -> int:
 
     config = load_config(args.profile)
     record = train_stage(config.stages[args.stage], config, args.run_dir, force=args.force,
-                         progress=not args.no_progress)
+                         progress=not args.no_progress, command=args.command_line)
     print(summary_table({args.stage: record}))
     return 0
 
@@ -67,7 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    args.command_line = shlex.join(["hrl-highway", *argv])
     try:
         return args.func(args)
     except KeyboardInterrupt:

@@ -56,6 +56,7 @@ STAGE_RULES: dict[str, check.Rule] = {
     "learner": check.choice(*MASTER_LEARNERS),
     "checkpoint_freq": check.integer(1),
     "eval_episodes": check.integer(1),
+    "log_interval": check.integer(1),
     "env_config": check.anything(),
     "hyperparams": check.anything(),
 }
@@ -75,6 +76,7 @@ class StageConfig:
     :param vec_env: vector-env layout
     :param checkpoint_freq: env steps between checkpoints
     :param eval_episodes: episodes of the stage's short evaluation
+    :param log_interval: learner iterations (updates) between two log dumps to TensorBoard
     :param env_config: config of the env
     :param hyperparams: learner constructor arguments
     """
@@ -87,6 +89,7 @@ class StageConfig:
     vec_env: str = "multi"
     checkpoint_freq: int = 500_000
     eval_episodes: int = 20
+    log_interval: int = 10
     env_config: dict[str, Any] = field(default_factory=dict)
     hyperparams: dict[str, Any] = field(default_factory=dict)
 
@@ -273,7 +276,8 @@ def load_config(profile: str | Path) -> PipelineConfig:
             learner=learner,
             env_config=env_config,
             hyperparams=hyperparams,
-            **{k: section[k] for k in ("total_timesteps", "n_envs", "vec_env", "checkpoint_freq", "eval_episodes")
+            **{k: section[k] for k in ("total_timesteps", "n_envs", "vec_env", "checkpoint_freq", "eval_episodes",
+                                  "log_interval")
                if k in section},
         )
     return PipelineConfig(profile=path.stem, source=str(path), seed=data.get("seed", 0), stages=stages)

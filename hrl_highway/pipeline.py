@@ -273,7 +273,7 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
     try:
         if remaining:
             model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=False,
-                        tb_log_name=stage.name)
+                        tb_log_name=stage.name, log_interval=stage.log_interval)
     except KeyboardInterrupt:
         checkpoint.save()
         model.get_env().close()
@@ -295,11 +295,12 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
 
 
 def train_all(pipeline: PipelineConfig, run_dir: Path, force: bool = False, progress: bool = True,
-              stages: list[str] | None = None) -> dict[str, dict[str, Any]]:
+              stages: list[str] | None = None, command: str | None = None) -> dict[str, dict[str, Any]]:
     """Train every stage in order (skipping finished ones) and print the summary table."""
     results = {}
     for name in stages or list(STAGES):
-        results[name] = train_stage(pipeline.stages[name], pipeline, run_dir, force=force, progress=progress)
+        results[name] = train_stage(pipeline.stages[name], pipeline, run_dir, force=force, progress=progress,
+                                    command=command)
     print(summary_table(results))
     return results
 

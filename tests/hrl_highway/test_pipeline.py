@@ -1,0 +1,119 @@
+"""The pipeline end to end on the smoke profile: stage folders, skipping, prerequisites, resuming."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+from stable_baselines3 import A2C
+
+import hrl_highway.envs  # noqa: F401
+from hrl_highway.cli import main
+from hrl_highway.config import STAGES
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("runs")
+    assert main(["train-all", "--profile", "smoke", "--run-dir", str(run_dir), "--no-progress"]) == 0
+    return run_dir
+
+
+def test_every_stage_folder_has_its_record(smoke_run, capsys):
+    for stage in STAGES:
+        folder = smoke_run / stage
+        done = json.loads((folder / "done.json").read_text())
+        assert done["stage"] == stage and done["timesteps"] >= 1
+        assert done["evaluation"]["episodes"] == 2.0
+        resolved = yaml.safe_load((folder / "config.yaml").read_text())
+        assert resolved["profile"] == "smoke" and resolved["stage"]["name"] == stage
+        assert "train-all" in (folder / "command.txt").read_text()
+        assert (folder / "git_revision.txt").read_text().strip()
+        assert any((folder / "tensorboard").rglob("events.out.tfevents.*"))
+        assert json.loads((folder / "evaluation.json").read_text()) == done["evaluation"]
+
+
+def test_maneuver_models_open_with_plain_a2c_and_master_with_maskable_a2c(smoke_run):
+    from hrl_highway.agents import MaskableA2C
+
+    env = gym.make("hrl_highway/LaneChangeLeft-v0")
+    obs, _ = env.reset(seed=0)
+    for role in ("lateral", "longitudinal"):
+        model = A2C.load(smoke_run / "lane_change_left" / f"{role}.zip", device="cpu")
+        action, _ = model.predict(obs[role], deterministic=True)
+        assert 0 <= int(action) < 9
+    master = MaskableA2C.load(smoke_run / "master" / "master.zip", device="cpu")
+    action, _ = master.predict(np.zeros(26, dtype=np.float32), action_masks=np.array([True, False, False]))
+    assert int(action) == 0
+
+
+def test_tensorboard_has_prefixed_learner_and_episode_keys(smoke_run):
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = next((smoke_run / "lane_keeping_right" / "tensorboard").rglob("events.out.tfevents.*"))
+    accumulator = EventAccumulator(str(events))
+    accumulator.Reload()
+    tags = set(accumulator.Tags()["scalars"])
+    assert {"lateral/policy_loss", "longitudinal/value_loss", "rollout/crash_rate"} <= tags
+
+
+def test_finished_stages_are_skipped(smoke_run, capsys):
+    before = {stage: (smoke_run / stage / "done.json").stat().st_mtime_ns for stage in STAGES}
+    started = time.time()
+    assert main(["train-all", "--profile", "smoke", "--run-dir", str(smoke_run), "--no-progress"]) == 0
+    assert time.time() - started < 10
+    assert {stage: (smoke_run / stage / "done.json").stat().st_mtime_ns for stage in STAGES} == before
+    table = capsys.readouterr().out
+    assert all(stage in table for stage in STAGES)
+
+
+def test_forced_stage_keeps_the_old_folder(smoke_run):
+    assert main(["train", "flat", "--profile", "smoke", "--run-dir", str(smoke_run), "--force", "--no-progress"]) == 0
+    assert list(smoke_run.glob("flat.replaced-*/done.json"))
+    assert (smoke_run / "flat" / "done.json").is_file()
+
+
+def test_missing_prerequisite_fails_at_once_naming_stage_and_command(tmp_path, capsys):
+    assert main(["train", "lane_change_left", "--profile", "smoke", "--run-dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "lane_keeping_left" in err and "hrl-highway train lane_keeping_left" in err
+    assert not (tmp_path / "lane_change_left" / "done.json").exists()
+
+
+def test_killed_stage_resumes_from_its_last_checkpoint(tmp_path):
+    profile = tmp_path / "resume.yaml"
+    profile.write_text(yaml.safe_dump({
+        "base": "smoke",
+        "stages": {"lane_keeping_left": {"total_timesteps": 6000, "checkpoint_freq": 400}},
+    }))
+    run_dir = tmp_path / "runs"
+    command = [sys.executable, "-m", "hrl_highway.cli", "train", "lane_keeping_left", "--profile", str(profile),
+               "--run-dir", str(run_dir), "--no-progress"]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    checkpoints = run_dir / "lane_keeping_left" / "checkpoints"
+    deadline = time.time() + 120
+    while time.time() < deadline and not list(checkpoints.glob("step_*")):
+        time.sleep(0.2)
+    time.sleep(0.5)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    folder = run_dir / "lane_keeping_left"
+    assert not (folder / "done.json").exists() and not (folder / "lateral.zip").exists()
+    complete = sorted(int(p.name.split("_")[1]) for p in checkpoints.glob("step_*"))
+    assert complete and complete[-1] < 6000
+    for step in complete:  # every checkpoint that looks finished is a loadable pair
+        assert {p.name for p in (checkpoints / f"step_{step}").glob("*.zip")} == {"lateral.zip", "longitudinal.zip"}
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    done = json.loads((folder / "done.json").read_text())
+    assert done["resumed_from"].endswith(f"step_{complete[-1]}")
+    assert done["timesteps"] >= 6000
+    assert A2C.load(folder / "lateral.zip", device="cpu").num_timesteps == done["timesteps"]
