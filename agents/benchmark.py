@@ -25,7 +25,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv
 
 from .maneuver_a2c import ManeuverA2C, paper_policy_kwargs
-from .vec_env import VEC_ENV_LAYOUTS, default_n_workers, make_maneuver_vec_env
+from .vec_env import VEC_ENV_LAYOUTS, make_maneuver_vec_env
 
 
 def _timed_learn(model: BaseAlgorithm, total_timesteps: int, warmup_timesteps: int) -> float:
@@ -74,6 +74,7 @@ def benchmark_training_throughput(
     warmup_timesteps: int = 3_200,
     repeats: int = 1,
     seed: int = 0,
+    step_in_process: bool = True,
     verbose: bool = True,
 ) -> list[dict[str, Any]]:
     """
@@ -88,12 +89,14 @@ def benchmark_training_throughput(
     :param n_envs: Number of envs
     :param total_timesteps: Timed training steps per measurement
     :param layouts: Layouts of :func:`~hrl_highway.agents.vec_env.make_maneuver_vec_env` to measure
-    :param n_workers: Workers of the ``"multi"`` layout (``None``: one per usable core)
+    :param n_workers: Parallel blocks of the ``"multi"`` layout (``None``: one per usable core)
     :param warmup_timesteps: Untimed training steps before each measurement
     :param repeats: Measurements per algorithm and layout (the best is kept)
     :param seed: Seed of the envs and algorithms
+    :param step_in_process: ``"multi"`` layout: this process steps one block of envs itself
     :param verbose: Print the table
-    :return: One row per layout: ``layout``, ``workers``, ``env_fps``, ``maneuver_a2c_fps``, ``a2c_fps``, ``ratio``
+    :return: One row per layout: ``layout``, ``workers`` (subprocesses), ``env_fps``, ``maneuver_a2c_fps``,
+        ``a2c_fps``, ``ratio``
     """
     th.set_num_threads(1)
     rows = []
@@ -101,7 +104,7 @@ def benchmark_training_throughput(
         if layout not in VEC_ENV_LAYOUTS:
             raise ValueError(f"Unknown layout {layout!r}; choose from {VEC_ENV_LAYOUTS}")
         env = make_maneuver_vec_env(env_id, n_envs=n_envs, n_workers=n_workers, env_kwargs=env_kwargs, seed=seed,
-                                    vec_env=layout)
+                                    vec_env=layout, step_in_process=step_in_process)
         try:
             env_fps = _env_only_throughput(env, n_steps=max(1, total_timesteps // (4 * n_envs)), seed=seed)
             pair = ManeuverA2C(env, seed=seed)
@@ -115,7 +118,7 @@ def benchmark_training_throughput(
                 plain_fps = max(plain_fps, _timed_learn(plain, total_timesteps, warmup_timesteps))
         finally:
             env.close()
-        workers = {"dummy": 0, "subproc": n_envs}.get(layout, n_workers or default_n_workers(n_envs))
+        workers = {"dummy": 0, "subproc": n_envs}.get(layout, len(getattr(env, "processes", ())))
         rows.append(dict(layout=layout, workers=workers, env_fps=env_fps, maneuver_a2c_fps=pair_fps, a2c_fps=plain_fps,
                          ratio=pair_fps / plain_fps))
         if verbose:
@@ -134,7 +137,7 @@ def format_table(rows: list[dict[str, Any]], n_envs: int) -> str:
     lines = [
         f"Training throughput, env steps/s over all {n_envs} envs",
         "",
-        "| layout | worker processes | env only (random actions) | ManeuverA2C | A2C MultiInputPolicy | ratio |",
+        "| layout | env subprocesses | env only (random actions) | ManeuverA2C | A2C MultiInputPolicy | ratio |",
         "|---|---:|---:|---:|---:|---:|",
     ]
     for row in rows:
@@ -154,14 +157,16 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--total-timesteps", type=int, default=32_000)
     parser.add_argument("--warmup-timesteps", type=int, default=3_200)
     parser.add_argument("--layouts", nargs="+", default=["multi", "subproc", "dummy"], choices=VEC_ENV_LAYOUTS)
-    parser.add_argument("--n-workers", type=int, default=None)
+    parser.add_argument("--n-workers", type=int, default=None, help="parallel blocks of the multi layout")
+    parser.add_argument("--no-step-in-process", action="store_true",
+                        help="multi layout: step every block in a subprocess (none in this process)")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     benchmark_training_throughput(
         args.env_id, env_kwargs=args.env_kwargs, n_envs=args.n_envs, total_timesteps=args.total_timesteps,
         layouts=args.layouts, n_workers=args.n_workers, warmup_timesteps=args.warmup_timesteps, repeats=args.repeats,
-        seed=args.seed,
+        seed=args.seed, step_in_process=not args.no_step_in_process,
     )
 
 

@@ -6,9 +6,10 @@ Three layouts build the same ``VecEnv`` API (auto-reset, ``terminal_observation`
 
 * ``"dummy"``: SB3's :class:`~stable_baselines3.common.vec_env.DummyVecEnv`, all envs in this process;
 * ``"subproc"``: SB3's :class:`~stable_baselines3.common.vec_env.SubprocVecEnv`, one process per env;
-* ``"multi"``: :class:`MultiEnvSubprocVecEnv` (this module), ``n_workers`` processes that each step a
-  contiguous block of envs one after the other. On a machine with few cores this avoids the
-  context switches and per-env pipe round trips of one process per env.
+* ``"multi"``: :class:`MultiEnvSubprocVecEnv` (this module): ``n_workers`` blocks of envs stepped in
+  parallel, one by this process and the others by worker subprocesses, each block's envs one after the
+  other. On a machine with few cores this avoids the context switches and per-env pipe round trips of
+  one process per env.
 
 :func:`make_maneuver_vec_env` builds any of them with SB3's :func:`~stable_baselines3.common.env_util.make_vec_env`
 (every env is wrapped in a ``Monitor``). ``python -m hrl_highway.agents.benchmark`` measures them.
@@ -18,7 +19,7 @@ import importlib
 import multiprocessing as mp
 import os
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -36,9 +37,10 @@ from stable_baselines3.common.vec_env.patch_gym import _patch_env
 from stable_baselines3.common.vec_env.subproc_vec_env import _stack_obs
 
 #: Layout used by :func:`make_maneuver_vec_env` (and ``ManeuverA2C`` given an env id) by default: the fastest
-#: for ManeuverA2C training with 32 envs on the 2-core machine in ``python -m hrl_highway.agents.benchmark``
-#: (LaneKeeping-v0: about 4,200-4,600 env steps/s, against 3,200-4,300 for "dummy" and about 1,900-2,400
-#: for "subproc", whose 32 processes mostly wait for the 2 cores).
+#: or tied for ManeuverA2C training with 32 envs on the shared 2-core machine in
+#: ``python -m hrl_highway.agents.benchmark`` (LaneKeeping-v0: about 4,200-5,300 env steps/s, "dummy"
+#: 3,200-5,200 depending on the other load of the machine, "subproc" about 1,900-2,400: its 32 processes
+#: mostly wait for the 2 cores).
 DEFAULT_VEC_ENV = "multi"
 
 VEC_ENV_LAYOUTS = ("dummy", "subproc", "multi")
@@ -71,106 +73,165 @@ def _preload_in_forkserver(start_method: str) -> None:
         mp.get_context("forkserver").set_forkserver_preload([__name__])
 
 
-def _worker(  # noqa: C901
+class _EnvBlock:
+    """
+    A block of envs and the commands of the worker protocol on them (SB3's ``SubprocVecEnv`` worker
+    protocol, for several envs): run in a worker process by :func:`_worker`, or in the parent process by
+    :class:`_InProcessConnection`. Commands that address envs carry the block-local indices of the envs.
+    The envs are built at the first command, so that a failing constructor is reported like any error.
+
+    :param env_fns: Functions that create the envs of the block
+    """
+
+    def __init__(self, env_fns: list[Callable[[], gym.Env]]):
+        self.env_fns = env_fns
+        self.envs: list[gym.Env] = []
+
+    def handle(self, cmd: str, data: Any) -> Any:  # noqa: C901
+        """
+        Execute one command.
+
+        :param cmd: The command
+        :param data: Its data
+        :return: The answer
+        """
+        # Import here to avoid a circular import (as SB3's worker does)
+        from stable_baselines3.common.env_util import is_wrapped
+
+        if not self.envs and cmd != "close":
+            self.envs = [_patch_env(env_fn()) for env_fn in self.env_fns]
+        envs = self.envs
+        if cmd == "step":
+            observations, rewards, dones, infos, reset_infos = [], [], [], [], {}
+            for local_idx, (env, action) in enumerate(zip(envs, data, strict=True)):
+                observation, reward, terminated, truncated, info = env.step(action)
+                # convert to SB3 VecEnv api
+                done = terminated or truncated
+                info["TimeLimit.truncated"] = truncated and not terminated
+                if done:
+                    # save final observation where user can get it, then reset
+                    info["terminal_observation"] = observation
+                    observation, reset_infos[local_idx] = env.reset()
+                observations.append(observation)
+                rewards.append(reward)
+                dones.append(done)
+                infos.append(info)
+            return _stack_obs(observations, envs[0].observation_space), np.stack(rewards), np.stack(dones), infos, reset_infos
+        if cmd == "reset":
+            observations, reset_infos_list = [], []
+            for env, (seed, options) in zip(envs, data, strict=True):
+                maybe_options = {"options": options} if options else {}
+                observation, reset_info = env.reset(seed=seed, **maybe_options)
+                observations.append(observation)
+                reset_infos_list.append(reset_info)
+            return _stack_obs(observations, envs[0].observation_space), reset_infos_list
+        if cmd == "render":
+            return [env.render() for env in envs]
+        if cmd == "close":
+            for env in envs:
+                env.close()
+            return None
+        if cmd == "get_spaces":
+            return envs[0].observation_space, envs[0].action_space
+        if cmd == "env_method":
+            indices, method_name, args, kwargs = data
+            return [envs[i].get_wrapper_attr(method_name)(*args, **kwargs) for i in indices]
+        if cmd == "get_attr":
+            indices, attr_name = data
+            return [envs[i].get_wrapper_attr(attr_name) for i in indices]
+        if cmd == "has_attr":
+            answer = True
+            for env in envs:
+                try:
+                    env.get_wrapper_attr(data)
+                except AttributeError:
+                    answer = False
+            return answer
+        if cmd == "set_attr":
+            indices, attr_name, value = data
+            for i in indices:
+                setattr(envs[i], attr_name, value)
+            return None
+        if cmd == "is_wrapped":
+            indices, wrapper_class = data
+            return [is_wrapped(envs[i], wrapper_class) for i in indices]
+        raise NotImplementedError(f"`{cmd}` is not implemented in the worker")
+
+    def answer(self, cmd: str, data: Any) -> tuple[bool, Any]:
+        """
+        Execute one command and wrap the outcome as the worker protocol sends it.
+
+        :param cmd: The command
+        :param data: Its data
+        :return: ``(True, answer)``, or ``(False, (exception, formatted traceback))`` if the command raised
+        """
+        try:
+            return True, self.handle(cmd, data)
+        except Exception as error:  # reported to the parent instead of killing the worker
+            return False, (error, traceback.format_exc())
+
+
+def _worker(
     remote: mp.connection.Connection,
     parent_remote: mp.connection.Connection,
     env_fns_wrapper: CloudpickleWrapper,
 ) -> None:
     """
-    Loop of one worker process of :class:`MultiEnvSubprocVecEnv`: the protocol of SB3's ``SubprocVecEnv``
-    worker, for a block of envs. Every command gets one answer ``(ok, payload)``; when a command raises,
-    ``ok`` is False and ``payload`` is ``(exception, formatted traceback)``, so the parent can re-raise it.
-    Commands that address envs carry the block-local indices of the envs.
+    Loop of one worker process of :class:`MultiEnvSubprocVecEnv`. Every command gets one answer
+    ``(ok, payload)`` (see :meth:`_EnvBlock.answer`), so that the parent can re-raise a worker's exception.
     """
-    # Import here to avoid a circular import (as SB3's worker does)
-    from stable_baselines3.common.env_util import is_wrapped
-
     parent_remote.close()
-    envs: list[gym.Env] = []
-    observation_space: spaces.Space | None = None
+    block = _EnvBlock(env_fns_wrapper.var)
     while True:
         try:
             cmd, data = remote.recv()
         except (EOFError, KeyboardInterrupt):
             break
         try:
-            if not envs and cmd != "close":
-                # Build the envs lazily inside the try so that a failing constructor is reported, not a hang
-                envs = [_patch_env(env_fn()) for env_fn in env_fns_wrapper.var]
-                observation_space = envs[0].observation_space
-            if cmd == "step":
-                observations, rewards, dones, infos, reset_infos = [], [], [], [], {}
-                for local_idx, (env, action) in enumerate(zip(envs, data, strict=True)):
-                    observation, reward, terminated, truncated, info = env.step(action)
-                    # convert to SB3 VecEnv api
-                    done = terminated or truncated
-                    info["TimeLimit.truncated"] = truncated and not terminated
-                    if done:
-                        # save final observation where user can get it, then reset
-                        info["terminal_observation"] = observation
-                        observation, reset_infos[local_idx] = env.reset()
-                    observations.append(observation)
-                    rewards.append(reward)
-                    dones.append(done)
-                    infos.append(info)
-                answer: Any = (_stack_obs(observations, observation_space), np.stack(rewards), np.stack(dones), infos, reset_infos)
-            elif cmd == "reset":
-                observations, reset_infos_list = [], []
-                for env, (seed, options) in zip(envs, data, strict=True):
-                    maybe_options = {"options": options} if options else {}
-                    observation, reset_info = env.reset(seed=seed, **maybe_options)
-                    observations.append(observation)
-                    reset_infos_list.append(reset_info)
-                answer = (_stack_obs(observations, observation_space), reset_infos_list)
-            elif cmd == "render":
-                answer = [env.render() for env in envs]
-            elif cmd == "close":
-                for env in envs:
-                    env.close()
-                remote.send((True, None))
-                remote.close()
-                break
-            elif cmd == "get_spaces":
-                answer = (envs[0].observation_space, envs[0].action_space)
-            elif cmd == "env_method":
-                indices, method_name, args, kwargs = data
-                answer = [envs[i].get_wrapper_attr(method_name)(*args, **kwargs) for i in indices]
-            elif cmd == "get_attr":
-                indices, attr_name = data
-                answer = [envs[i].get_wrapper_attr(attr_name) for i in indices]
-            elif cmd == "has_attr":
-                answer = True
-                for env in envs:
-                    try:
-                        env.get_wrapper_attr(data)
-                    except AttributeError:
-                        answer = False
-            elif cmd == "set_attr":
-                indices, attr_name, value = data
-                for i in indices:
-                    setattr(envs[i], attr_name, value)
-                answer = None
-            elif cmd == "is_wrapped":
-                indices, wrapper_class = data
-                answer = [is_wrapped(envs[i], wrapper_class) for i in indices]
-            else:
-                raise NotImplementedError(f"`{cmd}` is not implemented in the worker")
-            remote.send((True, answer))
+            ok, payload = block.answer(cmd, data)
+            try:
+                remote.send((ok, payload))
+            except Exception:  # the exception itself cannot be pickled
+                remote.send((False, (RuntimeError(str(payload[0])), payload[1])))
         except KeyboardInterrupt:
             break
-        except Exception as error:  # report to the parent instead of dying silently
-            text = traceback.format_exc()
-            try:
-                remote.send((False, (error, text)))
-            except Exception:  # the exception itself cannot be pickled
-                remote.send((False, (RuntimeError(str(error)), text)))
+        if cmd == "close":
+            remote.close()
+            break
+
+
+class _InProcessConnection:
+    """
+    Stands in for the pipe to a worker, for the block of envs that :class:`MultiEnvSubprocVecEnv` steps in
+    its own process: a command is executed when its answer is received, so that it runs while the
+    worker processes execute theirs.
+
+    :param env_fns: Functions that create the envs of the block
+    """
+
+    def __init__(self, env_fns: list[Callable[[], gym.Env]]):
+        self.block = _EnvBlock(env_fns)
+        self._pending: tuple[str, Any] | None = None
+
+    def send(self, message: tuple[str, Any]) -> None:
+        self._pending = message
+
+    def recv(self) -> tuple[bool, Any]:
+        assert self._pending is not None, "recv() without a command"
+        (cmd, data), self._pending = self._pending, None
+        return self.block.answer(cmd, data)
+
+    def close(self) -> None:
+        pass
 
 
 class MultiEnvSubprocVecEnv(VecEnv):
     """
-    Vectorized env that runs ``len(env_fns)`` environments in ``n_workers`` subprocesses, each worker
-    stepping a contiguous block of environments sequentially (env ``i`` lives in the worker whose block
-    contains ``i``; blocks differ in size by at most one).
+    Vectorized env that splits ``len(env_fns)`` environments into ``n_workers`` contiguous blocks (sizes
+    differ by at most one) stepped in parallel, each block's envs one after the other: with
+    ``step_in_process`` (the default) block 0 is stepped by this process itself (while the others work)
+    and each other block by a worker subprocess, so that 2 cores are used by 2 processes; without it,
+    every block has its own worker subprocess.
 
     Behaviour is that of SB3's :class:`~stable_baselines3.common.vec_env.SubprocVecEnv` (same order of
     envs, auto-reset with ``info["terminal_observation"]`` and ``info["TimeLimit.truncated"]``,
@@ -179,10 +240,11 @@ class MultiEnvSubprocVecEnv(VecEnv):
     traceback as a note). Workers only run environments; they never use torch.
 
     :param env_fns: Functions that create the environments (called inside the workers)
-    :param n_workers: Number of worker processes; ``None`` means one per usable CPU core,
-        at most one per env (:func:`default_n_workers`)
+    :param n_workers: Number of blocks stepped in parallel (processes, this one included with
+        ``step_in_process``); ``None`` means one per usable CPU core, at most one per env (:func:`default_n_workers`)
     :param start_method: Start method of the subprocesses, as for ``SubprocVecEnv``:
         ``None`` means ``"forkserver"`` where available, else ``"spawn"``
+    :param step_in_process: Step block 0 in this process rather than in a subprocess
     """
 
     def __init__(
@@ -190,6 +252,7 @@ class MultiEnvSubprocVecEnv(VecEnv):
         env_fns: list[Callable[[], gym.Env]],
         n_workers: int | None = None,
         start_method: str | None = None,
+        step_in_process: bool = True,
     ):
         self.waiting = False
         self.closed = False
@@ -201,6 +264,7 @@ class MultiEnvSubprocVecEnv(VecEnv):
         if not 1 <= n_workers <= n_envs:
             raise ValueError(f"n_workers must be between 1 and the number of envs ({n_envs}), got {n_workers}")
         self.n_workers = n_workers
+        self.step_in_process = step_in_process
 
         if start_method is None:
             # Fork is not a thread safe method (see SB3 issue #217)
@@ -215,46 +279,58 @@ class MultiEnvSubprocVecEnv(VecEnv):
         # Global env index -> (worker index, index inside the worker's block)
         self._env_location = [(worker, local) for worker, block in enumerate(self._blocks) for local in range(len(block))]
 
-        self.remotes, self.work_remotes = zip(*[ctx.Pipe() for _ in range(n_workers)], strict=True)
+        self.remotes: list[Any] = []
         self.processes = []
-        for work_remote, remote, block in zip(self.work_remotes, self.remotes, self._blocks, strict=True):
+        for worker, block in enumerate(self._blocks):
             block_fns = [env_fns[i] for i in block]
+            if worker == 0 and step_in_process:
+                self.remotes.append(_InProcessConnection(block_fns))
+                continue
+            remote, work_remote = ctx.Pipe()
             args = (work_remote, remote, CloudpickleWrapper(block_fns))
             # daemon=True: if the main process crashes, we should not cause things to hang
             process = ctx.Process(target=_worker, args=args, daemon=True)  # type: ignore[attr-defined]
             process.start()
             self.processes.append(process)
             work_remote.close()
+            self.remotes.append(remote)
 
-        self.remotes[0].send(("get_spaces", None))
-        observation_space, action_space = self._recv(0)
-        # Build the other workers' envs now too (in parallel), so that errors surface at construction
-        for worker in range(1, n_workers):
-            self.remotes[worker].send(("get_spaces", None))
-        for worker in range(1, n_workers):
-            self._recv(worker)
+        # Build every block's envs now (in parallel), so that errors surface at construction
+        for remote in self.remotes:
+            remote.send(("get_spaces", None))
+        observation_space, action_space = self._gather(range(n_workers))[0]
 
         super().__init__(n_envs, observation_space, action_space)
 
-    def _recv(self, worker: int) -> Any:
+    def _gather(self, workers: Iterable[int]) -> list[Any]:
         """
-        Receive the answer of one worker; re-raise a worker-side exception here.
+        Receive the answers of the given workers (each was sent one command). All answers are received
+        before a worker-side exception is re-raised here, so that no answer is left in a pipe.
 
-        :param worker: Index of the worker
-        :return: The payload of the answer
+        :param workers: Indices of the workers
+        :return: The payloads of the answers, in the order of ``workers``
         """
-        try:
-            ok, payload = self.remotes[worker].recv()
-        except (EOFError, ConnectionResetError) as error:
-            raise RuntimeError(f"Worker {worker} of MultiEnvSubprocVecEnv died") from error
-        if not ok:
-            error, text = payload
-            note = f"Raised in worker {worker} of MultiEnvSubprocVecEnv:\n{text}"
-            if not hasattr(error, "add_note"):  # Python < 3.11
-                raise RuntimeError(note) from error
-            error.add_note(note)
-            raise error
-        return payload
+        payloads, first_error = [], None
+        for worker in workers:
+            try:
+                ok, payload = self.remotes[worker].recv()
+            except (EOFError, ConnectionResetError) as error:
+                ok, payload = False, (RuntimeError(f"Worker {worker} of MultiEnvSubprocVecEnv died: {error!r}"), "")
+            if not ok and first_error is None:
+                error, text = payload
+                note = f"Raised in worker {worker} of MultiEnvSubprocVecEnv:\n{text}"
+                if hasattr(error, "add_note"):
+                    error.add_note(note)
+                else:  # Python < 3.11
+                    error = RuntimeError(note)
+                first_error = error
+            payloads.append(payload)
+        if first_error is not None:
+            raise first_error
+        return payloads
+
+    def _gather_all(self) -> list[Any]:
+        return self._gather(range(self.n_workers))
 
     def step_async(self, actions: np.ndarray) -> None:
         for remote, env_slice in zip(self.remotes, self._slices, strict=True):
@@ -262,8 +338,8 @@ class MultiEnvSubprocVecEnv(VecEnv):
         self.waiting = True
 
     def step_wait(self) -> VecEnvStepReturn:
-        results = [self._recv(worker) for worker in range(self.n_workers)]
         self.waiting = False
+        results = self._gather_all()
         observations, rewards, dones, infos = [], [], [], []
         for env_slice, (observation, reward, done, info, reset_infos) in zip(self._slices, results, strict=True):
             observations.append(observation)
@@ -277,7 +353,7 @@ class MultiEnvSubprocVecEnv(VecEnv):
     def reset(self) -> VecEnvObs:
         for remote, env_slice in zip(self.remotes, self._slices, strict=True):
             remote.send(("reset", list(zip(self._seeds[env_slice], self._options[env_slice], strict=True))))
-        results = [self._recv(worker) for worker in range(self.n_workers)]
+        results = self._gather_all()
         observations = []
         for env_slice, (observation, reset_infos) in zip(self._slices, results, strict=True):
             observations.append(observation)
@@ -297,7 +373,7 @@ class MultiEnvSubprocVecEnv(VecEnv):
             try:
                 remote.send(("close", None))
                 remote.recv()
-            except (BrokenPipeError, EOFError):  # worker already gone
+            except (BrokenPipeError, EOFError, ConnectionResetError):  # worker already gone
                 pass
         for process in self.processes:
             process.join()
@@ -310,7 +386,7 @@ class MultiEnvSubprocVecEnv(VecEnv):
             return super().get_images()  # warns, as SubprocVecEnv does
         for remote in self.remotes:
             remote.send(("render", None))
-        return [image for worker in range(self.n_workers) for image in self._recv(worker)]
+        return [image for images in self._gather_all() for image in images]
 
     def _per_worker(self, indices: VecEnvIndices) -> tuple[list[int], dict[int, list[int]]]:
         """
@@ -338,14 +414,14 @@ class MultiEnvSubprocVecEnv(VecEnv):
         global_indices, groups = self._per_worker(indices)
         for worker, local_indices in groups.items():
             self.remotes[worker].send((cmd, (local_indices, *payload)))
-        answers = {worker: iter(self._recv(worker)) for worker in groups}
+        answers = {worker: iter(payload) for worker, payload in zip(groups, self._gather(groups), strict=True)}
         return [next(answers[self._env_location[idx][0]]) for idx in global_indices]
 
     def has_attr(self, attr_name: str) -> bool:
         """Check if an attribute exists for a vectorized environment. (see base class)."""
         for remote in self.remotes:
             remote.send(("has_attr", attr_name))
-        return all([self._recv(worker) for worker in range(self.n_workers)])
+        return all(self._gather_all())
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         """Return attribute from vectorized environment (see base class)."""
@@ -356,8 +432,7 @@ class MultiEnvSubprocVecEnv(VecEnv):
         _, groups = self._per_worker(indices)
         for worker, local_indices in groups.items():
             self.remotes[worker].send(("set_attr", (local_indices, attr_name, value)))
-        for worker in groups:
-            self._recv(worker)
+        self._gather(groups)
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
         """Call instance methods of vectorized environments."""
@@ -426,6 +501,7 @@ def make_maneuver_vec_env(
     vec_env: str = DEFAULT_VEC_ENV,
     start_method: str | None = None,
     monitor_dir: str | None = None,
+    step_in_process: bool = True,
 ) -> VecEnv:
     """
     Build ``n_envs`` monitored copies of an environment in one of the layouts of this module,
@@ -436,13 +512,15 @@ def make_maneuver_vec_env(
     :param env_id: A registered gymnasium env id (``"module:EnvId"`` imports ``module`` first),
         or a callable returning an env (e.g. the env class)
     :param n_envs: Number of environments
-    :param n_workers: Worker processes of the ``"multi"`` layout (``None``: one per usable core); ignored otherwise
+    :param n_workers: Parallel blocks of the ``"multi"`` layout (``None``: one per usable core); ignored otherwise
     :param env_kwargs: Keyword arguments of the env constructor (e.g. ``{"lane": "right"}``)
     :param seed: Seed of the first reset of env 0 (env ``i`` gets ``seed + i``); ``None`` for random
     :param vec_env: ``"multi"`` (:class:`MultiEnvSubprocVecEnv`), ``"subproc"`` (SB3's ``SubprocVecEnv``,
         one process per env) or ``"dummy"`` (SB3's ``DummyVecEnv``, no subprocess)
     :param start_method: Start method of the subprocesses (``None``: ``"forkserver"`` where available)
     :param monitor_dir: Folder for the ``Monitor`` CSV files (``None``: no files)
+    :param step_in_process: ``"multi"`` layout: this process steps the first block of envs itself
+        (``n_workers - 1`` subprocesses) rather than leaving every block to a subprocess
     :return: The vectorized env
     """
     env_fn = _RegisteredEnvMaker(resolve_env_spec(env_id)) if isinstance(env_id, str) else env_id
@@ -456,7 +534,7 @@ def make_maneuver_vec_env(
         vec_env_kwargs = {"start_method": start_method}
     elif vec_env == "multi":
         vec_env_cls = MultiEnvSubprocVecEnv
-        vec_env_kwargs = {"n_workers": n_workers, "start_method": start_method}
+        vec_env_kwargs = {"n_workers": n_workers, "start_method": start_method, "step_in_process": step_in_process}
     else:
         raise ValueError(f"vec_env must be one of {VEC_ENV_LAYOUTS}, got {vec_env!r}")
     return make_vec_env(

@@ -301,7 +301,7 @@ def test_missing_learner_rewards_is_explained():
 def test_training_on_multi_env_worker_layout():
     env = make_env(n_envs=4, vec_env="multi")
     try:
-        assert isinstance(env, MultiEnvSubprocVecEnv) and env.n_workers == 2
+        assert isinstance(env, MultiEnvSubprocVecEnv) and env.n_workers == 2 and len(env.processes) == 1
         model = make_model(env)
         model.learn(80)
         assert model.num_timesteps == 80
@@ -309,12 +309,15 @@ def test_training_on_multi_env_worker_layout():
         env.close()
 
 
-def test_multi_env_worker_vec_env_matches_dummy():
+@pytest.mark.parametrize("step_in_process", [True, False])
+def test_multi_env_worker_vec_env_matches_dummy(step_in_process):
     n_envs = 5  # uneven blocks: 3 + 2
     env_kwargs = dict(episode_length=3)
-    multi = MultiEnvSubprocVecEnv([lambda: ToyManeuverEnv(**env_kwargs) for _ in range(n_envs)], n_workers=2)
+    multi = MultiEnvSubprocVecEnv([lambda: ToyManeuverEnv(**env_kwargs) for _ in range(n_envs)], n_workers=2,
+                                  step_in_process=step_in_process)
     dummy = DummyVecEnv([lambda: ToyManeuverEnv(**env_kwargs) for _ in range(n_envs)])
     try:
+        assert len(multi.processes) == (1 if step_in_process else 2)
         for vec_env in (multi, dummy):
             vec_env.seed(11)
             vec_env.set_options({"unused": True})
@@ -364,3 +367,29 @@ def test_benchmark_reports_both_algorithms(capsys):
     main(["--env-id", TOY_ENV_ID, "--env-kwargs", '{"episode_length": 4}', "--n-envs", "4", "--total-timesteps", "80",
           "--warmup-timesteps", "0", "--layouts", "dummy"])
     assert "| dummy | 0 |" in capsys.readouterr().out
+
+
+def test_worker_errors_are_reraised_with_their_type():
+    class Failing(ToyManeuverEnv):
+        fail = False
+
+        def step(self, action):
+            if self.fail:
+                raise ArithmeticError("boom in step")
+            return super().step(action)
+
+    actions = np.zeros((4, 2), dtype=np.int64)
+    for step_in_process in (True, False):
+        env = MultiEnvSubprocVecEnv([Failing] * 4, n_workers=2, step_in_process=step_in_process)
+        try:
+            env.reset()
+            env.set_attr("fail", True, indices=[0])  # only the first block fails
+            with pytest.raises(ArithmeticError, match="boom in step"):
+                env.step(actions)
+            # Every worker's answer was collected: the next commands get their own answers
+            env.set_attr("fail", False)
+            assert env.get_attr("fail") == [False] * 4
+            obs, rewards, dones, infos = env.step(actions)
+            assert rewards.shape == (4,) and len(infos) == 4
+        finally:
+            env.close()
