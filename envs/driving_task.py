@@ -22,6 +22,7 @@ class DrivingTaskEnv(TwoLaneHighwayEnv):
     """``hrl_highway/DrivingTask-v0``: reach the destination fast and safely."""
 
     NETWORKS = ("master", "master")
+    DESTINATION_PASSED_BOUND = -5.0  # [m] the episode ends within one step (about 1 m) past the destination
 
     def _outcome(self) -> tuple[bool, bool]:
         """``(passed, reached)``: whether the destination was passed, and in the right lane."""

@@ -97,6 +97,8 @@ class TwoLaneHighwayEnv(AbstractEnv):
     """
 
     NETWORKS: tuple[str, str] = ("master", "master")
+    #: lowest D_D [m] when the episode ends at the destination (None: it may be passed by the road's length)
+    DESTINATION_PASSED_BOUND: float | None = None
     #: highway-env keys we keep, checked only loosely (rendering)
     _RENDER_KEYS = (
         "screen_width", "screen_height", "centering_position", "scaling", "show_trajectories",
@@ -200,6 +202,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
             max_destination=c["destination_distance"][1],
             road_length=c["road_length"],
         )
+        self.bounds_low[INDEX["D_D"]] = self.DESTINATION_PASSED_BOUND or -c["road_length"]
         limit_values = [self.lane_limits_kmh[LEFT][1], self.lane_limits_kmh[LEFT][0],
                         self.lane_limits_kmh[RIGHT][1], self.lane_limits_kmh[RIGHT][0]]
         self.bounds_high[[INDEX["V_LU"], INDEX["V_LL"], INDEX["V_RU"], INDEX["V_RL"]]] = np.maximum(
