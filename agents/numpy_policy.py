@@ -45,16 +45,6 @@ NPZ_FORMAT_VERSION = 1
 TORCH_ACTIVATIONS = {"Tanh": "tanh", "ReLU": "relu", "ELU": "elu"}
 
 
-def _fold_box_scaling(weight: np.ndarray, bias: np.ndarray, observation_space: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Fold ``x -> (x - center) * inverse_half`` (:class:`~hrl_highway.agents.features.BoxScaling`)
-    into the first layer: ``W' = W * inverse_half``, ``b' = b - W' @ center``."""
-    from hrl_highway.agents.features import box_scaling
-
-    center, inverse_half = box_scaling(observation_space)
-    folded = weight.astype(np.float64) * inverse_half[None, :]
-    return folded.astype(weight.dtype), (bias.astype(np.float64) - folded @ center).astype(bias.dtype)
-
-
 class NumpyPolicy:
     """
     Deterministic numpy forward pass of the actor of an SB3 actor-critic ``MlpPolicy``.
@@ -135,13 +125,10 @@ class NumpyPolicy:
         from stable_baselines3.common.torch_layers import FlattenExtractor
         from torch import nn
 
-        from hrl_highway.agents.features import BoxScaling
-
         policy = getattr(model, "policy", model)
-        if not isinstance(policy.pi_features_extractor, (FlattenExtractor, BoxScaling)):
+        if not isinstance(policy.pi_features_extractor, FlattenExtractor):
             raise ValueError(
-                "Only FlattenExtractor and BoxScaling features extractors are supported, got "
-                f"{type(policy.pi_features_extractor).__name__}"
+                f"Only the default FlattenExtractor is supported, got {type(policy.pi_features_extractor).__name__}"
             )
         _check_spaces(policy.observation_space, policy.action_space)
         weights, biases, activations = [], [], []
@@ -165,8 +152,6 @@ class NumpyPolicy:
             raise ValueError(f"action_net must be a Linear layer, got {policy.action_net!r}")
         weights.append(policy.action_net.weight.detach().cpu().numpy())
         biases.append(policy.action_net.bias.detach().cpu().numpy())
-        if isinstance(policy.pi_features_extractor, BoxScaling):  # hrl-highway: fold the scaling into layer 0
-            weights[0], biases[0] = _fold_box_scaling(weights[0], biases[0], policy.observation_space)
         return cls._from_spaces(
             weights,
             biases,
@@ -198,13 +183,9 @@ class NumpyPolicy:
         data, params, _ = load_from_zip_file(path, device="cpu")
         assert data is not None
         policy_kwargs: dict[str, Any] = data.get("policy_kwargs", {}) or {}
-        from hrl_highway.agents.features import BoxScaling
-
         extractor = policy_kwargs.get("features_extractor_class", FlattenExtractor)
-        if extractor not in (FlattenExtractor, BoxScaling):
-            raise ValueError(
-                f"Only FlattenExtractor and BoxScaling features extractors are supported, got {extractor.__name__}"
-            )
+        if extractor is not FlattenExtractor:
+            raise ValueError(f"Only the default FlattenExtractor is supported, got {extractor.__name__}")
         state = params["policy"]
         # ActorCriticPolicy's default activation_fn, used by A2C / PPO unless policy_kwargs override it
         activation_fn = policy_kwargs.get("activation_fn")
@@ -215,8 +196,6 @@ class NumpyPolicy:
         biases = [state[f"{prefix}{i}.bias"].cpu().numpy() for i in indices]
         weights.append(state["action_net.weight"].cpu().numpy())
         biases.append(state["action_net.bias"].cpu().numpy())
-        if extractor is BoxScaling:  # hrl-highway: fold the scaling into layer 0
-            weights[0], biases[0] = _fold_box_scaling(weights[0], biases[0], data["observation_space"])
         return cls._from_spaces(
             weights, biases, activation_name, data["observation_space"], data["action_space"], 1.0, dtype
         )
