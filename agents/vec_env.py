@@ -39,7 +39,7 @@ from stable_baselines3.common.vec_env.subproc_vec_env import _stack_obs
 #: Layout used by :func:`make_maneuver_vec_env` (and ``ManeuverA2C`` given an env id) by default: the fastest
 #: or tied for ManeuverA2C training with 32 envs on the shared 2-core machine in
 #: ``python -m hrl_highway.agents.benchmark`` (LaneKeeping-v0: about 4,200-5,300 env steps/s, "dummy"
-#: 3,200-5,200 depending on the other load of the machine, "subproc" about 1,900-2,400: its 32 processes
+#: 3,200-5,100 depending on the other load of the machine, "subproc" about 1,400-2,400: its 32 processes
 #: mostly wait for the 2 cores).
 DEFAULT_VEC_ENV = "multi"
 
