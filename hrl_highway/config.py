@@ -69,8 +69,9 @@ class StageConfig:
 
     :param name: stage name (a key of :data:`STAGES`)
     :param env_id: gymnasium id of the stage's env
-    :param learner: ``"maneuver_a2c"`` for maneuvers and the flat baseline, ``"maskable_a2c"`` or
-        ``"maskable_ppo"`` for the master
+    :param learner: ``"maneuver_a2c"`` for maneuvers and the flat baseline; for the master
+        ``"maskable_a2c"`` (semi-MDP :class:`~hrl_highway.agents.semi_mdp.SemiMDPMaskableA2C`) or
+        ``"maskable_ppo"`` (sb3-contrib's ``MaskablePPO``, which discounts per decision)
     :param total_timesteps: training budget [env steps, all envs together; master steps for the master]
     :param n_envs: parallel envs (the paper's parallel learners)
     :param vec_env: vector-env layout
@@ -171,12 +172,13 @@ def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict:
 
 
 def _learner_parameters(learner: str) -> dict[str, inspect.Parameter]:
-    from hrl_highway.agents import ManeuverA2C, MaskableA2C
+    from hrl_highway.agents import ManeuverA2C
+    from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
 
     if learner == "maneuver_a2c":
         cls = ManeuverA2C
     elif learner == "maskable_a2c":
-        cls = MaskableA2C
+        cls = SemiMDPMaskableA2C
     else:
         from sb3_contrib import MaskablePPO
 

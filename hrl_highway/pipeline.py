@@ -202,15 +202,31 @@ def build_model(stage: StageConfig, run_dir: Path, seed: int, resume_from: Path 
         return ManeuverA2C(stage.env_id, tensorboard_log=tensorboard, seed=seed, **common, **stage.hyperparams)
     venv = make_maneuver_vec_env(stage.env_id, n_envs=stage.n_envs, vec_env=stage.vec_env, env_kwargs=env_kwargs,
                                  seed=seed)
-    if stage.learner == "maskable_a2c":
-        from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C as learner_class
-    else:
-        from sb3_contrib import MaskablePPO as learner_class
+    learner_class = master_class(stage.learner)
     if resume_from is not None:
         return learner_class.load(resume_from / "master.zip", env=venv, tensorboard_log=tensorboard)
     hyperparams = dict(stage.hyperparams)
     hyperparams.setdefault("policy_kwargs", paper_policy_kwargs())
     return learner_class("MlpPolicy", venv, tensorboard_log=tensorboard, seed=seed, **hyperparams)
+
+
+def master_class(learner: str):
+    """The class of the master learner named in a profile."""
+    if learner == "maskable_ppo":
+        from sb3_contrib import MaskablePPO
+
+        return MaskablePPO
+    from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
+
+    return SemiMDPMaskableA2C
+
+
+def master_learner(folder: Path) -> str:
+    """The master learner recorded in a stage folder's ``config.yaml`` (default ``maskable_a2c``)."""
+    config = folder / "config.yaml"
+    if not config.is_file():
+        return "maskable_a2c"
+    return yaml.safe_load(config.read_text()).get("stage", {}).get("learner", "maskable_a2c")
 
 
 def load_stage_policy(run_dir: Path, stage: str):
@@ -220,9 +236,7 @@ def load_stage_policy(run_dir: Path, stage: str):
 
     folder = run_dir / stage
     if stage == "master":
-        from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
-
-        return SemiMDPMaskableA2C.load(folder / "master.zip", device="cpu")
+        return master_class(master_learner(folder)).load(folder / "master.zip", device="cpu")
     return ManeuverNetworks(*(NumpyPolicy.load_npz(folder / f"{role}.npz") for role in ROLES))
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -117,3 +118,17 @@ def test_killed_stage_resumes_from_its_last_checkpoint(tmp_path):
     assert done["resumed_from"].endswith(f"step_{complete[-1]}")
     assert done["timesteps"] >= 6000
     assert A2C.load(folder / "lateral.zip", device="cpu").num_timesteps == done["timesteps"]
+
+
+def test_maskable_ppo_is_selectable_as_the_master_learner(smoke_run, tmp_path):
+    from sb3_contrib import MaskablePPO
+
+    run_dir = tmp_path / "runs"
+    for stage in ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right"):
+        shutil.copytree(smoke_run / stage, run_dir / stage)
+    profile = tmp_path / "ppo.yaml"
+    profile.write_text(yaml.safe_dump({"base": "smoke", "stages": {"master": {
+        "learner": "maskable_ppo", "hyperparams": {"n_steps": 16, "batch_size": 16, "n_epochs": 1}}}}))
+    assert main(["train", "master", "--profile", str(profile), "--run-dir", str(run_dir), "--no-progress"]) == 0
+    model = MaskablePPO.load(run_dir / "master" / "master.zip", device="cpu")
+    assert model.num_timesteps >= 40
