@@ -1,0 +1,645 @@
+"""MP4 videos of evaluation episodes, one frame per 40 Hz simulation step, with an info panel.
+
+``hrl-highway video`` (``make video``) records episodes of a policy:
+
+- ``--policy hrl``: the master over the four maneuvers on ``ManeuverSelection-v0`` (one master step is
+  one option of many 40 Hz steps);
+- ``--policy flat``: the flat baseline on ``DrivingTask-v0``;
+- ``--policy lane_keeping_left`` (``_right``), ``lane_change_left`` (``_right``): one maneuver on its own
+  training scenario (a lane change hands over to the driving-in-lane networks of the new lane).
+
+Policies come from a run folder (``--run-dir``, as ``hrl-highway train-all`` writes it; default: the
+shipped policies in ``hrl_highway/pretrained/``) or, with ``--stand-ins``, from the hand-written stand-in
+controllers (:func:`~hrl_highway.envs.maneuver_selection.stand_in_policies`) under the rule-based
+:class:`RuleBasedMaster`, so that a video needs no training. With a run folder, each episode uses the
+stage's env config from its ``config.yaml`` (noise, traffic, option lengths, time limit), with the start
+and the destination of the ``--protocol``: ``paper`` (the paper's simulation: start on the low-speed
+right lane at a random speed, destination 800-1000 m ahead on the same lane) or ``random`` (random
+start and destination lanes, 500-1000 m ahead).
+
+Frames: every 40 Hz step of the episode is one frame showing the state after that step, including the
+steps inside a master option (through :class:`~hrl_highway.envs.maneuver_selection.ManeuverSelectionEnv`'s
+frame hook) and the hand-over steps that a lane-change env runs inside one env step (through
+highway-env's ``_automatic_rendering``). Both hooks call a ``RecordVideo``-like object's
+``_capture_frame``; :func:`record_episode` installs one. An episode of ``n`` simulation steps is a video
+of ``n`` frames, and at ``fps = 40`` it plays in real time. One known imprecision, in the lane-change envs
+only: their hand-over renders after every hand-over step including the last, which the caller renders
+again, so the frame of the completion step (the centre crossing the middle line) is missing and the
+final state is shown twice; the count of frames is still that of the steps.
+
+Each frame is highway-env's view of the road (with the env's lane limits and status line) above a panel:
+the active maneuver in colour (and the policy driving it), the master's action mask at its last
+decision (available maneuvers green, the chosen one framed), the simulated time, the speed (green
+within the current lane's limits, orange outside), the current lane and its limits, and the distance to
+the destination and its lane. Files are H.264 (libx264), yuv420p, with even frame dimensions, written
+under a temporary name and renamed when complete.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import hrl_highway.envs  # noqa: F401  (registration)
+from hrl_highway.envs.driving_task import DrivingTaskEnv
+from hrl_highway.envs.indicators import NAMES, SUBSETS
+from hrl_highway.envs.lane_change import LaneChangeEnv
+from hrl_highway.envs.lane_keeping import LaneKeepingEnv
+from hrl_highway.envs.maneuver_selection import (
+    DRIVING_IN_LANE,
+    LEFT_LANE_CHANGE,
+    MANEUVERS,
+    RIGHT_LANE_CHANGE,
+    ManeuverSelectionEnv,
+)
+from hrl_highway.envs.road import LANE_NAMES, LEFT
+
+#: ``act(observation, env) -> action``, as :func:`hrl_highway.evaluation.run_episodes` takes it
+Actor = Callable[[Any, gym.Env], Any]
+
+#: policies the ``video`` command records: env id and the stages whose models it needs
+POLICIES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "hrl": ("hrl_highway/ManeuverSelection-v0",
+            ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right", "master")),
+    "flat": ("hrl_highway/DrivingTask-v0", ("flat",)),
+    "lane_keeping_left": ("hrl_highway/LaneKeeping-v0", ("lane_keeping_left",)),
+    "lane_keeping_right": ("hrl_highway/LaneKeeping-v0", ("lane_keeping_right",)),
+    "lane_change_left": ("hrl_highway/LaneChangeLeft-v0", ("lane_keeping_left", "lane_change_left")),
+    "lane_change_right": ("hrl_highway/LaneChangeRight-v0", ("lane_keeping_right", "lane_change_right")),
+}
+#: start and destination of each ``--protocol`` (DrivingTask config keys)
+PROTOCOLS: dict[str, dict[str, Any]] = {
+    "paper": {"start_lane": "right", "destination_lane": "same", "destination_distance": [800.0, 1000.0]},
+    "random": {"start_lane": "random", "destination_lane": "random", "destination_distance": [500.0, 1000.0]},
+}
+#: what the panel calls each maneuver, and its colour
+MANEUVER_LABELS = ("driving in lane", "left lane change", "right lane change")
+MANEUVER_COLORS = ((110, 190, 255), (255, 175, 60), (235, 115, 235))
+MASK_LABELS = ("in lane", "left change", "right change")
+PANEL_HEIGHT = 76  # [px] below highway-env's view
+
+_BACKGROUND, _TEXT, _DIM = (28, 28, 32), (235, 235, 235), (140, 140, 150)
+_GOOD, _WARN, _OFF = (90, 200, 110), (255, 150, 50), (70, 70, 78)
+
+
+class VideoError(RuntimeError):
+    """A video cannot be made (unwritable output, missing policies); raised before any frame is rendered."""
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    """What :func:`record_episode` wrote.
+
+    :param path: the MP4 file
+    :param frames: frames written
+    :param width: frame width [px]
+    :param height: frame height [px]
+    :param fps: frame rate of the file (40 = real time)
+    :param steps: 40 Hz simulation steps of the episode (the env's own counter; equals ``frames``)
+    :param decisions: env steps of the episode (master decisions for ``hrl``)
+    :param outcome: how the episode ended, in words
+    :param maneuvers: the maneuver shown on each frame (a :data:`MANEUVERS` name, ``None`` for the flat policy)
+    """
+
+    path: Path
+    frames: int
+    width: int
+    height: int
+    fps: float
+    steps: int = 0
+    decisions: int = 0
+    outcome: str = ""
+    maneuvers: tuple[str | None, ...] = field(default=(), repr=False)
+
+    @property
+    def duration_s(self) -> float:
+        """Playing time of the file [s]."""
+        return self.frames / self.fps
+
+
+# ---------------------------------------------------------------------- the rule-based master
+class RuleBasedMaster:
+    """A hand-written master for videos and tests without training (``--stand-ins``).
+
+    From the master's (noisy) observation, the 26 indicators: within ``approach`` metres of the
+    destination (``D_D``) it wants the destination lane (``L_D``), farther away the high-speed left lane
+    (the task pays +1 per step there, +0.5 in the right lane). In the lane it wants it drives in lane;
+    in the other it chooses the lane change towards it, if the action mask allows it. Gap acceptance is
+    the lane-change policy's (the stand-in waits for a gap); a change that times out comes back to this
+    rule, which chooses it again.
+
+    :param approach: distance to the destination below which the destination lane is wanted [m]
+    """
+
+    def __init__(self, approach: float = 300.0) -> None:
+        self.approach = approach
+        names = [NAMES[i] for i in SUBSETS["master"]]
+        self._lane, self._destination_lane, self._distance = (names.index(n) for n in ("L_C", "L_D", "D_D"))
+
+    def __call__(self, observation: np.ndarray, env: gym.Env) -> int:
+        obs = np.asarray(observation, dtype=np.float64).reshape(-1)
+        lane = int(round(obs[self._lane]))
+        wanted = int(round(obs[self._destination_lane])) if obs[self._distance] < self.approach else LEFT
+        if wanted != lane:
+            action = LEFT_LANE_CHANGE if wanted == LEFT else RIGHT_LANE_CHANGE
+            if env.unwrapped.action_masks()[action]:
+                return action
+        return DRIVING_IN_LANE
+
+
+# ---------------------------------------------------------------------- the panel
+@dataclass
+class PanelState:
+    """What the panel shows besides the live simulation state.
+
+    :param maneuver: index into :data:`MANEUVERS` of the active maneuver, ``None`` for the flat policy
+    :param detail: which policy drives (a stage name), in small print beside the maneuver
+    :param mask: the master's action mask at its last decision, ``None`` without a master
+    :param decisions: master decisions (env steps) so far
+    :param title: the policy and where it came from, shown in the panel's corner
+    """
+
+    maneuver: int | None = None
+    detail: str = ""
+    mask: np.ndarray | None = None
+    decisions: int = 0
+    title: str = ""
+
+
+def _font(size: int):
+    """pygame's default font (made anew each time, 0.1 ms: closing a viewer quits pygame's font module,
+    which invalidates fonts kept from before)."""
+    import pygame
+
+    if not pygame.font.get_init():
+        pygame.font.init()
+    return pygame.font.Font(None, size)
+
+
+def simulation_env(env: gym.Env):
+    """The env that simulates at 40 Hz: the options env's driving task, or the env itself."""
+    unwrapped = env.unwrapped
+    return unwrapped.task if isinstance(unwrapped, ManeuverSelectionEnv) else unwrapped
+
+
+def live_state(env: gym.Env, state: PanelState) -> PanelState:
+    """``state`` with what the scenario itself tells about the active maneuver (a lane-change env's
+    hand-over to driving in lane, the maneuver of a single-maneuver env)."""
+    sim = env.unwrapped
+    if isinstance(sim, LaneChangeEnv):
+        target = LANE_NAMES[sim.TARGET_LANE]
+        if sim.completed:
+            return PanelState(DRIVING_IN_LANE, f"hand-over to lane_keeping_{target}", None, state.decisions,
+                              state.title)
+        maneuver = LEFT_LANE_CHANGE if sim.TARGET_LANE == LEFT else RIGHT_LANE_CHANGE
+        return PanelState(maneuver, f"lane_change_{target}", None, state.decisions, state.title)
+    if isinstance(sim, LaneKeepingEnv):
+        return PanelState(DRIVING_IN_LANE, f"lane_keeping_{sim.config['lane']}", None, state.decisions, state.title)
+    return state
+
+
+def draw_panel(env: gym.Env, state: PanelState, width: int, height: int = PANEL_HEIGHT) -> np.ndarray:
+    """The info panel for the current state of ``env`` as an ``(height, width, 3)`` uint8 image.
+
+    :param env: the recorded env (its simulation gives time, speed, lane and destination)
+    :param state: the maneuver and mask to show (see :class:`PanelState`)
+    :param width: panel width [px], the frame's
+    :param height: panel height [px]
+    """
+    import pygame
+
+    sim = simulation_env(env)
+    surface = pygame.Surface((width, height))
+    surface.fill(_BACKGROUND)
+    big, small = _font(26), _font(20)
+    x, y = 8, 6
+    # row 1: the active maneuver
+    if state.maneuver is None:
+        label, color = "FLAT POLICY", _TEXT
+    else:
+        label, color = MANEUVER_LABELS[state.maneuver].upper(), MANEUVER_COLORS[state.maneuver]
+    text = big.render(label, True, color)
+    surface.blit(text, (x, y))
+    detail = state.detail + (f"   decision {state.decisions}" if state.mask is not None else "")
+    surface.blit(small.render(detail, True, _DIM), (x + text.get_width() + 12, y + 5))
+    clock = big.render(f"t {sim.steps / sim.config['simulation_frequency']:6.2f} s", True, _TEXT)
+    surface.blit(clock, (width - clock.get_width() - 8, y))
+    # row 2: the master's action mask
+    y = 32
+    surface.blit(small.render("mask", True, _DIM), (x, y + 3))
+    cx = x + 48
+    if state.mask is None:
+        text = small.render("- (no master)", True, _DIM)
+        surface.blit(text, (cx, y + 3))
+        cx += text.get_width()
+    else:
+        cx = x + 48
+        for index, name in enumerate(MASK_LABELS):
+            chip = small.render(name, True, (20, 20, 20) if state.mask[index] else _DIM)
+            box = pygame.Rect(cx, y, chip.get_width() + 14, 20)
+            pygame.draw.rect(surface, _GOOD if state.mask[index] else _OFF, box, border_radius=4)
+            if index == state.maneuver:
+                pygame.draw.rect(surface, _TEXT, box.inflate(4, 4), width=2, border_radius=5)
+            surface.blit(chip, (cx + 7, y + 3))
+            cx = box.right + 10
+    if state.title:
+        title, room = state.title, width - cx - 24
+        while len(title) > 1 and small.size(title)[0] > room:  # a long run folder: keep its end
+            title = "..." + title[4:] if title.startswith("...") else "..." + title[1:]
+        text = small.render(title, True, _DIM)
+        surface.blit(text, (width - text.get_width() - 8, y + 3))
+    # row 3: speed, lane and destination
+    y = 56
+    lane = sim.current_lane()
+    lower, upper = sim.lane_limits_kmh[lane]
+    speed = sim.vehicle.u * 3.6
+    text = small.render(f"V {speed:5.1f} km/h", True, _GOOD if lower <= speed <= upper else _WARN)
+    surface.blit(text, (x, y))
+    cx = x + text.get_width() + 14
+    parts = [f"{LANE_NAMES[lane]} lane {lower:g}-{upper:g} km/h"]
+    if isinstance(sim, DrivingTaskEnv):
+        distance = sim.destination_x - sim.vehicle.x
+        parts.append(f"destination {distance:6.0f} m, {LANE_NAMES[sim.destination_lane]} lane")
+    surface.blit(small.render("   ".join(parts), True, _TEXT), (cx, y))
+    return np.ascontiguousarray(np.moveaxis(pygame.surfarray.array3d(surface), 0, 1))
+
+
+def compose_frame(view: np.ndarray, panel: np.ndarray) -> np.ndarray:
+    """``view`` above ``panel``, padded with black to even width and height (H.264 in yuv420p needs them).
+
+    :param view: highway-env's frame, ``(h, w, 3)`` uint8
+    :param panel: the info panel, ``(p, w, 3)`` uint8
+    """
+    frame = np.concatenate([view, panel], axis=0)
+    pad_h, pad_w = frame.shape[0] % 2, frame.shape[1] % 2
+    if pad_h or pad_w:
+        frame = np.pad(frame, ((0, pad_h), (0, pad_w), (0, 0)))
+    return frame
+
+
+# ---------------------------------------------------------------------- recording
+class _FrameHook:
+    """Takes the place of gymnasium's ``RecordVideo`` in the envs' frame hooks (they call
+    ``_capture_frame`` for steps inside an env step, and read ``recording``)."""
+
+    def __init__(self, capture: Callable[[], None]) -> None:
+        self._capture = capture
+        self.recording = True
+        self.frames_per_sec = 0  # set by highway-env, unused: the writer's fps is record_episode's
+
+    def _capture_frame(self) -> None:
+        if self.recording:
+            self._capture()
+
+
+def _outcome(info: dict[str, Any], terminated: bool, truncated: bool) -> str:
+    if info.get("crashed"):
+        return "collision"
+    if info.get("reached_destination"):
+        return "reached the destination"
+    if info.get("lane_departure"):
+        return "lane departure"
+    if "success" in info:
+        return "lane change succeeded" if info["success"] else "lane change failed"
+    if terminated and "reached_destination" in info:
+        return "passed the destination in the wrong lane"
+    if truncated:
+        return "time limit"
+    return "terminated" if terminated else "stopped"
+
+
+def open_writer(path: str | os.PathLike, fps: float):
+    """imageio's ffmpeg writer for H.264 (libx264) in yuv420p at ``fps``, frames kept at their size."""
+    import imageio
+
+    return imageio.get_writer(
+        str(path), format="FFMPEG", mode="I", fps=fps, codec="libx264", pixelformat="yuv420p",
+        macro_block_size=2, ffmpeg_log_level="error", ffmpeg_params=["-movflags", "+faststart"],
+    )
+
+
+def record_episode(env: gym.Env, act: Actor, path: str | os.PathLike, fps: float = 40.0,
+                   seed: int | None = None, title: str = "") -> VideoInfo:
+    """Run one episode of ``env`` with ``act`` and write every 40 Hz frame of it to an MP4 file.
+
+    The frame of the state after each simulation step is written (an episode of ``n`` steps gives
+    ``n`` frames), with the info panel of :func:`draw_panel` below highway-env's view. The file is
+    written under a temporary name beside ``path`` and renamed to ``path`` when complete (replacing a
+    file of that name); on an error the temporary file is removed.
+
+    :param env: an env of this project made with ``render_mode="rgb_array"`` (wrappers allowed)
+    :param act: ``act(observation, env) -> action``
+    :param path: the MP4 file to write (its folder must exist)
+    :param fps: frame rate of the file; 40 plays in real time
+    :param seed: seed of the episode's reset
+    :param title: text for the panel's corner (the policy)
+    :return: what was written
+    :raises ValueError: for an env without ``rgb_array`` rendering or a frame rate that is not positive
+    """
+    unwrapped = env.unwrapped
+    if getattr(unwrapped, "render_mode", None) != "rgb_array":
+        raise ValueError(f"record_episode needs an env made with render_mode='rgb_array', got {unwrapped.render_mode!r}")
+    if not fps > 0:
+        raise ValueError(f"fps must be positive, got {fps!r}")
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.part{path.suffix or '.mp4'}")
+    state = PanelState(title=title)
+    frames: list[int] = [0]
+    shown: list[str | None] = []
+    writer = None
+    size: tuple[int, int] | None = None
+
+    def capture() -> None:
+        current = live_state(env, state)
+        view = unwrapped.render()
+        frame = compose_frame(view, draw_panel(env, current, view.shape[1]))
+        if frame.shape[:2] != size:
+            raise RuntimeError(f"frame size changed during the episode: {frame.shape[:2]} after {size}")
+        writer.append_data(frame)
+        frames[0] += 1
+        shown.append(None if current.maneuver is None else MANEUVERS[current.maneuver])
+
+    hook = _FrameHook(capture)
+    try:
+        obs, _ = env.reset(seed=seed)
+        unwrapped.set_record_video_wrapper(hook)  # inner steps of options and hand-overs call the hook
+        view = unwrapped.render()  # the reset state: creates the viewer, gives the frame size (not written)
+        size = compose_frame(view, draw_panel(env, state, view.shape[1])).shape[:2]
+        writer = open_writer(tmp, fps)
+        master = isinstance(unwrapped, ManeuverSelectionEnv)
+        if not master and not isinstance(unwrapped, (LaneKeepingEnv, LaneChangeEnv)):
+            state.detail = "no maneuvers: one SP-Net and one AP-Net on all 26 indicators"
+        terminated = truncated = False
+        info: dict[str, Any] = {}
+        while not (terminated or truncated):
+            action = act(obs, env)
+            if master:
+                mask = unwrapped.action_masks()
+                choice = int(np.asarray(action).reshape(-1)[0])
+                state.maneuver = choice if 0 <= choice < len(mask) and mask[choice] else DRIVING_IN_LANE
+                lane = LANE_NAMES[unwrapped.task.current_lane()]
+                state.detail = (f"lane_keeping_{lane}" if state.maneuver == DRIVING_IN_LANE
+                                else f"lane_change_{'left' if state.maneuver == LEFT_LANE_CHANGE else 'right'}")
+                state.mask = mask
+            state.decisions += 1
+            obs, _, terminated, truncated, info = env.step(action)
+            capture()  # the step's last frame: the hooks render only the ones before it
+        writer.close()
+        writer = None
+        os.replace(tmp, path)
+    except BaseException:
+        if writer is not None:
+            try:
+                writer.close()
+            except Exception:  # noqa: BLE001 - the original error matters
+                pass
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        hook.recording = False
+    return VideoInfo(path=path, frames=frames[0], width=size[1], height=size[0], fps=float(fps),
+                     steps=int(simulation_env(env).steps), decisions=state.decisions,
+                     outcome=_outcome(info, terminated, truncated), maneuvers=tuple(shown))
+
+
+# ---------------------------------------------------------------------- policies and checks
+def _stage_files(stage: str) -> tuple[tuple[str, ...], ...]:
+    """Alternatives of files each model of a stage needs (any one of a tuple will do)."""
+    if stage == "master":
+        return (("master.zip",),)
+    return tuple((f"{role}.npz", f"{role}.zip") for role in ("lateral", "longitudinal"))
+
+
+def check_policies(run_dir: Path, policy: str, shipped: bool = False) -> None:
+    """Fail at once, naming every missing stage and the command that makes it.
+
+    :param run_dir: the run folder
+    :param policy: a key of :data:`POLICIES`
+    :param shipped: ``run_dir`` is the package's shipped-policy folder (changes the advice)
+    :raises VideoError: a stage's models are missing
+    """
+    needed = POLICIES[policy][1]
+    missing = []
+    for stage in needed:
+        if not (run_dir / stage).is_dir():
+            missing.append((stage, f"the folder {run_dir / stage}"))
+            continue
+        for alternatives in _stage_files(stage):
+            if not any((run_dir / stage / name).is_file() for name in alternatives):
+                missing.append((stage, " or ".join(str(run_dir / stage / name) for name in alternatives)))
+                break
+    if not missing:
+        return
+    names = ", ".join(repr(stage) for stage, _ in missing)
+    if shipped:
+        raise VideoError(
+            f"no shipped policies in {run_dir}: the video of --policy {policy} needs the stage(s) {names} "
+            f"({missing[0][1]} is missing). Train them with `make train-all` (it writes the run folder runs/) "
+            f"and pass --run-dir runs, or make a video without training with --stand-ins"
+        )
+    if not run_dir.is_dir():
+        raise VideoError(f"run folder {run_dir} does not exist; make it with: hrl-highway train-all --run-dir {run_dir}")
+    commands = " && ".join(f"hrl-highway train {stage} --run-dir {run_dir}" for stage, _ in missing)
+    raise VideoError(
+        f"run folder {run_dir} lacks the stage(s) {names} that --policy {policy} needs "
+        f"({missing[0][1]} is missing); make them with: {commands}"
+    )
+
+
+def check_output_dir(out: Path) -> None:
+    """Fail at once if videos cannot be written into ``out`` (created later, if missing).
+
+    :raises VideoError: naming ``out`` and why
+    """
+    if out.exists() and not out.is_dir():
+        raise VideoError(f"cannot write videos to {out}: it is a file, not a folder")
+    ancestor = out
+    while not ancestor.exists():
+        if ancestor.parent == ancestor:
+            break
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise VideoError(f"cannot write videos to {out}: {ancestor} is a file, not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise VideoError(f"cannot write videos to {out}: {ancestor} is not writable")
+
+
+def _load_pair(run_dir: Path, stage: str):
+    """A stage's two networks as a :class:`ManeuverNetworks` (``.npz`` exports, else the SB3 zips)."""
+    from hrl_highway.agents import NumpyPolicy
+    from hrl_highway.envs.maneuver_selection import ManeuverNetworks, load_network
+
+    if stage != "flat":
+        return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in ("lateral", "longitudinal")))
+    networks = []
+    for role in ("lateral", "longitudinal"):
+        npz, zip_file = run_dir / stage / f"{role}.npz", run_dir / stage / f"{role}.zip"
+        use_npz = npz.is_file() and (not zip_file.is_file() or npz.stat().st_mtime >= zip_file.stat().st_mtime)
+        networks.append(NumpyPolicy.load_npz(npz) if use_npz else NumpyPolicy.from_zip(zip_file))
+    return ManeuverNetworks(*networks)
+
+
+def _stage_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
+    """The env config a stage was trained with (its ``config.yaml``), or ``{}``."""
+    import yaml
+
+    path = run_dir / stage / "config.yaml"
+    if not path.is_file():
+        return {}
+    data = yaml.safe_load(path.read_text()) or {}
+    return dict((data.get("stage") or {}).get("env_config") or {})
+
+
+def build_episode(policy: str, run_dir: Path | None, protocol: str = "paper") -> tuple[str, dict[str, Any], Actor, str]:
+    """The env id, env config, actor and panel title of a ``video`` policy.
+
+    :param policy: a key of :data:`POLICIES`
+    :param run_dir: the run folder, ``None`` for the stand-ins (:class:`RuleBasedMaster` over
+        :func:`~hrl_highway.envs.maneuver_selection.stand_in_policies`)
+    :param protocol: a key of :data:`PROTOCOLS` (for ``hrl`` and ``flat``)
+    :raises VideoError: ``flat`` with stand-ins (there is no stand-in flat policy)
+    """
+    from hrl_highway.envs.controllers import LaneChangeController, LaneKeepingController
+    from hrl_highway.envs.maneuver_selection import pretrained_folder, stand_in_policies
+    from hrl_highway.evaluation import masked_model_actor, policy_actor
+
+    env_id, stages = POLICIES[policy]
+    if run_dir is None:
+        source = "stand-ins"
+    else:
+        source = "shipped policies" if Path(run_dir) == pretrained_folder() else str(run_dir)
+    main_stage = stages[-1]
+    config = {} if run_dir is None else _stage_env_config(run_dir, main_stage)
+    if policy in ("hrl", "flat"):
+        config.update(PROTOCOLS[protocol])
+        title = f"{policy} ({source}), {protocol} protocol"
+    else:
+        title = f"{policy} ({source})"
+    if policy.startswith("lane_keeping_"):
+        config["lane"] = policy.removeprefix("lane_keeping_")
+    if run_dir is None:
+        if policy == "flat":
+            raise VideoError("--stand-ins has no flat policy: record the flat baseline from a run folder "
+                             "(--run-dir, made by `hrl-highway train flat`), or use --stand-ins with --policy hrl")
+        if policy == "hrl":
+            config["maneuver_policies"] = stand_in_policies(config.get("lane_width", 3.75))
+            return env_id, config, RuleBasedMaster(), title
+        lane = policy.rsplit("_", 1)[1]
+        controller = (LaneKeepingController if policy.startswith("lane_keeping_") else LaneChangeController)(lane)
+        return env_id, config, policy_actor(controller), title
+    if policy == "hrl":
+        from hrl_highway.pipeline import load_stage_policy
+
+        config["maneuver_policies"] = str(run_dir)
+        return env_id, config, masked_model_actor(load_stage_policy(run_dir, "master")), title
+    if policy.startswith("lane_change_"):
+        config["handover_policy"] = _load_pair(run_dir, stages[0])
+    return env_id, config, policy_actor(_load_pair(run_dir, main_stage)), title
+
+
+def make_videos(policy: str = "hrl", run_dir: Path | None = None, stand_ins: bool = False, episodes: int = 2,
+                seed: int = 0, out: Path = Path("videos"), protocol: str = "paper",
+                fps: float = 40.0) -> list[VideoInfo]:
+    """Record ``episodes`` episodes (seeds ``seed``, ``seed + 1``, ...) of a policy into ``out``.
+
+    Files are named ``<policy>[-stand-ins]_<protocol>_seed<n>.mp4`` (single maneuvers without the
+    protocol). Everything is checked before the first frame: the output folder, the policies' files.
+
+    :param policy: a key of :data:`POLICIES`
+    :param run_dir: run folder; ``None``: the shipped policies in ``hrl_highway/pretrained/``
+    :param stand_ins: the stand-in controllers and :class:`RuleBasedMaster` instead of trained policies
+    :param episodes: number of episodes
+    :param seed: seed of the first episode
+    :param out: output folder (created if missing)
+    :param protocol: start and destination, a key of :data:`PROTOCOLS`
+    :param fps: frame rate of the files (40 = real time)
+    :raises VideoError: naming what is missing or unwritable
+    """
+    from hrl_highway.envs.maneuver_selection import pretrained_folder
+
+    if policy not in POLICIES:
+        raise VideoError(f"unknown policy {policy!r}; allowed: {list(POLICIES)}")
+    if protocol not in PROTOCOLS:
+        raise VideoError(f"unknown protocol {protocol!r}; allowed: {list(PROTOCOLS)}")
+    if episodes < 1:
+        raise VideoError(f"--episodes must be at least 1, got {episodes}")
+    if not 1 <= fps <= 240:
+        raise VideoError(f"--fps must be in 1..240 (40 = real time), got {fps:g}")
+    out = Path(out)
+    check_output_dir(out)
+    if stand_ins:
+        run_dir = None
+    else:
+        shipped = run_dir is None
+        run_dir = pretrained_folder() if shipped else Path(run_dir)
+        check_policies(run_dir, policy, shipped=shipped)
+    env_id, config, act, title = build_episode(policy, run_dir, protocol)
+    try:
+        import imageio_ffmpeg
+
+        imageio_ffmpeg.get_ffmpeg_exe()
+    except (ImportError, RuntimeError) as error:
+        raise VideoError(f"no ffmpeg for writing MP4 files ({error}): pip install imageio-ffmpeg") from error
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise VideoError(f"cannot write videos to {out}: {error}") from error
+    name = policy + ("-stand-ins" if stand_ins else "") + (f"_{protocol}" if policy in ("hrl", "flat") else "")
+    env = gym.make(env_id, config=config, render_mode="rgb_array")
+    written = []
+    try:
+        for episode in range(episodes):
+            episode_seed = seed + episode
+            written.append(record_episode(env, act, out / f"{name}_seed{episode_seed}.mp4", fps=fps,
+                                          seed=episode_seed, title=f"{title}, seed {episode_seed}"))
+    finally:
+        env.close()
+    return written
+
+
+# ---------------------------------------------------------------------- command line
+def _video_command(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
+    for info in make_videos(args.policy, args.run_dir, args.stand_ins, args.episodes, args.seed, args.out,
+                            args.protocol, args.fps):
+        print(f"{info.path}  ({info.frames} frames, {info.width}x{info.height}, {info.fps:g} fps, "
+              f"{info.duration_s:.1f} s, {info.outcome})", flush=True)
+    print(f"done in {time.perf_counter() - started:.1f} s", flush=True)
+    return 0
+
+
+def add_video_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register the ``video`` sub-command on the CLI's sub-parsers.
+
+    :param subparsers: what ``parser.add_subparsers()`` returned
+    :return: the sub-command's parser
+    """
+    parser = subparsers.add_parser(
+        "video", help="MP4 videos of evaluation episodes (every 40 Hz frame, with the active maneuver)",
+        description="Record evaluation episodes as MP4 (H.264) files, one frame per 40 Hz simulation step, "
+                    "with a panel showing the active maneuver, the master's action mask, speed, lane limits "
+                    "and the distance to the destination. Prints the paths it wrote.")
+    parser.add_argument("--policy", choices=list(POLICIES), default="hrl",
+                        help="hrl = master over the maneuvers (default), flat = the flat baseline, or one maneuver")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--run-dir", type=Path, default=None,
+                        help="run folder of trained stages (default: the shipped hrl_highway/pretrained/)")
+    source.add_argument("--stand-ins", action="store_true",
+                        help="stand-in controllers and a rule-based master: no training needed")
+    parser.add_argument("--episodes", type=int, default=2, help="episodes, one file each (default 2)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
+    parser.add_argument("--protocol", choices=list(PROTOCOLS), default="paper",
+                        help="start and destination of hrl and flat episodes: paper = start on the right lane, "
+                             "destination 800-1000 m ahead on it (default); random = random lanes, 500-1000 m")
+    parser.add_argument("--out", type=Path, default=Path("videos"), help="output folder (default: videos)")
+    parser.add_argument("--fps", type=float, default=40.0, help="frame rate; 40 = real time (default 40)")
+    parser.set_defaults(func=_video_command)
+    return parser
