@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install train-all test lint bench tensorboard clean-venv
+.PHONY: install train-all test lint bench tensorboard clean-venv video
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,9 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/hrl-highway bench-env
+
+video: $(STAMP)
+	$(BIN)/hrl-highway video
 
 clean-venv:
 	rm -rf $(VENV)
