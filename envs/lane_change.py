@@ -92,10 +92,10 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
     def _hand_over(self) -> bool:
         """Let the driving-in-lane policy of the new lane drive; True if it stays safe."""
         for _ in range(self.config["handover_steps"]):
+            self._automatic_rendering()  # the state before this step; the caller renders the last one
             self.action_type.act(self.handover_policy(self._handover_observation.observe()))
             self._advance()
             self.handover_steps_driven += 1
-            self._automatic_rendering()
             if self.vehicle.crashed or self.crossed_lane_lines(self.TARGET_LANE):
                 return False
         return True

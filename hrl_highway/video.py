@@ -22,10 +22,7 @@ steps inside a master option (through :class:`~hrl_highway.envs.maneuver_selecti
 frame hook) and the hand-over steps that a lane-change env runs inside one env step (through
 highway-env's ``_automatic_rendering``). Both hooks call a ``RecordVideo``-like object's
 ``_capture_frame``; :func:`record_episode` installs one. An episode of ``n`` simulation steps is a video
-of ``n`` frames, and at ``fps = 40`` it plays in real time. One known imprecision, in the lane-change envs
-only: their hand-over renders after every hand-over step including the last, which the caller renders
-again, so the frame of the completion step (the centre crossing the middle line) is missing and the
-final state is shown twice; the count of frames is still that of the steps.
+of ``n`` frames, and at ``fps = 40`` it plays in real time.
 
 Each frame is highway-env's view of the road (with the env's lane limits and status line) above a panel:
 the active maneuver in colour (and the policy driving it), the master's action mask at its last

@@ -94,7 +94,7 @@ def test_lane_change_video_includes_the_hand_over_steps(tmp_path):
     sim = env.unwrapped
     assert sim.handover_steps_driven == 40  # all inside the last env step
     assert info.frames == sim.steps == info.steps and info.decisions == sim.steps - 40
-    # the hand-over renders its 40 steps (the last one twice, the completion step never: see hrl_highway.video)
+    # the completion frame and the 40 hand-over frames show the new lane's driving-in-lane policy
     assert info.maneuvers.count("driving_in_lane") == 41 and info.maneuvers[-42] == "left_lane_change"
     assert info.outcome == "lane change succeeded"
     assert iio.immeta(tmp_path / "lc.mp4")["fps"] == 80.0
