@@ -4,20 +4,33 @@
 base: paper
 stages:
   lane_keeping_left:
-    total_timesteps: 2000000   # the paper's 50 epochs (1.6M) plus margin for our traffic
-    checkpoint_freq: 250000
+    total_timesteps: 1200000   # below the paper's 50 epochs (1.6M): 1M already drove 10/10 full episodes
+    checkpoint_freq: 200000
+    hyperparams:
+      # AP-Net entropy weight 0.05 instead of 0.01: at 0.01 its entropy collapses within 150k steps
+      # and it never learns to brake for a slower leader (95 % of deterministic 5000-step episodes
+      # ended in a rear-end collision after 2M steps); at 0.05, 0 of 10 after 1M steps
+      longitudinal_kwargs: {ent_coef: 0.05}
   lane_keeping_right:
-    total_timesteps: 2000000   # as the left lane
-    checkpoint_freq: 250000
+    total_timesteps: 1200000   # as the left lane
+    checkpoint_freq: 200000
+    hyperparams:
+      longitudinal_kwargs: {ent_coef: 0.05}   # as the left lane
   lane_change_right:
-    total_timesteps: 1500000   # below the paper's 60 epochs: the episodes are short and the budget tight
+    total_timesteps: 1500000   # below the paper's 60 epochs (1.92M): to fit the budget
     checkpoint_freq: 250000
+    hyperparams:
+      longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
   lane_change_left:
     total_timesteps: 1500000   # as the right lane change
     checkpoint_freq: 250000
+    hyperparams:
+      longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
   master:
     total_timesteps: 200000    # 6 epochs of master decisions: the paper's curve plateaus after about 10
     checkpoint_freq: 25000
   flat:
-    total_timesteps: 3000000   # the flat policy gets the budget of both driving-in-lane stages
+    total_timesteps: 2000000   # not given by the paper: more than one driving-in-lane stage
     checkpoint_freq: 250000
+    hyperparams:
+      longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
