@@ -42,6 +42,13 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export_pretrained(args: argparse.Namespace) -> int:
+    from hrl_highway.shipping import export_run
+
+    print(export_run(args.run_dir))
+    return 0
+
+
 def _bench_env(args: argparse.Namespace) -> int:
     from hrl_highway.benchmark import run
 
@@ -61,6 +68,10 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("stage", choices=list(STAGES))
     _pipeline_args(train)
     train.set_defaults(func=_train)
+    export = commands.add_parser("export-pretrained",
+                                 help="copy a finished run's policies into the package (hrl_highway/pretrained)")
+    export.add_argument("--run-dir", type=Path, default=Path("runs"), help="the finished run (default: runs)")
+    export.set_defaults(func=_export_pretrained)
     bench = commands.add_parser("bench-env", help="steps/s of every scenario against stock highway-env")
     bench.add_argument("--steps", type=int, default=20_000, help="steps per scenario (default 20000)")
     bench.add_argument("--stock-steps", type=int, default=2_000, help="steps of stock highway-v0 (default 2000)")

@@ -12,20 +12,12 @@ import time
 
 import gymnasium as gym
 import numpy as np
-import pytest
 import yaml
 from stable_baselines3 import A2C
 
 import hrl_highway.envs  # noqa: F401
 from hrl_highway.cli import main
 from hrl_highway.config import STAGES
-
-
-@pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory):
-    run_dir = tmp_path_factory.mktemp("runs")
-    assert main(["train-all", "--profile", "smoke", "--run-dir", str(run_dir), "--no-progress"]) == 0
-    return run_dir
 
 
 def test_every_stage_folder_has_its_record(smoke_run, capsys):

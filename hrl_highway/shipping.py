@@ -1,0 +1,61 @@
+"""Export a finished run's policies into the package (``hrl_highway/pretrained/<stage>/``).
+
+The exported models are the run's final models with a fresh (empty) optimizer state, which
+halves their size and changes nothing in inference: each maneuver network stays a plain SB3
+``A2C`` zip (``A2C.load``), the master a ``master.zip`` of its learner. Each stage folder also
+keeps the run's ``config.yaml``, ``evaluation.json`` and ``done.json``.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from hrl_highway.config import STAGES
+from hrl_highway.pipeline import DONE, ROLES, master_class, master_learner
+
+
+def pretrained_dir() -> Path:
+    """The package's folder of shipped policies."""
+    return Path(__file__).resolve().parent / "pretrained"
+
+
+def _fresh_optimizer(model) -> None:
+    policy = model.policy
+    policy.optimizer = policy.optimizer_class(policy.parameters(), lr=model.lr_schedule(1), **policy.optimizer_kwargs)
+
+
+def export_run(run_dir: Path, destination: Path | None = None) -> Path:
+    """Copy every finished stage of ``run_dir`` into ``destination`` (default: the package's folder).
+
+    :raises FileNotFoundError: naming a stage that is not finished and the command that makes it
+    """
+    from stable_baselines3 import A2C
+
+    destination = destination or pretrained_dir()
+    missing = [stage for stage in STAGES if not (run_dir / stage / DONE).is_file()]
+    if missing:
+        raise FileNotFoundError(
+            f"{run_dir} has no finished stage(s) {missing}; make them with: hrl-highway train-all --run-dir {run_dir}"
+        )
+    staging = destination.with_name(destination.name + ".new")
+    shutil.rmtree(staging, ignore_errors=True)
+    for stage in STAGES:
+        source, target = run_dir / stage, staging / stage
+        target.mkdir(parents=True)
+        if stage == "master":
+            cls = master_class(master_learner(source))
+            model = cls.load(source / "master.zip", device="cpu")
+            _fresh_optimizer(model)
+            model.save(target / "master.zip")
+        else:
+            for role in ROLES:
+                model = A2C.load(source / f"{role}.zip", device="cpu")
+                _fresh_optimizer(model)
+                model.save(target / f"{role}.zip")
+        for name in ("config.yaml", "evaluation.json", DONE):
+            shutil.copy2(source / name, target / name)
+    if destination.exists():
+        shutil.rmtree(destination)
+    staging.rename(destination)
+    return destination

@@ -1,0 +1,43 @@
+"""Exporting a run into the package's pretrained folder: plain SB3 files, half the size, same actions."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3 import A2C
+
+from hrl_highway.agents import MaskableA2C
+from hrl_highway.config import STAGES
+from hrl_highway.shipping import export_run
+
+
+def test_export_keeps_actions_and_records_and_halves_the_files(smoke_run, tmp_path):
+    destination = export_run(smoke_run, tmp_path / "pretrained")
+    env = gym.make("hrl_highway/LaneKeeping-v0", config={"lane": "right"})
+    obs = [env.reset(seed=s)[0] for s in range(50)]
+    for role in ("lateral", "longitudinal"):
+        shipped = A2C.load(destination / "lane_keeping_right" / f"{role}.zip", device="cpu")
+        trained = A2C.load(smoke_run / "lane_keeping_right" / f"{role}.zip", device="cpu")
+        batch = np.stack([o[role] for o in obs])
+        np.testing.assert_array_equal(shipped.predict(batch, deterministic=True)[0],
+                                      trained.predict(batch, deterministic=True)[0])
+        size = (destination / "lane_keeping_right" / f"{role}.zip").stat().st_size
+        assert size < 0.6 * (smoke_run / "lane_keeping_right" / f"{role}.zip").stat().st_size
+    master = MaskableA2C.load(destination / "master" / "master.zip", device="cpu")
+    assert master.observation_space.shape == (26,)
+    for stage in STAGES:
+        for name in ("config.yaml", "evaluation.json", "done.json"):
+            assert (destination / stage / name).is_file()
+    # the options env takes the exported folder as its maneuver policies
+    options = gym.make("hrl_highway/ManeuverSelection-v0", config={"maneuver_policies": str(destination)})
+    options.reset(seed=0)
+    _, _, _, _, info = options.step(0)
+    assert info["option_steps"] >= 1
+
+
+def test_export_refuses_an_unfinished_run(tmp_path):
+    (tmp_path / "runs" / "lane_keeping_left").mkdir(parents=True)
+    with pytest.raises(FileNotFoundError, match="hrl-highway train-all --run-dir"):
+        export_run(tmp_path / "runs", tmp_path / "pretrained")
+    assert not (tmp_path / "pretrained").exists()
