@@ -2,8 +2,9 @@
 
 The ego car starts in the source lane (right for a left change, left for a right change).
 Completion is the moment its centre crosses the middle line; from then on the driving-in-lane
-policy of the new lane (config ``handover_policy``, a callable from that policy's observation
-to an action; by default :class:`~hrl_highway.envs.controllers.LaneKeepingController`) drives
+policy of the new lane (config ``handover_policy``: a callable from that policy's observation
+to an action, or a run folder; by default the shipped driving-in-lane networks of
+``hrl_highway/pretrained/`` where installed, else :class:`~hrl_highway.envs.controllers.LaneKeepingController`) drives
 for ``handover_steps`` steps inside the same env step. The change is a success if in those
 steps the car neither collides nor crosses a line of its new lane, else a failure; either way
 the episode ends there.
@@ -16,12 +17,24 @@ networks observe the lane change's 17 indicators.
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.controllers import LaneKeepingController
 from hrl_highway.envs.highway import IndicatorObservation, TwoLaneHighwayEnv
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 RUNNING, SUCCESS, FAILURE = "running", "success", "failure"
+
+
+def _handover_rule(key: str, value) -> None:
+    if value is None or callable(value) or isinstance(value, (str, os.PathLike)):
+        return
+    raise ValueError(
+        f"config key {key!r}: got {value!r}, allowed: None (shipped networks, else the stand-in controller), "
+        "a run folder with lane_keeping_<lane>/, or a callable from observation to action"
+    )
 
 
 class LaneChangeEnv(TwoLaneHighwayEnv):
@@ -35,7 +48,9 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         config = super().default_config()
         config.update(
             {
-                "handover_policy": None,  # callable(obs) -> action of the new lane's driving-in-lane policy
+                # the new lane's driving-in-lane policy: a callable(obs) -> action, a run folder with
+                # lane_keeping_<lane>/, or None: the shipped networks if installed, else the stand-in controller
+                "handover_policy": None,
                 "handover_steps": 200,  # [steps] 5 s judged after completion
             }
         )
@@ -44,7 +59,7 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
     @classmethod
     def config_rules(cls) -> dict[str, check.Rule]:
         rules = super().config_rules()
-        rules["handover_policy"] = check.callable_or_none()
+        rules["handover_policy"] = _handover_rule
         rules["handover_steps"] = check.integer(1)
         return rules
 
@@ -59,14 +74,32 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
     def _reset(self) -> None:
         super()._reset()
         target = LANE_NAMES[self.TARGET_LANE]
-        self.handover_policy = self.config["handover_policy"] or LaneKeepingController(
-            target, lane_width=self.config["lane_width"]
-        )
+        self.handover_policy = self._resolve_handover(self.config["handover_policy"])
         self._handover_observation = IndicatorObservation(self, f"lk_{target}_sp", f"lk_{target}_ap")
         self.status = RUNNING
         self.completed = False
         self.handover_steps_driven = 0
         self.far_side_crossing = False
+
+    def _resolve_handover(self, value):
+        """The handover policy for a config value (networks are loaded once and cached)."""
+        if callable(value):
+            return value
+        cached = getattr(self, "_handover_cache", None)
+        if cached is not None and cached[0] == value:
+            return cached[1]
+        from hrl_highway.envs.maneuver_selection import ManeuverNetworks, load_network, pretrained_folder
+
+        target = LANE_NAMES[self.TARGET_LANE]
+        stage = f"lane_keeping_{target}"
+        folder = Path(value) if value is not None else pretrained_folder()
+        if value is None and not (folder / stage).is_dir():
+            policy = LaneKeepingController(target, lane_width=self.config["lane_width"])
+        else:
+            networks = [load_network(folder, stage, role)[0] for role in ("lateral", "longitudinal")]
+            policy = ManeuverNetworks(*networks)
+        self._handover_cache = (value, policy)
+        return policy
 
     def _crossed_middle(self) -> bool:
         y, y_mid = self.vehicle.y, self.road.line_y[1]

@@ -176,12 +176,7 @@ def stage_env_config(stage: StageConfig, run_dir: Path) -> dict[str, Any]:
     """The env config of a stage, with the trained networks its env needs from earlier stages."""
     config = dict(stage.env_config)
     if stage.name.startswith("lane_change_"):
-        from hrl_highway.envs.maneuver_selection import ManeuverNetworks, load_network
-
-        lane = stage.name.removeprefix("lane_change_")
-        keeping = f"lane_keeping_{lane}"
-        networks = {role: load_network(run_dir, keeping, role)[0] for role in ROLES}
-        config["handover_policy"] = ManeuverNetworks(networks["lateral"], networks["longitudinal"])
+        config["handover_policy"] = str(run_dir)  # the run's lane_keeping_<lane> networks
     if stage.name == "master":
         config["maneuver_policies"] = str(run_dir)
         config.setdefault("gamma", stage.hyperparams.get("gamma", 0.99))

@@ -43,9 +43,11 @@ def test_lane_key_belongs_only_to_lane_keeping():
         gym.make(DRIVING_TASK, config={"lane": "left"})
 
 
-def test_handover_policy_must_be_callable():
+def test_handover_policy_must_be_callable_or_a_run_folder(tmp_path):
     with pytest.raises(ValueError, match="handover_policy"):
-        gym.make(LANE_CHANGE_LEFT, config={"handover_policy": "controller"})
+        gym.make(LANE_CHANGE_LEFT, config={"handover_policy": 42})
+    with pytest.raises(FileNotFoundError, match="lane_keeping_left"):
+        gym.make(LANE_CHANGE_LEFT, config={"handover_policy": str(tmp_path)})
 
 
 def test_bad_config_at_reset_fails_before_anything_changes():

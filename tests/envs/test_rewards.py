@@ -15,6 +15,9 @@ from env_helpers import (
     scene,
 )
 
+from hrl_highway.envs.controllers import LaneKeepingController
+from hrl_highway.envs.road import LANE_NAMES
+
 W = 3.75
 KEEP = [4, 4]
 FAR = [(0, 400.0, 28.0), (1, 400.0, 22.0), (0, -400.0, 28.0), (1, -400.0, 22.0)]  # traffic out of the way
@@ -84,7 +87,7 @@ def test_lane_change_running_step_costs_half_a_point():
     (LANE_CHANGE_RIGHT, 0.5 * W - 0.02, 3.0, 1),
 ])
 def test_lane_change_success_after_completion_and_handover(env_id, start_y, heading_deg, target):
-    env = make(env_id, noise_scale=0.0)
+    env = make(env_id, noise_scale=0.0, handover_policy=LaneKeepingController(LANE_NAMES[target]))
     scene(env, FAR, ego_y=start_y, ego_speed=25.0)
     env.vehicle.psi = math.radians(heading_deg)
     steps_before = env.steps

@@ -124,3 +124,13 @@ def test_maskable_ppo_is_selectable_as_the_master_learner(smoke_run, tmp_path):
     assert main(["train", "master", "--profile", str(profile), "--run-dir", str(run_dir), "--no-progress"]) == 0
     model = MaskablePPO.load(run_dir / "master" / "master.zip", device="cpu")
     assert model.num_timesteps >= 40
+
+
+def test_lane_change_env_hands_over_to_the_runs_driving_in_lane_networks(smoke_run):
+    from hrl_highway.envs.maneuver_selection import ManeuverNetworks
+
+    env = gym.make("hrl_highway/LaneChangeRight-v0", config={"handover_policy": str(smoke_run)})
+    env.reset(seed=0)
+    policy = env.unwrapped.handover_policy
+    assert isinstance(policy, ManeuverNetworks)
+    assert all("lane_keeping_right" in str(path) for path in policy.files.values())
