@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install train-all test lint bench tensorboard clean-venv video
+.PHONY: install train-all test lint bench tensorboard clean-venv video eval
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,9 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/hrl-highway bench-env
+
+eval: $(STAMP)
+	$(BIN)/hrl-highway eval
 
 video: $(STAMP)
 	$(BIN)/hrl-highway video

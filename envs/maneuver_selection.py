@@ -270,6 +270,9 @@ class ManeuverSelectionEnv(gym.Env):
         self.render_mode = render_mode
         self.metadata = dict(self.metadata)
         self._record_video_wrapper = None
+        #: called after every 40 Hz step inside an option as ``observer(task, stage, reward)`` (the driving
+        #: task after the step, the stage driving, the step's task reward): evaluations trace with it
+        self.step_observer: Callable[[DrivingTaskEnv, str, float], None] | None = None
         self._policies_source: Any = object()  # nothing loaded yet
         self.policies: dict[str, ManeuverPolicy] = {}
         self.config = self.default_config()
@@ -423,6 +426,8 @@ class ManeuverSelectionEnv(gym.Env):
             task.time += dt
             task._simulate(inner_action)
             rewards.append(task.task_reward())
+            if self.step_observer is not None:
+                self.step_observer(task, stage, rewards[-1])
             terminated, truncated = task._is_terminated(), task._is_truncated()
             noisy = task.noisy_indicators()
             if terminated:

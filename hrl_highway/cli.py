@@ -3,6 +3,7 @@
     hrl-highway train-all [--profile default] [--run-dir runs] [--force]
     hrl-highway train STAGE [--profile default] [--run-dir runs] [--force]
     hrl-highway bench-env
+    hrl-highway eval [--run-dir DIR] [--tasks 20] [--protocols paper,random] [--out eval]
     hrl-highway video [--policy hrl] [--run-dir DIR | --stand-ins] [--episodes 2] [--out videos]
 """
 
@@ -77,8 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--stock-steps", type=int, default=2_000, help="steps of stock highway-v0 (default 2000)")
     bench.add_argument("--noise-scale", type=float, default=1.0, help="M of the scenarios (default 1)")
     bench.set_defaults(func=_bench_env)
+    from hrl_highway.evaluation import add_eval_parser
     from hrl_highway.video import add_video_parser
 
+    add_eval_parser(commands)
     add_video_parser(commands)
     return parser
 

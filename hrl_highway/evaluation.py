@@ -1,21 +1,93 @@
-"""Short evaluations of trained stages: episodes with the deterministic policy, summary numbers.
+"""Evaluation of trained policies: driving tasks under the paper's and a random protocol, maneuver episodes.
 
-A maneuver or flat policy is any callable from the env's observation dict to its action
-(``ManeuverNetworks``, a ``ManeuverA2C``'s deterministic ``predict``, a stand-in controller); the
-master is a maskable SB3 model driving ``ManeuverSelection-v0`` with its action masks.
+Two levels, as in the paper's results:
+
+- **driving tasks** (:func:`drive_task`): H-RL (the master over the frozen maneuvers on
+  ``ManeuverSelection-v0``) and the flat baseline (one SP-Net and one AP-Net on ``DrivingTask-v0``) drive
+  the same tasks — task ``i`` of a protocol has the seed ``seed + i`` for both, so both meet the same
+  start, destination and traffic. :data:`PROTOCOLS`: ``paper`` (start on the low-speed right lane at a
+  random speed, destination 800-1000 m ahead on the same lane) and ``random`` (random lanes, 500-1000 m).
+  Per task (:data:`TASK_COLUMNS`): destination reached, collision, driving time, mean speed, total task
+  reward (undiscounted, SPEC section 4), lane changes, share of time in the high-speed lane.
+- **maneuvers** (:func:`maneuver_episode`): driving in lane on each lane for ``duration`` steps (t_max =
+  5000) and each lane change with its hand-over (:data:`MANEUVER_COLUMNS`): collisions, lane departures,
+  lane-change success and duration.
+
+:func:`evaluate` runs both over worker processes and writes ``tasks.csv``, ``maneuvers.csv``,
+``traces.csv`` (every 40 Hz step of the first task of each policy and protocol: the data of the
+timeline and trajectory figures) and ``evaluation.json`` (settings, seeds, command, summaries) into one
+folder; ``hrl-highway eval`` (``make eval``) prints the summary tables. Every number can be regenerated
+from the recorded seeds.
+
+Each env uses the config its stage was trained with (the stage folder's ``config.yaml``: noise, traffic,
+time limit), with the protocol's start and destination and the evaluation's ``noise_scale`` (M) on top.
+
+The short per-stage evaluations of the training pipeline use :func:`run_episodes` and :func:`summarize`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import argparse
+import csv
+import io
+import json
+import os
+import shlex
+import sys
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
+from hrl_highway.envs.road import LANE_NAMES, LEFT
+
+#: start and destination of each protocol (DrivingTask config keys)
+PROTOCOLS: dict[str, dict[str, Any]] = {
+    "paper": {"start_lane": "right", "destination_lane": "same", "destination_distance": [800.0, 1000.0]},
+    "random": {"start_lane": "random", "destination_lane": "random", "destination_distance": [500.0, 1000.0]},
+}
+#: the driving-task policies: env id and the stages whose models each needs
+TASK_POLICIES: dict[str, tuple[str, tuple[str, ...]]] = {
+    "hrl": ("hrl_highway/ManeuverSelection-v0",
+            ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right", "master")),
+    "flat": ("hrl_highway/DrivingTask-v0", ("flat",)),
+}
+#: the maneuvers evaluated on their own: env id, extra env config and the stages each needs
+MANEUVERS: dict[str, tuple[str, dict[str, Any], tuple[str, ...]]] = {
+    "lane_keeping_left": ("hrl_highway/LaneKeeping-v0", {"lane": "left"}, ("lane_keeping_left",)),
+    "lane_keeping_right": ("hrl_highway/LaneKeeping-v0", {"lane": "right"}, ("lane_keeping_right",)),
+    "lane_change_left": ("hrl_highway/LaneChangeLeft-v0", {}, ("lane_keeping_left", "lane_change_left")),
+    "lane_change_right": ("hrl_highway/LaneChangeRight-v0", {}, ("lane_keeping_right", "lane_change_right")),
+}
+#: columns of ``tasks.csv``, one row per driving task
+TASK_COLUMNS = (
+    "policy", "protocol", "task", "seed", "noise_scale", "reached_destination", "collision", "outcome",
+    "driving_time_s", "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "steps",
+    "decisions", "start_lane", "destination_lane", "destination_distance_m",
+)
+#: columns of ``maneuvers.csv``, one row per maneuver episode
+MANEUVER_COLUMNS = (
+    "stage", "episode", "seed", "noise_scale", "steps", "collision", "lane_departure", "clean", "success",
+    "lane_change_duration_s", "mean_speed_kmh", "return",
+)
+#: indicators (noise-free) kept per 40 Hz step in ``traces.csv``: the ego car and its four neighbours
+TRACE_INDICATORS = ("delta", "V", "A", "D_M", "D_LF", "V_LF", "D_LB", "V_LB", "D_RF", "V_RF", "D_RB", "V_RB", "D_D")
+#: columns of ``traces.csv``
+TRACE_COLUMNS = ("policy", "protocol", "task", "t_s", "x_m", "lane", "maneuver", "reward", *TRACE_INDICATORS)
 
 
+class EvaluationError(FileNotFoundError):
+    """Policies or folders an evaluation needs are missing or unusable (the message says how to make them)."""
+
+
+# ---------------------------------------------------------------------- episodes of the pipeline's evaluation
 def run_episodes(
     env_id: str,
     env_config: dict[str, Any],
@@ -46,13 +118,11 @@ def run_episodes(
             speeds.append(float(info["speed"]) * 3.6)
             if terminated or truncated:
                 break
-        unwrapped = env.unwrapped
-        simulation = unwrapped.task if hasattr(unwrapped, "task") else unwrapped  # options env: its task env
-        steps = getattr(simulation, "steps", length)
+        simulation = simulation_env(env)
         record = {
             "return": total,
             "length": length,
-            "duration_s": steps / simulation.config["simulation_frequency"],
+            "duration_s": simulation.steps / simulation.config["simulation_frequency"],
             "crashed": bool(info.get("crashed", False)),
             "lane_departure": bool(info.get("lane_departure", False)),
             "mean_speed_kmh": float(np.mean(speeds)),
@@ -85,10 +155,585 @@ def policy_actor(policy: Callable[[Any], Any]) -> Callable[[Any, gym.Env], Any]:
 
 
 def masked_model_actor(model) -> Callable[[Any, gym.Env], Any]:
-    """Adapt a maskable SB3 model (deterministic, with the env's action masks) to :func:`run_episodes`."""
+    """Adapt a maskable master (an SB3 model or a :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy`;
+    deterministic, with the env's action masks) to :func:`run_episodes`."""
 
     def act(obs, env):
-        action, _ = model.predict(obs, deterministic=True, action_masks=env.unwrapped.action_masks())
+        masks = env.unwrapped.action_masks()
+        if hasattr(model, "logits"):  # NumpyPolicy: deterministic by construction
+            return int(model.predict(obs, action_masks=masks))
+        action, _ = model.predict(obs, deterministic=True, action_masks=masks)
         return int(action)
 
     return act
+
+
+def simulation_env(env: gym.Env):
+    """The env that simulates at 40 Hz: the options env's driving task, or the env itself."""
+    unwrapped = env.unwrapped
+    return getattr(unwrapped, "task", None) or unwrapped
+
+
+# ---------------------------------------------------------------------- policies from a run folder
+def stage_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
+    """The env config a stage was trained with (its ``config.yaml``), or ``{}`` without one."""
+    import yaml
+
+    path = Path(run_dir) / stage / "config.yaml"
+    if not path.is_file():
+        return {}
+    data = yaml.safe_load(path.read_text()) or {}
+    return dict((data.get("stage") or {}).get("env_config") or {})
+
+
+def _stage_files(stage: str) -> tuple[tuple[str, ...], ...]:
+    """Alternatives of files each model of a stage needs (any one of a tuple will do)."""
+    if stage == "master":
+        return (("master.zip",),)
+    return tuple((f"{role}.npz", f"{role}.zip") for role in ("lateral", "longitudinal"))
+
+
+def missing_stages(run_dir: Path, stages: Iterable[str]) -> list[tuple[str, str]]:
+    """``(stage, what is missing)`` for every stage of ``stages`` whose models ``run_dir`` lacks."""
+    missing = []
+    for stage in stages:
+        if not (run_dir / stage).is_dir():
+            missing.append((stage, f"the folder {run_dir / stage}"))
+            continue
+        for alternatives in _stage_files(stage):
+            if not any((run_dir / stage / name).is_file() for name in alternatives):
+                missing.append((stage, " or ".join(str(run_dir / stage / name) for name in alternatives)))
+                break
+    return missing
+
+
+def check_stages(run_dir: Path, stages: Iterable[str], what: str, shipped: bool = False,
+                 error: type[Exception] = EvaluationError) -> None:
+    """Fail at once, naming every missing stage and the command that makes it.
+
+    :param run_dir: the run folder
+    :param stages: the stages needed
+    :param what: what needs them, for the message (e.g. ``"--policy hrl"``)
+    :param shipped: ``run_dir`` is the package's shipped-policy folder (changes the advice)
+    :param error: the exception class to raise
+    """
+    missing = missing_stages(run_dir, stages)
+    if not missing:
+        return
+    names = ", ".join(repr(stage) for stage, _ in missing)
+    if shipped:
+        raise error(
+            f"no shipped policies in {run_dir}: {what} needs the stage(s) {names} ({missing[0][1]} is missing). "
+            f"Train them with `make train-all` (it writes the run folder runs/) and pass --run-dir runs"
+        )
+    if not run_dir.is_dir():
+        raise error(f"run folder {run_dir} does not exist; make it with: hrl-highway train-all --run-dir {run_dir}")
+    commands = " && ".join(f"hrl-highway train {stage} --run-dir {run_dir}" for stage, _ in missing)
+    raise error(
+        f"run folder {run_dir} lacks the stage(s) {names} that {what} needs "
+        f"({missing[0][1]} is missing); make them with: {commands}"
+    )
+
+
+def check_writable(out: Path, error: type[Exception] = EvaluationError) -> None:
+    """Fail at once if files cannot be written into ``out`` (created later, if missing)."""
+    if out.exists() and not out.is_dir():
+        raise error(f"cannot write to {out}: it is a file, not a folder")
+    ancestor = out
+    while not ancestor.exists():
+        if ancestor.parent == ancestor:
+            break
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise error(f"cannot write to {out}: {ancestor} is a file, not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise error(f"cannot write to {out}: {ancestor} is not writable")
+
+
+def load_pair(run_dir: Path, stage: str):
+    """A stage's two networks as a :class:`~hrl_highway.envs.maneuver_selection.ManeuverNetworks`
+    (``.npz`` exports where not older than the SB3 zips, else the zips; spaces checked against the stage's env)."""
+    from hrl_highway.agents import NumpyPolicy
+    from hrl_highway.envs.maneuver_selection import ManeuverNetworks, load_network
+
+    if stage != "flat":
+        return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in ("lateral", "longitudinal")))
+    networks = []
+    for role in ("lateral", "longitudinal"):
+        npz, zip_file = run_dir / stage / f"{role}.npz", run_dir / stage / f"{role}.zip"
+        use_npz = npz.is_file() and (not zip_file.is_file() or npz.stat().st_mtime >= zip_file.stat().st_mtime)
+        policy = NumpyPolicy.load_npz(npz) if use_npz else NumpyPolicy.from_zip(zip_file)
+        expected = (26,)
+        if tuple(policy.obs_shape) != expected:
+            raise EvaluationError(f"{npz if use_npz else zip_file}: observation shape {tuple(policy.obs_shape)}, "
+                                  f"but the flat baseline's env DrivingTask-v0 has {expected}")
+        networks.append(policy)
+    return ManeuverNetworks(*networks)
+
+
+def load_master(run_dir: Path):
+    """The master's policy network as a :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` (masked argmax =
+    ``predict(deterministic=True, action_masks=...)`` of the saved model), checked against the options env."""
+    from hrl_highway.agents import NumpyPolicy
+
+    path = run_dir / "master" / "master.zip"
+    policy = NumpyPolicy.from_zip(path)
+    if tuple(policy.obs_shape) != (26,) or list(policy.nvec) != [3]:
+        raise EvaluationError(f"{path}: observation shape {tuple(policy.obs_shape)} and actions {list(policy.nvec)}, "
+                              "but ManeuverSelection-v0 has Box(26) and Discrete(3)")
+    return policy
+
+
+# ---------------------------------------------------------------------- one driving task, one maneuver episode
+@dataclass
+class TaskSetting:
+    """Everything one driving task depends on.
+
+    :param policy: ``"hrl"`` or ``"flat"`` (:data:`TASK_POLICIES`)
+    :param protocol: a key of :data:`PROTOCOLS`
+    :param task: index of the task within its protocol
+    :param seed: the env's seed
+    :param noise_scale: M
+    :param trace: keep every 40 Hz step
+    """
+
+    policy: str
+    protocol: str
+    task: int
+    seed: int
+    noise_scale: float
+    trace: bool = False
+
+
+class _Tracer:
+    """Collects the per-40-Hz-step quantities of a driving task (lane, speed, maneuver, reward, neighbours)."""
+
+    def __init__(self, keep: bool) -> None:
+        self.keep = keep
+        self.lanes: list[int] = []
+        self.speeds: list[float] = []
+        self.rewards: list[float] = []
+        self.rows: list[dict[str, Any]] = []
+
+    def __call__(self, sim, maneuver: str, reward: float) -> None:
+        lane = sim.current_lane()
+        self.lanes.append(lane)
+        self.speeds.append(sim.vehicle.u * 3.6)
+        self.rewards.append(float(reward))
+        if self.keep:
+            indicators = sim.indicators()
+            row = {"t_s": sim.steps / sim.config["simulation_frequency"], "x_m": float(sim.vehicle.x),
+                   "lane": LANE_NAMES[lane], "maneuver": maneuver, "reward": float(reward)}
+            row.update({name: float(indicators[name]) for name in TRACE_INDICATORS})
+            self.rows.append(row)
+
+
+def _outcome(info: dict[str, Any], truncated: bool) -> str:
+    if info.get("reached_destination"):
+        return "reached"
+    if info.get("crashed"):
+        return "collision"
+    if info.get("lane_departure"):
+        return "off_road"
+    if truncated:
+        return "time_limit"
+    return "wrong_lane"
+
+
+def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSetting) -> tuple[dict, list[dict]]:
+    """Drive one task to its end; return its ``tasks.csv`` row and (if ``setting.trace``) its trace rows.
+
+    :param env: ``ManeuverSelection-v0`` (H-RL) or ``DrivingTask-v0`` (flat), configured for the protocol
+    :param act: ``act(observation, env) -> action``
+    :param setting: the task
+    """
+    tracer = _Tracer(setting.trace)
+    unwrapped = env.unwrapped
+    options_env = hasattr(unwrapped, "step_observer")
+    if options_env:
+        unwrapped.step_observer = tracer
+    obs, _ = env.reset(seed=setting.seed)
+    sim = simulation_env(env)
+    start_lane, start_x, decisions = sim.current_lane(), float(sim.vehicle.x), 0
+    try:
+        while True:
+            obs, reward, terminated, truncated, info = env.step(act(obs, env))
+            decisions += 1
+            if not options_env:
+                tracer(sim, "flat", float(reward))
+            if terminated or truncated:
+                break
+    finally:
+        if options_env:
+            unwrapped.step_observer = None
+    lanes = np.asarray(tracer.lanes)
+    frequency = sim.config["simulation_frequency"]
+    row = {
+        "policy": setting.policy, "protocol": setting.protocol, "task": setting.task, "seed": setting.seed,
+        "noise_scale": setting.noise_scale,
+        "reached_destination": bool(info.get("reached_destination", False)),
+        "collision": bool(info.get("crashed", False)),
+        "outcome": _outcome(info, truncated),
+        "driving_time_s": sim.steps / frequency,
+        "mean_speed_kmh": float(np.mean(tracer.speeds)),
+        "total_reward": float(np.sum(tracer.rewards)),
+        "lane_changes": int(np.count_nonzero(np.diff(np.concatenate([[start_lane], lanes])))),
+        "high_speed_lane_share": float(np.mean(lanes == LEFT)),
+        "steps": int(sim.steps),
+        "decisions": decisions if options_env else 0,
+        "start_lane": LANE_NAMES[start_lane],
+        "destination_lane": LANE_NAMES[sim.destination_lane],
+        "destination_distance_m": float(sim.destination_x - start_x),
+    }
+    trace = [{"policy": setting.policy, "protocol": setting.protocol, "task": setting.task, **r} for r in tracer.rows]
+    return row, trace
+
+
+def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, episode: int, seed: int,
+                     noise_scale: float) -> dict[str, Any]:
+    """One episode of a maneuver on its own scenario; its ``maneuvers.csv`` row.
+
+    Driving in lane runs to the env's ``duration`` (t_max) unless it collides or departs; a lane change
+    runs to its end (success or failure after the hand-over, or the time limit). ``lane_change_duration_s``
+    is the time from the start to completion (the centre crossing the middle line), empty if never completed.
+    """
+    obs, _ = env.reset(seed=seed)
+    sim = env.unwrapped
+    total, speeds, steps, completed_at = 0.0, [], 0, None
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        total += float(reward)
+        steps += 1
+        speeds.append(float(info["speed"]) * 3.6)
+        if completed_at is None and info.get("completed"):
+            completed_at = steps
+        if terminated or truncated:
+            break
+    collision, departure = bool(info.get("crashed", False)), bool(info.get("lane_departure", False))
+    frequency = sim.config["policy_frequency"]
+    return {
+        "stage": stage, "episode": episode, "seed": seed, "noise_scale": noise_scale, "steps": int(sim.steps),
+        "collision": collision, "lane_departure": departure, "clean": not (collision or departure),
+        "success": bool(info["success"]) if "success" in info else "",
+        "lane_change_duration_s": "" if completed_at is None else completed_at / frequency,
+        "mean_speed_kmh": float(np.mean(speeds)), "return": total,
+    }
+
+
+# ---------------------------------------------------------------------- worker processes
+_CACHE: dict[tuple, Any] = {}
+
+
+def _task_env_and_actor(run_dir: str, policy: str, protocol: str, noise_scale: float,
+                        overrides: dict[str, Any]) -> tuple[gym.Env, Callable]:
+    key = ("task", run_dir, policy, protocol, noise_scale, json.dumps(overrides, sort_keys=True))
+    if key not in _CACHE:
+        folder = Path(run_dir)
+        env_id = TASK_POLICIES[policy][0]
+        stage = "master" if policy == "hrl" else "flat"
+        config = stage_env_config(folder, stage)
+        config.update(PROTOCOLS[protocol])
+        config.update(overrides)
+        config["noise_scale"] = noise_scale
+        if policy == "hrl":
+            config["maneuver_policies"] = str(folder)
+            actor = masked_model_actor(load_master(folder))
+        else:
+            actor = policy_actor(load_pair(folder, "flat"))
+        _CACHE[key] = (gym.make(env_id, config=config), actor)
+    return _CACHE[key]
+
+
+def _maneuver_env_and_policy(run_dir: str, stage: str, noise_scale: float,
+                             overrides: dict[str, Any]) -> tuple[gym.Env, Callable]:
+    key = ("maneuver", run_dir, stage, noise_scale, json.dumps(overrides, sort_keys=True))
+    if key not in _CACHE:
+        folder = Path(run_dir)
+        env_id, extra, stages = MANEUVERS[stage]
+        config = stage_env_config(folder, stage)
+        config.update(extra)
+        config.update(overrides)
+        config["noise_scale"] = noise_scale
+        if stage.startswith("lane_change_"):
+            config["handover_policy"] = str(folder)
+        _CACHE[key] = (gym.make(env_id, config=config), load_pair(folder, stage))
+    return _CACHE[key]
+
+
+def _run_job(job: tuple) -> tuple[str, Any]:
+    """Run one job in a worker: ``("task", run_dir, TaskSetting, overrides)`` or
+    ``("maneuver", run_dir, stage, episode, seed, noise_scale, overrides)``."""
+    if job[0] == "task":
+        _, run_dir, setting, overrides = job
+        env, actor = _task_env_and_actor(run_dir, setting.policy, setting.protocol, setting.noise_scale, overrides)
+        return "task", drive_task(env, actor, setting)
+    _, run_dir, stage, episode, seed, noise_scale, overrides = job
+    env, policy = _maneuver_env_and_policy(run_dir, stage, noise_scale, overrides)
+    return "maneuver", maneuver_episode(env, policy, stage, episode, seed, noise_scale)
+
+
+def _worker_init() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def run_jobs(jobs: Sequence[tuple], workers: int) -> list[tuple[str, Any]]:
+    """Run ``jobs`` (see :func:`_run_job`) in ``workers`` processes (in this one if 1); results in job order."""
+    if workers <= 1 or len(jobs) <= 1:
+        return [_run_job(job) for job in jobs]
+    context = get_context("forkserver" if "forkserver" in __import__("multiprocessing").get_all_start_methods()
+                          else "spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init) as pool:
+        return list(pool.map(_run_job, jobs, chunksize=max(1, len(jobs) // (4 * workers))))
+
+
+# ---------------------------------------------------------------------- the whole evaluation
+def _mean(values: Sequence[float]) -> float:
+    return float(np.mean(values)) if len(values) else float("nan")
+
+
+def summarize_tasks(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per policy and protocol: tasks, rates and means (driving time over the tasks that reached the destination)."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for row in rows:
+        groups.setdefault((row["policy"], row["protocol"]), []).append(row)
+    summary = []
+    for (policy, protocol), group in groups.items():
+        reached = [r for r in group if r["reached_destination"]]
+        summary.append({
+            "policy": policy, "protocol": protocol, "tasks": len(group),
+            "reached_rate": _mean([r["reached_destination"] for r in group]),
+            "collision_rate": _mean([r["collision"] for r in group]),
+            "driving_time_s_reached": _mean([r["driving_time_s"] for r in reached]),
+            "mean_speed_kmh": _mean([r["mean_speed_kmh"] for r in group]),
+            "total_reward": _mean([r["total_reward"] for r in group]),
+            "lane_changes": _mean([r["lane_changes"] for r in group]),
+            "high_speed_lane_share": _mean([r["high_speed_lane_share"] for r in group]),
+        })
+    return summary
+
+
+def paired_time_ratio(rows: list[dict[str, Any]], protocol: str) -> dict[str, float]:
+    """H-RL's driving time relative to the flat baseline's on the tasks of ``protocol`` that both reached.
+
+    :return: ``pairs`` (tasks both reached), ``hrl_time_s``, ``flat_time_s`` (means over those) and
+        ``time_saving`` = 1 - hrl / flat (the paper reports about 0.25)
+    """
+    by_task: dict[int, dict[str, dict]] = {}
+    for row in rows:
+        if row["protocol"] == protocol:
+            by_task.setdefault(row["task"], {})[row["policy"]] = row
+    pairs = [(t["hrl"]["driving_time_s"], t["flat"]["driving_time_s"]) for t in by_task.values()
+             if "hrl" in t and "flat" in t and t["hrl"]["reached_destination"] and t["flat"]["reached_destination"]]
+    if not pairs:
+        return {"pairs": 0, "hrl_time_s": float("nan"), "flat_time_s": float("nan"), "time_saving": float("nan")}
+    hrl, flat = (float(np.mean(v)) for v in zip(*pairs, strict=True))
+    return {"pairs": len(pairs), "hrl_time_s": hrl, "flat_time_s": flat, "time_saving": 1.0 - hrl / flat}
+
+
+def summarize_maneuvers(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per stage: episodes, collision, departure and clean rates, lane-change success and mean duration."""
+    groups: dict[str, list[dict]] = {}
+    for row in rows:
+        groups.setdefault(row["stage"], []).append(row)
+    summary = []
+    for stage, group in groups.items():
+        durations = [r["lane_change_duration_s"] for r in group if r["lane_change_duration_s"] != ""]
+        successes = [r["success"] for r in group if r["success"] != ""]
+        summary.append({
+            "stage": stage, "episodes": len(group), "steps": _mean([r["steps"] for r in group]),
+            "collision_rate": _mean([r["collision"] for r in group]),
+            "lane_departure_rate": _mean([r["lane_departure"] for r in group]),
+            "clean_rate": _mean([r["clean"] for r in group]),
+            "success_rate": _mean(successes) if successes else float("nan"),
+            "lane_change_duration_s": _mean(durations),
+            "mean_speed_kmh": _mean([r["mean_speed_kmh"] for r in group]),
+        })
+    return summary
+
+
+def format_table(rows: list[dict[str, Any]], columns: Sequence[str]) -> str:
+    """A fixed-width text table of ``rows`` (floats with 3 significant decimals, rates as percentages)."""
+    def cell(column: str, value: Any) -> str:
+        if isinstance(value, bool) or not isinstance(value, float):
+            return str(value)
+        if value != value:  # NaN
+            return "-"
+        if column.endswith("_rate") or column.endswith("_share") or column == "time_saving":
+            return f"{100 * value:.0f}%"
+        return f"{value:.1f}"
+
+    table = [list(columns)] + [[cell(c, row[c]) for c in columns] for row in rows]
+    widths = [max(len(line[i]) for line in table) for i in range(len(columns))]
+    return "\n".join("  ".join(v.ljust(w) if i == 0 else v.rjust(w) for i, (v, w) in enumerate(zip(line, widths, strict=True)))
+                     for line in table)
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]], columns: Sequence[str]) -> None:
+    from hrl_highway.pipeline import write_atomic
+
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(columns), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    write_atomic(path, buffer.getvalue())
+
+
+def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int = 20,
+             protocols: Sequence[str] = ("paper", "random"), policies: Sequence[str] = ("hrl", "flat"),
+             maneuver_episodes: int = 20, maneuvers: Sequence[str] = tuple(MANEUVERS), noise_scale: float = 1.0,
+             seed: int = 0, workers: int | None = None, traces: bool = True,
+             overrides: dict[str, Any] | None = None, command: str | None = None) -> dict[str, Any]:
+    """Evaluate driving tasks and maneuvers; write ``tasks.csv``, ``maneuvers.csv``, ``traces.csv`` and
+    ``evaluation.json`` into ``out`` and return the JSON's content.
+
+    Seeds: task ``i`` of every protocol and policy uses ``seed + i``; maneuver episode ``i`` uses
+    ``seed + 100000 + i``.
+
+    :param run_dir: run folder of trained stages; ``None``: the shipped policies (``hrl_highway/pretrained``)
+    :param out: output folder (created if missing; files in it are replaced one by one, each atomically)
+    :param tasks: driving tasks per protocol and policy
+    :param protocols: keys of :data:`PROTOCOLS`
+    :param policies: keys of :data:`TASK_POLICIES`
+    :param maneuver_episodes: episodes per maneuver (0: none)
+    :param maneuvers: keys of :data:`MANEUVERS`
+    :param noise_scale: M, the sensing noise relative to training's
+    :param seed: first seed
+    :param workers: worker processes (default: the available cores)
+    :param traces: keep every step of the first task of each policy and protocol in ``traces.csv``
+    :param overrides: env config keys set on top of the stages' (e.g. a shorter ``duration`` for tests)
+    :param command: the command line to record
+    :raises EvaluationError: a needed stage is missing, ``out`` is not writable, an unknown name
+    """
+    from hrl_highway.envs.maneuver_selection import pretrained_folder
+    from hrl_highway.pipeline import git_revision, write_atomic
+
+    for name, values, allowed in (("protocol", protocols, PROTOCOLS), ("policy", policies, TASK_POLICIES),
+                                  ("maneuver", maneuvers, MANEUVERS)):
+        unknown = [v for v in values if v not in allowed]
+        if unknown:
+            raise EvaluationError(f"unknown {name} {unknown}; allowed: {list(allowed)}")
+    if tasks < 0 or maneuver_episodes < 0:
+        raise EvaluationError(f"--tasks and --maneuver-episodes must be >= 0, got {tasks} and {maneuver_episodes}")
+    if noise_scale < 0:
+        raise EvaluationError(f"--noise-scale must be >= 0, got {noise_scale:g}")
+    shipped = run_dir is None
+    folder = pretrained_folder() if shipped else Path(run_dir)
+    needed = [s for p in policies for s in TASK_POLICIES[p][1]] if tasks else []
+    needed += [s for m in maneuvers for s in MANEUVERS[m][2]] if maneuver_episodes else []
+    check_stages(folder, dict.fromkeys(needed), "this evaluation", shipped=shipped)
+    out = Path(out)
+    check_writable(out)
+    workers = workers or len(os.sched_getaffinity(0))
+    overrides = dict(overrides or {})
+    jobs: list[tuple] = []
+    for protocol in protocols:
+        for policy in policies:
+            for task in range(tasks):
+                setting = TaskSetting(policy, protocol, task, seed + task, noise_scale, trace=traces and task == 0)
+                jobs.append(("task", str(folder), setting, overrides))
+    for stage in maneuvers:
+        for episode in range(maneuver_episodes):
+            jobs.append(("maneuver", str(folder), stage, episode, seed + 100_000 + episode, noise_scale, overrides))
+    started = time.perf_counter()
+    results = run_jobs(jobs, workers)
+    elapsed = time.perf_counter() - started
+    task_rows = [r[1][0] for r in results if r[0] == "task"]
+    trace_rows = [row for r in results if r[0] == "task" for row in r[1][1]]
+    maneuver_rows = [r[1] for r in results if r[0] == "maneuver"]
+    out.mkdir(parents=True, exist_ok=True)
+    _write_csv(out / "tasks.csv", task_rows, TASK_COLUMNS)
+    _write_csv(out / "maneuvers.csv", maneuver_rows, MANEUVER_COLUMNS)
+    _write_csv(out / "traces.csv", trace_rows, TRACE_COLUMNS)
+    result = {
+        "command": command or shlex.join(sys.argv),
+        "policies_from": "shipped (hrl_highway/pretrained)" if shipped else str(folder),
+        "git_revision": git_revision(),
+        "settings": {"tasks": tasks, "protocols": list(protocols), "policies": list(policies),
+                     "maneuver_episodes": maneuver_episodes, "maneuvers": list(maneuvers),
+                     "noise_scale": noise_scale, "seed": seed, "overrides": overrides,
+                     "task_seeds": [seed, seed + tasks - 1] if tasks else [],
+                     "maneuver_seeds": [seed + 100_000, seed + 100_000 + maneuver_episodes - 1]
+                     if maneuver_episodes else []},
+        "workers": workers,
+        "seconds": round(elapsed, 1),
+        "tasks": summarize_tasks(task_rows),
+        "hrl_vs_flat": {p: paired_time_ratio(task_rows, p) for p in protocols}
+        if {"hrl", "flat"} <= set(policies) else {},
+        "maneuvers": summarize_maneuvers(maneuver_rows),
+    }
+    write_atomic(out / "evaluation.json", json.dumps(result, indent=2) + "\n")
+    return result
+
+
+TASK_TABLE = ("policy", "protocol", "tasks", "reached_rate", "collision_rate", "driving_time_s_reached",
+              "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share")
+MANEUVER_TABLE = ("stage", "episodes", "steps", "clean_rate", "collision_rate", "lane_departure_rate",
+                  "success_rate", "lane_change_duration_s", "mean_speed_kmh")
+
+
+def report_tables(result: dict[str, Any]) -> str:
+    """The printed tables of an :func:`evaluate` result."""
+    parts = []
+    if result["tasks"]:
+        parts.append(format_table(result["tasks"], TASK_TABLE))
+    for protocol, pair in result.get("hrl_vs_flat", {}).items():
+        if pair["pairs"]:
+            parts.append(f"{protocol}: H-RL {pair['hrl_time_s']:.1f} s vs flat {pair['flat_time_s']:.1f} s on the "
+                         f"{pair['pairs']} tasks both reached: H-RL {100 * pair['time_saving']:.0f} % less driving time")
+        else:
+            parts.append(f"{protocol}: no task reached by both H-RL and flat: no driving-time comparison")
+    if result["maneuvers"]:
+        parts.append(format_table(result["maneuvers"], MANEUVER_TABLE))
+    return "\n\n".join(parts)
+
+
+# ---------------------------------------------------------------------- command line
+def _eval_command(args: argparse.Namespace) -> int:
+    result = evaluate(args.run_dir, args.out, args.tasks, args.protocols, args.policies, args.maneuver_episodes,
+                      args.maneuvers, args.noise_scale, args.seed, args.workers, command=args.command_line)
+    print(report_tables(result))
+    print(f"\n{', '.join(str(args.out / n) for n in ('tasks.csv', 'maneuvers.csv', 'traces.csv', 'evaluation.json'))}"
+          f"  ({result['seconds']:.0f} s on {result['workers']} workers)")
+    return 0
+
+
+def _names(allowed: Iterable[str]) -> Callable[[str], list[str]]:
+    allowed = list(allowed)
+
+    def parse(text: str) -> list[str]:
+        names = [n for n in text.split(",") if n]
+        unknown = [n for n in names if n not in allowed]
+        if unknown:
+            raise argparse.ArgumentTypeError(f"unknown {unknown}; allowed: {','.join(allowed)}")
+        return names
+
+    return parse
+
+
+def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register the ``eval`` sub-command on the CLI's sub-parsers."""
+    parser = subparsers.add_parser(
+        "eval", help="driving tasks (H-RL and flat, paper and random protocol) and maneuver episodes",
+        description="Evaluate H-RL and the flat baseline on the same driving tasks and each maneuver on its own "
+                    "scenario; write tasks.csv, maneuvers.csv, traces.csv and evaluation.json and print tables.")
+    parser.add_argument("--run-dir", type=Path, default=None,
+                        help="run folder of trained stages (default: the shipped hrl_highway/pretrained/)")
+    parser.add_argument("--out", type=Path, default=Path("eval"), help="output folder (default: eval)")
+    parser.add_argument("--tasks", type=int, default=20, help="driving tasks per protocol and policy (default 20)")
+    parser.add_argument("--protocols", type=_names(PROTOCOLS), default=list(PROTOCOLS),
+                        help="comma-separated: paper (start on the right lane, destination 800-1000 m ahead on it), "
+                             "random (random lanes, 500-1000 m); default both")
+    parser.add_argument("--policies", type=_names(TASK_POLICIES), default=list(TASK_POLICIES),
+                        help="comma-separated: hrl, flat (default both)")
+    parser.add_argument("--maneuver-episodes", type=int, default=20,
+                        help="episodes of each maneuver on its own scenario (default 20; driving in lane runs "
+                             "5000 steps)")
+    parser.add_argument("--maneuvers", type=_names(MANEUVERS), default=list(MANEUVERS),
+                        help=f"comma-separated, default all: {','.join(MANEUVERS)}")
+    parser.add_argument("--noise-scale", type=float, default=1.0, help="M, sensing noise relative to training (default 1)")
+    parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: available cores)")
+    parser.set_defaults(func=_eval_command)
+    return parser

@@ -58,6 +58,14 @@ from hrl_highway.envs.maneuver_selection import (
     ManeuverSelectionEnv,
 )
 from hrl_highway.envs.road import LANE_NAMES, LEFT
+from hrl_highway.evaluation import (
+    PROTOCOLS,
+    check_stages,
+    check_writable,
+    load_pair,
+    simulation_env,
+    stage_env_config,
+)
 
 #: ``act(observation, env) -> action``, as :func:`hrl_highway.evaluation.run_episodes` takes it
 Actor = Callable[[Any, gym.Env], Any]
@@ -73,10 +81,6 @@ POLICIES: dict[str, tuple[str, tuple[str, ...]]] = {
     "lane_change_right": ("hrl_highway/LaneChangeRight-v0", ("lane_keeping_right", "lane_change_right")),
 }
 #: start and destination of each ``--protocol`` (DrivingTask config keys)
-PROTOCOLS: dict[str, dict[str, Any]] = {
-    "paper": {"start_lane": "right", "destination_lane": "same", "destination_distance": [800.0, 1000.0]},
-    "random": {"start_lane": "random", "destination_lane": "random", "destination_distance": [500.0, 1000.0]},
-}
 #: what the panel calls each maneuver, and its colour
 MANEUVER_LABELS = ("driving in lane", "left lane change", "right lane change")
 MANEUVER_COLORS = ((110, 190, 255), (255, 175, 60), (235, 115, 235))
@@ -179,12 +183,6 @@ def _font(size: int):
     if not pygame.font.get_init():
         pygame.font.init()
     return pygame.font.Font(None, size)
-
-
-def simulation_env(env: gym.Env):
-    """The env that simulates at 40 Hz: the options env's driving task, or the env itself."""
-    unwrapped = env.unwrapped
-    return unwrapped.task if isinstance(unwrapped, ManeuverSelectionEnv) else unwrapped
 
 
 def live_state(env: gym.Env, state: PanelState) -> PanelState:
@@ -408,13 +406,6 @@ def record_episode(env: gym.Env, act: Actor, path: str | os.PathLike, fps: float
 
 
 # ---------------------------------------------------------------------- policies and checks
-def _stage_files(stage: str) -> tuple[tuple[str, ...], ...]:
-    """Alternatives of files each model of a stage needs (any one of a tuple will do)."""
-    if stage == "master":
-        return (("master.zip",),)
-    return tuple((f"{role}.npz", f"{role}.zip") for role in ("lateral", "longitudinal"))
-
-
 def check_policies(run_dir: Path, policy: str, shipped: bool = False) -> None:
     """Fail at once, naming every missing stage and the command that makes it.
 
@@ -423,32 +414,12 @@ def check_policies(run_dir: Path, policy: str, shipped: bool = False) -> None:
     :param shipped: ``run_dir`` is the package's shipped-policy folder (changes the advice)
     :raises VideoError: a stage's models are missing
     """
-    needed = POLICIES[policy][1]
-    missing = []
-    for stage in needed:
-        if not (run_dir / stage).is_dir():
-            missing.append((stage, f"the folder {run_dir / stage}"))
-            continue
-        for alternatives in _stage_files(stage):
-            if not any((run_dir / stage / name).is_file() for name in alternatives):
-                missing.append((stage, " or ".join(str(run_dir / stage / name) for name in alternatives)))
-                break
-    if not missing:
-        return
-    names = ", ".join(repr(stage) for stage, _ in missing)
-    if shipped:
-        raise VideoError(
-            f"no shipped policies in {run_dir}: the video of --policy {policy} needs the stage(s) {names} "
-            f"({missing[0][1]} is missing). Train them with `make train-all` (it writes the run folder runs/) "
-            f"and pass --run-dir runs, or make a video without training with --stand-ins"
-        )
-    if not run_dir.is_dir():
-        raise VideoError(f"run folder {run_dir} does not exist; make it with: hrl-highway train-all --run-dir {run_dir}")
-    commands = " && ".join(f"hrl-highway train {stage} --run-dir {run_dir}" for stage, _ in missing)
-    raise VideoError(
-        f"run folder {run_dir} lacks the stage(s) {names} that --policy {policy} needs "
-        f"({missing[0][1]} is missing); make them with: {commands}"
-    )
+    try:
+        check_stages(run_dir, POLICIES[policy][1], f"the video of --policy {policy}", shipped=shipped, error=VideoError)
+    except VideoError as error:
+        if shipped:
+            raise VideoError(f"{error}, or make a video without training with --stand-ins") from None
+        raise
 
 
 def check_output_dir(out: Path) -> None:
@@ -456,43 +427,7 @@ def check_output_dir(out: Path) -> None:
 
     :raises VideoError: naming ``out`` and why
     """
-    if out.exists() and not out.is_dir():
-        raise VideoError(f"cannot write videos to {out}: it is a file, not a folder")
-    ancestor = out
-    while not ancestor.exists():
-        if ancestor.parent == ancestor:
-            break
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise VideoError(f"cannot write videos to {out}: {ancestor} is a file, not a folder")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise VideoError(f"cannot write videos to {out}: {ancestor} is not writable")
-
-
-def _load_pair(run_dir: Path, stage: str):
-    """A stage's two networks as a :class:`ManeuverNetworks` (``.npz`` exports, else the SB3 zips)."""
-    from hrl_highway.agents import NumpyPolicy
-    from hrl_highway.envs.maneuver_selection import ManeuverNetworks, load_network
-
-    if stage != "flat":
-        return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in ("lateral", "longitudinal")))
-    networks = []
-    for role in ("lateral", "longitudinal"):
-        npz, zip_file = run_dir / stage / f"{role}.npz", run_dir / stage / f"{role}.zip"
-        use_npz = npz.is_file() and (not zip_file.is_file() or npz.stat().st_mtime >= zip_file.stat().st_mtime)
-        networks.append(NumpyPolicy.load_npz(npz) if use_npz else NumpyPolicy.from_zip(zip_file))
-    return ManeuverNetworks(*networks)
-
-
-def _stage_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
-    """The env config a stage was trained with (its ``config.yaml``), or ``{}``."""
-    import yaml
-
-    path = run_dir / stage / "config.yaml"
-    if not path.is_file():
-        return {}
-    data = yaml.safe_load(path.read_text()) or {}
-    return dict((data.get("stage") or {}).get("env_config") or {})
+    check_writable(out, error=VideoError)
 
 
 def build_episode(policy: str, run_dir: Path | None, protocol: str = "paper") -> tuple[str, dict[str, Any], Actor, str]:
@@ -514,7 +449,7 @@ def build_episode(policy: str, run_dir: Path | None, protocol: str = "paper") ->
     else:
         source = "shipped policies" if Path(run_dir) == pretrained_folder() else str(run_dir)
     main_stage = stages[-1]
-    config = {} if run_dir is None else _stage_env_config(run_dir, main_stage)
+    config = {} if run_dir is None else stage_env_config(run_dir, main_stage)
     if policy in ("hrl", "flat"):
         config.update(PROTOCOLS[protocol])
         title = f"{policy} ({source}), {protocol} protocol"
@@ -538,8 +473,8 @@ def build_episode(policy: str, run_dir: Path | None, protocol: str = "paper") ->
         config["maneuver_policies"] = str(run_dir)
         return env_id, config, masked_model_actor(load_stage_policy(run_dir, "master")), title
     if policy.startswith("lane_change_"):
-        config["handover_policy"] = _load_pair(run_dir, stages[0])
-    return env_id, config, policy_actor(_load_pair(run_dir, main_stage)), title
+        config["handover_policy"] = load_pair(run_dir, stages[0])
+    return env_id, config, policy_actor(load_pair(run_dir, main_stage)), title
 
 
 def make_videos(policy: str = "hrl", run_dir: Path | None = None, stand_ins: bool = False, episodes: int = 2,
