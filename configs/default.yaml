@@ -6,6 +6,11 @@ stages:
   lane_keeping_left:
     total_timesteps: 1200000   # below the paper's 50 epochs (1.6M): 1M already drove 10/10 full episodes
     checkpoint_freq: 200000
+    # model selection (not in the paper): A2C at a constant learning rate does not settle; one run's
+    # deterministic policy drove 4/4 clean 5000-step episodes at 1.0M steps and departed from its lane
+    # in 20/20 at 1.2M. Every 150k steps 5 episodes on their own seeds; the best model is kept.
+    select_freq: 150000
+    select_episodes: 5
     hyperparams:
       # AP-Net entropy weight 0.05 instead of 0.01: at 0.01 its entropy collapses within 150k steps
       # and it never learns to brake for a slower leader (95 % of deterministic 5000-step episodes
@@ -14,23 +19,33 @@ stages:
   lane_keeping_right:
     total_timesteps: 1200000   # as the left lane
     checkpoint_freq: 200000
+    select_freq: 150000        # as the left lane
+    select_episodes: 5
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as the left lane
   lane_change_right:
     total_timesteps: 1500000   # below the paper's 60 epochs (1.92M): to fit the budget
     checkpoint_freq: 250000
+    select_freq: 150000        # model selection as driving in lane; lane changes are short episodes
+    select_episodes: 10
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
   lane_change_left:
     total_timesteps: 1500000   # as the right lane change
     checkpoint_freq: 250000
+    select_freq: 150000        # as the right lane change
+    select_episodes: 10
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
   master:
     total_timesteps: 200000    # 6 epochs of master decisions: the paper's curve plateaus after about 10
     checkpoint_freq: 25000
+    select_freq: 25000         # model selection as the maneuvers
+    select_episodes: 5
   flat:
     total_timesteps: 2000000   # not given by the paper: more than one driving-in-lane stage
     checkpoint_freq: 250000
+    select_freq: 250000        # model selection as H-RL's stages, so the comparison is fair
+    select_episodes: 5
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane

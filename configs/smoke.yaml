@@ -8,6 +8,8 @@ stages:
     n_envs: 2
     vec_env: dummy
     checkpoint_freq: 160
+    select_freq: 160           # model selection exercised on a maneuver and on the master
+    select_episodes: 1
     eval_episodes: 2
     log_interval: 1
     env_config: {duration: 100}
@@ -40,6 +42,8 @@ stages:
     n_envs: 2
     vec_env: dummy
     checkpoint_freq: 20
+    select_freq: 20
+    select_episodes: 1
     eval_episodes: 2
     log_interval: 1
     env_config: {duration: 400, lane_keeping_duration: 40, destination_distance: [150.0, 200.0]}

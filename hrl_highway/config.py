@@ -56,6 +56,8 @@ STAGE_RULES: dict[str, check.Rule] = {
     "learner": check.choice(*MASTER_LEARNERS),
     "checkpoint_freq": check.integer(1),
     "eval_episodes": check.integer(1),
+    "select_freq": check.integer(0),
+    "select_episodes": check.integer(1),
     "log_interval": check.integer(1),
     "env_config": check.anything(),
     "hyperparams": check.anything(),
@@ -77,6 +79,8 @@ class StageConfig:
     :param vec_env: vector-env layout
     :param checkpoint_freq: env steps between checkpoints
     :param eval_episodes: episodes of the stage's short evaluation
+    :param select_freq: env steps between evaluations for model selection (0: the final model is the last one)
+    :param select_episodes: deterministic episodes of each selection evaluation
     :param log_interval: learner iterations (updates) between two log dumps to TensorBoard
     :param env_config: config of the env
     :param hyperparams: learner constructor arguments
@@ -90,6 +94,8 @@ class StageConfig:
     vec_env: str = "multi"
     checkpoint_freq: int = 500_000
     eval_episodes: int = 20
+    select_freq: int = 0
+    select_episodes: int = 5
     log_interval: int = 10
     env_config: dict[str, Any] = field(default_factory=dict)
     hyperparams: dict[str, Any] = field(default_factory=dict)
@@ -279,7 +285,7 @@ def load_config(profile: str | Path) -> PipelineConfig:
             env_config=env_config,
             hyperparams=hyperparams,
             **{k: section[k] for k in ("total_timesteps", "n_envs", "vec_env", "checkpoint_freq", "eval_episodes",
-                                  "log_interval")
+                                  "select_freq", "select_episodes", "log_interval")
                if k in section},
         )
     return PipelineConfig(profile=path.stem, source=str(path), seed=data.get("seed", 0), stages=stages)

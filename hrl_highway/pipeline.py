@@ -131,6 +131,75 @@ class AtomicCheckpoint(BaseCallback):
         return save_checkpoint(self.model, self.folder, self.keep)
 
 
+class BestModelSelection(BaseCallback):
+    """Model selection: every ``every`` env steps, drive ``episodes`` deterministic episodes of the stage's env
+    on fixed seeds and keep the model with the highest mean return in ``folder`` (as rl-baselines3-zoo's
+    ``EvalCallback`` keeps ``best_model.zip``); ``folder/selection.json`` records every evaluation.
+
+    A2C with a constant learning rate does not converge to a fixed policy: the deterministic policy of a
+    maneuver can be clean at one million steps and depart from its lane a few hundred thousand steps
+    later (measured on driving in lane, see the default profile). The selection seeds (``20000 + seed``
+    onwards) differ from the training envs' and from the final evaluation's (``10000 + seed``), so the
+    final evaluation of the selected model is not the one that selected it.
+
+    :param stage: the stage's settings
+    :param run_dir: the run folder (earlier stages' networks for the stage's env)
+    :param folder: where the best model and ``selection.json`` go
+    :param every: env steps between evaluations
+    :param episodes: episodes per evaluation
+    :param seed: the profile's seed
+    """
+
+    def __init__(self, stage: StageConfig, run_dir: Path, folder: Path, every: int, episodes: int, seed: int) -> None:
+        super().__init__()
+        self.stage, self.run_dir, self.folder = stage, run_dir, folder
+        self.every, self.episodes, self.seed = every, episodes, seed
+        self._last = 0
+        self.history: list[dict[str, Any]] = []
+        self.best: dict[str, Any] | None = None
+        record = folder / "selection.json"
+        if record.is_file():  # a resumed stage keeps its best so far
+            data = json.loads(record.read_text())
+            self.history, self.best = data["history"], data["best"]
+
+    def _on_training_start(self) -> None:
+        self._last = self.model.num_timesteps
+
+    def _on_step(self) -> bool:
+        if self.model.num_timesteps - self._last >= self.every:
+            self.select()
+        return True
+
+    def select(self) -> dict[str, Any]:
+        """Evaluate the current model; keep it if it is the best so far. Returns the evaluation's record."""
+        from hrl_highway.agents import ManeuverA2C, NumpyPolicy
+        from hrl_highway.envs.maneuver_selection import ManeuverNetworks
+
+        self._last = self.model.num_timesteps
+        if any(entry["step"] == self.model.num_timesteps for entry in self.history):
+            return next(entry for entry in self.history if entry["step"] == self.model.num_timesteps)
+        if isinstance(self.model, ManeuverA2C):
+            actor = policy_actor(ManeuverNetworks(*(NumpyPolicy.from_model(self.model.learners[r]) for r in ROLES)))
+        else:
+            actor = masked_model_actor(NumpyPolicy.from_model(self.model))
+        records = run_episodes(self.stage.env_id, stage_env_config(self.stage, self.run_dir), actor, self.episodes,
+                               seed=20_000 + self.seed)
+        entry = {"step": int(self.model.num_timesteps), **summarize(records)}
+        self.history.append(entry)
+        if self.best is None or entry["mean_return"] > self.best["mean_return"]:
+            self.best = entry
+            tmp = self.folder / f".tmp_best_{os.getpid()}"
+            shutil.rmtree(tmp, ignore_errors=True)
+            save_model(self.model, tmp)
+            shutil.rmtree(self.folder / "best", ignore_errors=True)
+            os.replace(tmp, self.folder / "best")
+        write_atomic(self.folder / "selection.json",
+                     json.dumps({"history": self.history, "best": self.best}, indent=2) + "\n")
+        if self.logger is not None:
+            self.logger.record("selection/mean_return", entry["mean_return"])
+        return entry
+
+
 def save_checkpoint(model, folder: Path, keep: int = 2) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     final = folder / f"step_{model.num_timesteps}"
@@ -277,6 +346,10 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
     remaining = max(stage.total_timesteps - done_steps, 0)
     checkpoint = AtomicCheckpoint(folder / "checkpoints", stage.checkpoint_freq)
     callbacks: list[BaseCallback] = [checkpoint]
+    selection = None
+    if stage.select_freq:
+        selection = BestModelSelection(stage, run_dir, folder, stage.select_freq, stage.select_episodes, pipeline.seed)
+        callbacks.append(selection)
     if progress:
         callbacks.append(StageProgress(stage.name, stage.total_timesteps, done_steps))
     try:
@@ -287,7 +360,15 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
         checkpoint.save()
         model.get_env().close()
         raise
-    save_model(model, folder)
+    if selection is None:
+        save_model(model, folder)
+    else:  # the last model stays in checkpoints/, the selected one becomes the stage's model
+        save_checkpoint(model, folder / "checkpoints")
+        selection.init_callback(model)
+        selection.select()
+        for path in (folder / "best").iterdir():
+            shutil.copy2(path, folder / f".{path.name}.{os.getpid()}.tmp")
+            os.replace(folder / f".{path.name}.{os.getpid()}.tmp", folder / path.name)
     model.get_env().close()
     trained = time.time() - started
     evaluation = evaluate_stage(stage, run_dir, pipeline.seed)
@@ -296,6 +377,7 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
         "stage": stage.name,
         "timesteps": int(model.num_timesteps),
         "resumed_from": str(resume_from) if resume_from else None,
+        "selected_step": selection.best["step"] if selection else int(model.num_timesteps),
         "train_seconds": round(trained, 1),
         "evaluation": evaluation,
     }
