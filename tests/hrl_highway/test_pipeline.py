@@ -109,7 +109,32 @@ def test_killed_stage_resumes_from_its_last_checkpoint(tmp_path):
     done = json.loads((folder / "done.json").read_text())
     assert done["resumed_from"].endswith(f"step_{complete[-1]}")
     assert done["timesteps"] >= 6000
-    assert A2C.load(folder / "lateral.zip", device="cpu").num_timesteps == done["timesteps"]
+    # the smoke profile selects the best model of this stage: the stage's model is the selected one, the
+    # last one is the final checkpoint, and the selection kept its history across the kill
+    assert A2C.load(folder / "lateral.zip", device="cpu").num_timesteps == done["selected_step"]
+    last = checkpoints / f"step_{done['timesteps']}"
+    assert A2C.load(last / "lateral.zip", device="cpu").num_timesteps == done["timesteps"]
+    history = json.loads((folder / "selection.json").read_text())["history"]
+    assert [entry["step"] for entry in history] == sorted({entry["step"] for entry in history})
+    assert history[0]["step"] <= complete[-1]  # evaluated before the kill, kept by the resumed run
+
+
+def test_model_selection_keeps_the_best_evaluated_model(smoke_run):
+    from hrl_highway.agents import MaskableA2C
+
+    for stage, load in (("lane_keeping_left", lambda f: A2C.load(f / "lateral.zip", device="cpu")),
+                        ("master", lambda f: MaskableA2C.load(f / "master.zip", device="cpu"))):
+        folder = smoke_run / stage
+        selection = json.loads((folder / "selection.json").read_text())
+        done = json.loads((folder / "done.json").read_text())
+        steps = [entry["step"] for entry in selection["history"]]
+        assert steps[-1] == done["timesteps"] and len(steps) >= 2  # periodic evaluations and the final model
+        best = max(selection["history"], key=lambda entry: entry["mean_return"])
+        assert selection["best"]["mean_return"] == best["mean_return"]
+        assert done["selected_step"] == selection["best"]["step"] == load(folder).num_timesteps
+    done = json.loads((smoke_run / "lane_keeping_right" / "done.json").read_text())
+    assert done["selected_step"] == done["timesteps"]  # no selection configured: the last model
+    assert not (smoke_run / "lane_keeping_right" / "selection.json").exists()
 
 
 def test_maskable_ppo_is_selectable_as_the_master_learner(smoke_run, tmp_path):
@@ -123,7 +148,8 @@ def test_maskable_ppo_is_selectable_as_the_master_learner(smoke_run, tmp_path):
         "learner": "maskable_ppo", "hyperparams": {"n_steps": 16, "batch_size": 16, "n_epochs": 1}}}}))
     assert main(["train", "master", "--profile", str(profile), "--run-dir", str(run_dir), "--no-progress"]) == 0
     model = MaskablePPO.load(run_dir / "master" / "master.zip", device="cpu")
-    assert model.num_timesteps >= 40
+    done = json.loads((run_dir / "master" / "done.json").read_text())
+    assert done["timesteps"] >= 40 and model.num_timesteps == done["selected_step"] >= 16
 
 
 def test_lane_change_env_hands_over_to_the_runs_driving_in_lane_networks(smoke_run):

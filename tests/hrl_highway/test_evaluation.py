@@ -1,0 +1,189 @@
+"""The evaluator: driving tasks of H-RL and flat under both protocols, maneuver episodes, files, bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hrl_highway.envs  # noqa: F401
+from hrl_highway.cli import main
+from hrl_highway.envs.maneuver_selection import stand_in_policies
+from hrl_highway.evaluation import (
+    MANEUVER_COLUMNS,
+    PROTOCOLS,
+    TASK_COLUMNS,
+    TRACE_COLUMNS,
+    EvaluationError,
+    TaskSetting,
+    drive_task,
+    evaluate,
+    paired_time_ratio,
+)
+
+SHORT = {"duration": 120}  # 3 s tasks and episodes: the plumbing, not the driving
+
+
+def _rows(path):
+    with open(path, newline="") as file:
+        reader = csv.DictReader(file)
+        return reader.fieldnames, list(reader)
+
+
+@pytest.fixture(scope="module")
+def evaluated(smoke_run, tmp_path_factory):
+    out = tmp_path_factory.mktemp("eval")
+    result = evaluate(smoke_run, out, tasks=3, maneuver_episodes=2, workers=2, overrides=SHORT, seed=5)
+    return out, result
+
+
+def test_csv_files_have_the_columns_and_one_row_per_task_and_episode(evaluated):
+    out, result = evaluated
+    columns, tasks = _rows(out / "tasks.csv")
+    assert tuple(columns) == TASK_COLUMNS
+    assert len(tasks) == 3 * 2 * 2  # tasks x protocols x policies
+    for protocol in PROTOCOLS:
+        for policy in ("hrl", "flat"):
+            rows = [r for r in tasks if r["protocol"] == protocol and r["policy"] == policy]
+            assert [int(r["seed"]) for r in rows] == [5, 6, 7]
+            assert [int(r["task"]) for r in rows] == [0, 1, 2]
+    columns, episodes = _rows(out / "maneuvers.csv")
+    assert tuple(columns) == MANEUVER_COLUMNS
+    assert sorted((r["stage"], int(r["episode"])) for r in episodes) == sorted(
+        (stage, i) for stage in ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right")
+        for i in range(2))
+    assert all(r["success"] in ("True", "False") for r in episodes if r["stage"].startswith("lane_change_"))
+    assert all(r["success"] == "" for r in episodes if r["stage"].startswith("lane_keeping_"))
+    data = json.loads((out / "evaluation.json").read_text())
+    assert data == json.loads(json.dumps(result))
+    assert data["settings"]["task_seeds"] == [5, 7] and data["settings"]["maneuver_seeds"] == [100_005, 100_006]
+    assert {(s["policy"], s["protocol"]): s["tasks"] for s in data["tasks"]} == {
+        (p, q): 3 for p in ("hrl", "flat") for q in PROTOCOLS}
+    assert {s["stage"]: s["episodes"] for s in data["maneuvers"]} == {
+        stage: 2 for stage in ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right")}
+
+
+def test_hrl_and_flat_drive_the_same_tasks_and_the_protocols_hold(evaluated):
+    out, _ = evaluated
+    _, tasks = _rows(out / "tasks.csv")
+    by_key = {(r["protocol"], r["task"], r["policy"]): r for r in tasks}
+    for (protocol, task, policy), row in by_key.items():
+        other = by_key[(protocol, task, "flat" if policy == "hrl" else "hrl")]
+        for key in ("seed", "start_lane", "destination_lane", "destination_distance_m"):
+            assert row[key] == other[key]
+    for row in tasks:
+        if row["protocol"] == "paper":
+            assert row["start_lane"] == "right" and row["destination_lane"] == "right"
+            assert 800 <= float(row["destination_distance_m"]) <= 1000
+        else:
+            assert 500 <= float(row["destination_distance_m"]) <= 1000
+        assert int(row["steps"]) <= SHORT["duration"]
+        assert float(row["driving_time_s"]) == pytest.approx(int(row["steps"]) / 40)
+
+
+def test_traces_hold_every_step_of_the_first_task(evaluated):
+    out, _ = evaluated
+    columns, traces = _rows(out / "traces.csv")
+    assert tuple(columns) == TRACE_COLUMNS
+    _, tasks = _rows(out / "tasks.csv")
+    for row in (r for r in tasks if r["task"] == "0"):
+        trace = [t for t in traces if t["policy"] == row["policy"] and t["protocol"] == row["protocol"]]
+        assert len(trace) == int(row["steps"])
+        assert all(t["task"] == "0" for t in trace)
+        assert [float(t["t_s"]) for t in trace] == pytest.approx([(i + 1) / 40 for i in range(len(trace))])
+        assert sum(float(t["reward"]) for t in trace) == pytest.approx(float(row["total_reward"]))
+        maneuvers = {t["maneuver"] for t in trace}
+        assert maneuvers == {"flat"} if row["policy"] == "flat" else maneuvers <= {
+            "lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right"}
+    assert not [t for t in traces if t["task"] != "0"]
+
+
+def test_serial_and_parallel_runs_give_the_same_numbers(smoke_run, evaluated, tmp_path):
+    out, _ = evaluated
+    evaluate(smoke_run, tmp_path, tasks=3, maneuver_episodes=2, workers=1, overrides=SHORT, seed=5)
+    for name in ("tasks.csv", "maneuvers.csv", "traces.csv"):
+        assert (tmp_path / name).read_text() == (out / name).read_text()
+
+
+def test_task_figures_against_a_hand_computed_drive():
+    """Always driving in lane on the right lane (paper protocol): no lane change, no time in the high-speed
+    lane, 0.5 per step until the end (+200 at the destination)."""
+    env = gym.make("hrl_highway/ManeuverSelection-v0", config={
+        "maneuver_policies": stand_in_policies(), **PROTOCOLS["paper"], "duration": 400})
+    row, trace = drive_task(env, lambda obs, env: 0, TaskSetting("hrl", "paper", 0, 3, 1.0, trace=True))
+    assert row["lane_changes"] == 0 and row["high_speed_lane_share"] == 0.0
+    assert row["steps"] == len(trace) == 400 and row["outcome"] == "time_limit"
+    assert row["total_reward"] == pytest.approx(0.5 * 400)
+    assert row["decisions"] == 10  # 40-step options
+    speeds = [float(t["V"]) for t in trace]
+    assert row["mean_speed_kmh"] == pytest.approx(np.mean(speeds), rel=1e-6)
+    assert {t["lane"] for t in trace} == {"right"} and {t["maneuver"] for t in trace} == {"lane_keeping_right"}
+
+
+def test_a_lane_change_is_counted_and_the_time_in_the_left_lane_measured():
+    env = gym.make("hrl_highway/ManeuverSelection-v0", config={
+        "maneuver_policies": stand_in_policies(), **PROTOCOLS["paper"], "duration": 800, "traffic_density": 1.0})
+    actions = iter([1] + [0] * 100)  # one left lane change, then driving in lane
+    row, trace = drive_task(env, lambda obs, env: next(actions), TaskSetting("hrl", "paper", 0, 1, 1.0, trace=True))
+    lanes = [t["lane"] for t in trace]
+    assert row["lane_changes"] == 1 and lanes[0] == "right" and lanes[-1] == "left"
+    assert row["high_speed_lane_share"] == pytest.approx(lanes.count("left") / len(lanes))
+    rewards = [float(t["reward"]) for t in trace]
+    assert row["total_reward"] == pytest.approx(lanes.count("left") * 1.0 + lanes.count("right") * 0.5)
+    assert rewards == [1.0 if lane == "left" else 0.5 for lane in lanes]
+
+
+def test_paired_time_ratio_uses_only_tasks_both_reached():
+    rows = [
+        {"protocol": "paper", "task": 0, "policy": "hrl", "driving_time_s": 30.0, "reached_destination": True},
+        {"protocol": "paper", "task": 0, "policy": "flat", "driving_time_s": 40.0, "reached_destination": True},
+        {"protocol": "paper", "task": 1, "policy": "hrl", "driving_time_s": 10.0, "reached_destination": True},
+        {"protocol": "paper", "task": 1, "policy": "flat", "driving_time_s": 99.0, "reached_destination": False},
+        {"protocol": "random", "task": 0, "policy": "hrl", "driving_time_s": 1.0, "reached_destination": True},
+    ]
+    ratio = paired_time_ratio(rows, "paper")
+    assert ratio == {"pairs": 1, "hrl_time_s": 30.0, "flat_time_s": 40.0, "time_saving": pytest.approx(0.25)}
+    assert paired_time_ratio(rows, "random")["pairs"] == 0
+
+
+def test_cli_prints_the_tables_and_paths(smoke_run, tmp_path, capsys):
+    out = tmp_path / "cli"
+    assert main(["eval", "--run-dir", str(smoke_run), "--out", str(out), "--tasks", "1", "--protocols", "paper",
+                 "--policies", "flat", "--maneuvers", "lane_keeping_left", "--maneuver-episodes", "1",
+                 "--workers", "1"]) == 0
+    printed = capsys.readouterr().out
+    assert "flat" in printed and "lane_keeping_left" in printed and str(out / "tasks.csv") in printed
+    _, tasks = _rows(out / "tasks.csv")
+    assert [(r["policy"], r["protocol"]) for r in tasks] == [("flat", "paper")]
+
+
+def test_a_missing_stage_is_named_with_the_command_that_makes_it(smoke_run, tmp_path, capsys):
+    run_dir = tmp_path / "partial"
+    shutil.copytree(smoke_run / "flat", run_dir / "flat")
+    out = tmp_path / "out"
+    with pytest.raises(EvaluationError, match="'lane_keeping_left'.*hrl-highway train lane_keeping_left"):
+        evaluate(run_dir, out, tasks=1, maneuver_episodes=0)
+    assert not out.exists()
+    assert main(["eval", "--run-dir", str(run_dir), "--out", str(out), "--policies", "hrl"]) == 2
+    assert "master" in capsys.readouterr().err
+
+
+def test_a_model_for_the_wrong_env_is_named(smoke_run, tmp_path):
+    run_dir = tmp_path / "wrong"
+    shutil.copytree(smoke_run, run_dir)
+    shutil.copy(run_dir / "lane_keeping_left" / "lateral.zip", run_dir / "master" / "master.zip")
+    with pytest.raises(EvaluationError, match="master.zip.*Discrete\\(3\\)"):
+        evaluate(run_dir, tmp_path / "out", tasks=1, policies=("hrl",), protocols=("paper",), maneuver_episodes=0,
+                 workers=1, overrides=SHORT)
+
+
+def test_an_unwritable_output_is_refused_before_anything_runs_and_nothing_is_lost(smoke_run, tmp_path):
+    target = tmp_path / "results"
+    target.write_text("earlier results\n")
+    with pytest.raises(EvaluationError, match="is a file"):
+        evaluate(smoke_run, target / "eval", tasks=1, maneuver_episodes=0)
+    assert target.read_text() == "earlier results\n"
