@@ -80,7 +80,7 @@ MANEUVER_COLUMNS = (
 #: indicators (noise-free) kept per 40 Hz step in ``traces.csv``: the ego car and its four neighbours
 TRACE_INDICATORS = ("delta", "V", "A", "D_M", "D_LF", "V_LF", "D_LB", "V_LB", "D_RF", "V_RF", "D_RB", "V_RB", "D_D")
 #: columns of ``traces.csv``
-TRACE_COLUMNS = ("policy", "protocol", "task", "t_s", "x_m", "lane", "maneuver", "reward", *TRACE_INDICATORS)
+TRACE_COLUMNS = ("policy", "protocol", "task", "t_s", "x_m", "y_m", "lane", "maneuver", "reward", *TRACE_INDICATORS)
 
 
 class EvaluationError(FileNotFoundError):
@@ -323,6 +323,7 @@ class _Tracer:
         if self.keep:
             indicators = sim.indicators()
             row = {"t_s": sim.steps / sim.config["simulation_frequency"], "x_m": float(sim.vehicle.x),
+                   "y_m": float(sim.vehicle.y),
                    "lane": LANE_NAMES[lane], "maneuver": maneuver, "reward": float(reward)}
             row.update({name: float(indicators[name]) for name in TRACE_INDICATORS})
             self.rows.append(row)
@@ -667,6 +668,98 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     return result
 
 
+# ---------------------------------------------------------------------- noise sensitivity
+#: two-sided 95 % quantiles of Student's t for 1..30 degrees of freedom (beyond: 1.96)
+_T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+
+
+def mean_ci95(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and half-width of its 95 % confidence interval (Student's t; 0 for fewer than two values)."""
+    values = np.asarray(values, dtype=float)
+    if values.size == 0:
+        return float("nan"), float("nan")
+    if values.size == 1:
+        return float(values[0]), 0.0
+    t = _T95[values.size - 2] if values.size - 1 <= len(_T95) else 1.96
+    return float(values.mean()), float(t * values.std(ddof=1) / np.sqrt(values.size))
+
+
+NOISE_COLUMNS = ("network", "noise_scale", "episodes", "mean_return", "ci95", "normalized_reward", "normalized_ci95",
+                 "failure_rate")
+
+
+def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), scales: Sequence[float] = tuple(range(11)),
+                      episodes: int = 10, seed: int = 0, workers: int | None = None,
+                      overrides: dict[str, Any] | None = None, command: str | None = None) -> list[dict[str, Any]]:
+    """The frozen policies under sensing noise M times the training noise (SPEC section 6); writes
+    ``noise.csv`` and ``noise.json`` into ``out``.
+
+    For each M of ``scales``: ``episodes`` episodes of every maneuver on its own scenario (return = the sum of
+    its lateral and longitudinal rewards) and ``episodes`` H-RL driving tasks under the paper's protocol (return
+    = the total task reward), on the same seeds for every M. ``normalized_reward`` is the mean return divided by
+    the mean return at M = 0 (1 = as good as without noise); ``failure_rate`` the share of episodes with a
+    collision or a lane departure (maneuvers) or without reaching the destination (H-RL). The interval is over
+    episodes of the one trained policy (the paper's is over 10 trained policies).
+
+    :param run_dir: run folder; ``None``: the shipped policies
+    :param out: output folder
+    :param scales: the values of M (0 is added if missing: it is the reference)
+    :param episodes: episodes per network and M
+    :param seed: first seed (maneuvers ``seed + 200000 + i``, tasks ``seed + 300000 + i``)
+    :param workers: worker processes (default: the available cores)
+    :param overrides: env config keys on top of the stages'
+    :param command: the command line to record
+    """
+    from hrl_highway.envs.maneuver_selection import pretrained_folder
+    from hrl_highway.pipeline import write_atomic
+
+    scales = sorted({0.0, *(float(m) for m in scales)})
+    if scales[0] < 0 or episodes < 1:
+        raise EvaluationError(f"noise scales must be >= 0 and episodes >= 1, got {scales} and {episodes}")
+    shipped = run_dir is None
+    folder = pretrained_folder() if shipped else Path(run_dir)
+    check_stages(folder, TASK_POLICIES["hrl"][1], "the noise sensitivity", shipped=shipped)
+    out = Path(out)
+    check_writable(out)
+    overrides = dict(overrides or {})
+    jobs: list[tuple] = []
+    for m in scales:
+        for stage in MANEUVERS:
+            jobs += [("maneuver", str(folder), stage, i, seed + 200_000 + i, m, overrides) for i in range(episodes)]
+        jobs += [("task", str(folder), TaskSetting("hrl", "paper", i, seed + 300_000 + i, m), overrides)
+                 for i in range(episodes)]
+    started = time.perf_counter()
+    results = run_jobs(jobs, workers or len(os.sched_getaffinity(0)))
+    samples: dict[tuple[str, float], list[tuple[float, bool]]] = {}
+    for kind, result in results:
+        if kind == "maneuver":
+            samples.setdefault((result["stage"], result["noise_scale"]), []).append(
+                (result["return"], not result["clean"]))
+        else:
+            row = result[0]
+            samples.setdefault(("master", row["noise_scale"]), []).append(
+                (row["total_reward"], not row["reached_destination"]))
+    rows = []
+    for network in (*MANEUVERS, "master"):
+        reference = np.mean([r for r, _ in samples[(network, 0.0)]])
+        for m in scales:
+            returns = [r for r, _ in samples[(network, m)]]
+            mean, ci = mean_ci95(returns)
+            rows.append({"network": network, "noise_scale": m, "episodes": len(returns), "mean_return": mean,
+                         "ci95": ci, "normalized_reward": mean / reference if reference else float("nan"),
+                         "normalized_ci95": ci / abs(reference) if reference else float("nan"),
+                         "failure_rate": float(np.mean([f for _, f in samples[(network, m)]]))})
+    out.mkdir(parents=True, exist_ok=True)
+    _write_csv(out / "noise.csv", rows, NOISE_COLUMNS)
+    write_atomic(out / "noise.json", json.dumps({
+        "command": command or shlex.join(sys.argv),
+        "policies_from": "shipped (hrl_highway/pretrained)" if shipped else str(folder),
+        "settings": {"scales": scales, "episodes": episodes, "seed": seed, "overrides": overrides},
+        "seconds": round(time.perf_counter() - started, 1), "rows": rows}, indent=2) + "\n")
+    return rows
+
+
 TASK_TABLE = ("policy", "protocol", "tasks", "reached_rate", "collision_rate", "driving_time_s_reached",
               "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share")
 MANEUVER_TABLE = ("stage", "episodes", "steps", "clean_rate", "collision_rate", "lane_departure_rate",
@@ -736,4 +829,41 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.Argument
     parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: available cores)")
     parser.set_defaults(func=_eval_command)
+    return parser
+
+
+def _noise_command(args: argparse.Namespace) -> int:
+    rows = noise_sensitivity(args.run_dir, args.out, args.scales, args.episodes, args.seed, args.workers,
+                             command=args.command_line)
+    print(format_table(rows, ("network", "noise_scale", "episodes", "mean_return", "normalized_reward",
+                              "normalized_ci95", "failure_rate")))
+    print(f"\n{args.out / 'noise.csv'}, {args.out / 'noise.json'}")
+    return 0
+
+
+def _scales(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers >= 0, got {text!r}") from None
+    if not values or min(values) < 0:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers >= 0, got {text!r}")
+    return values
+
+
+def add_noise_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register the ``noise`` sub-command (noise sensitivity) on the CLI's sub-parsers."""
+    parser = subparsers.add_parser(
+        "noise", help="noise sensitivity: each maneuver and H-RL under M times the training noise",
+        description="Evaluate the frozen maneuvers and H-RL (paper protocol) for noise scales M; write noise.csv "
+                    "and noise.json with the reward normalised by its value at M = 0.")
+    parser.add_argument("--run-dir", type=Path, default=None,
+                        help="run folder of trained stages (default: the shipped hrl_highway/pretrained/)")
+    parser.add_argument("--out", type=Path, default=Path("eval"), help="output folder (default: eval)")
+    parser.add_argument("--scales", type=_scales, default=list(range(11)),
+                        help="comma-separated M values (default 0,1,...,10)")
+    parser.add_argument("--episodes", type=int, default=10, help="episodes per network and M (default 10)")
+    parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: available cores)")
+    parser.set_defaults(func=_noise_command)
     return parser

@@ -1,0 +1,264 @@
+"""The reproduction report: each claim of the paper beside this project's measurement.
+
+``hrl-highway report`` (``make report``) writes ``report/REPORT.md`` with its figures and data:
+
+1. ``report/data/``: ``hrl-highway eval`` (driving tasks of H-RL and flat under both protocols, maneuver
+   episodes) and ``hrl-highway noise`` (M = 0..10) on the chosen policies, unless their files are there
+   already (``--refresh`` redoes them);
+2. the figures (:mod:`hrl_highway.figures`): simulation timeline, H-RL vs flat box plots and trajectories,
+   noise sensitivity; and the training curves, 32 vs 1 learner, from the folder ``hrl-highway curves`` writes
+   (:mod:`hrl_highway.curves`; the report says how to make it when it is missing);
+3. ``REPORT.md``: the claims table, the tables behind it, the figures, the command of every number, and
+   where the numbers differ from the paper's. ``report/discussion.md``, when present, is included as the
+   written discussion of the committed numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from hrl_highway.evaluation import (
+    MANEUVER_TABLE,
+    TASK_TABLE,
+    check_writable,
+    evaluate,
+    format_table,
+    noise_sensitivity,
+)
+
+
+def _pct(value: float) -> str:
+    return "-" if value is None or value != value else f"{100 * value:.0f} %"
+
+
+def _markdown_table(text_table: str) -> str:
+    """A fixed-width table of :func:`~hrl_highway.evaluation.format_table` as a Markdown table."""
+    lines = [line.split() for line in text_table.splitlines()]
+    header, rows = lines[0], lines[1:]
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(out)
+
+
+def _code(text: str) -> str:
+    return "```\n" + text + "\n```"
+
+
+def _noise_at(rows: list[dict[str, Any]], network: str, m: float) -> dict[str, Any] | None:
+    return next((r for r in rows if r["network"] == network and float(r["noise_scale"]) == m), None)
+
+
+def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summary: str | None,
+            tasks: list[dict[str, Any]]) -> list[tuple[str, str, str, str]]:
+    """(claim, paper, this project, command) rows."""
+    claims = []
+    pair = evaluation.get("hrl_vs_flat", {}).get("paper", {})
+    if pair.get("pairs"):
+        measured = (f"{_pct(pair['time_saving'])} less ({pair['hrl_time_s']:.1f} s vs {pair['flat_time_s']:.1f} s, "
+                    f"{pair['pairs']} tasks both reached)")
+    else:
+        measured = "no task reached by both: not comparable"
+    claims.append(("H-RL drives the task faster than the non-hierarchical policy", "about 25 % less driving time",
+                   measured, "hrl-highway eval --protocols paper"))
+    summary = {(s["policy"], s["protocol"]): s for s in evaluation.get("tasks", [])}
+    for policy, name in (("hrl", "H-RL"), ("flat", "flat")):
+        s = summary.get((policy, "paper"))
+        if s:
+            claims.append((f"{name} reaches the destination safely (paper protocol)",
+                           "safe and smooth (no rate given)",
+                           f"reached {_pct(s['reached_rate'])}, collisions {_pct(s['collision_rate'])} of {s['tasks']}",
+                           "hrl-highway eval"))
+    hrl = [r for r in tasks if r["policy"] == "hrl" and r["protocol"] == "paper"]
+    if hrl:
+        changed = sum(1 for r in hrl if r["lane_changes"] >= 2)
+        share = sum(r["high_speed_lane_share"] for r in hrl) / len(hrl)
+        claims.append(("H-RL changes to the high-speed lane and back before the destination",
+                       "yes (speed 65 -> 118 -> 86 km/h)",
+                       f"{changed} of {len(hrl)} tasks with two or more lane changes; "
+                       f"{_pct(share)} of the time in the high-speed lane",
+                       "hrl-highway eval; traces.csv"))
+        flat = [r for r in tasks if r["policy"] == "flat" and r["protocol"] == "paper"]
+        if flat:
+            share = sum(r["high_speed_lane_share"] for r in flat) / len(flat)
+            claims.append(("the flat policy does not learn to use the high-speed lane", "stays in its lane",
+                           f"{_pct(share)} of the time in the high-speed lane", "hrl-highway eval"))
+    for network in ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right", "master"):
+        at7 = _noise_at(noise, network, 7.0)
+        if at7:
+            claims.append((f"robust to sensing noise up to M = 7: {network}", "little affected for M <= 7",
+                           f"normalised reward {at7['normalized_reward']:.2f} ± {at7['normalized_ci95']:.2f} at M = 7",
+                           "hrl-highway noise"))
+    claims.append(("32 parallel learners learn faster and more stably than 1", "yes, every network",
+                   "see the curves table below" if curves_summary else "not measured here yet: run `make curves`",
+                   "hrl-highway curves"))
+    return claims
+
+
+def _maneuver_claims(evaluation: dict[str, Any]) -> list[tuple[str, str, str, str]]:
+    rows = []
+    for s in evaluation.get("maneuvers", []):
+        if s["stage"].startswith("lane_keeping_"):
+            measured = (f"{_pct(s['clean_rate'])} clean ({_pct(s['collision_rate'])} collisions, "
+                        f"{_pct(s['lane_departure_rate'])} departures), {s['mean_speed_kmh']:.0f} km/h")
+            rows.append((f"{s['stage']}: 5000-step episodes without departure or collision", "trained to it",
+                         measured, "hrl-highway eval"))
+        else:
+            duration = s["lane_change_duration_s"]
+            measured = f"{_pct(s['success_rate'])} success" + (
+                "" if duration != duration else f", {duration:.1f} s to the middle line")
+            rows.append((f"{s['stage']}: success in traffic", "trained to it", measured, "hrl-highway eval"))
+    return rows
+
+
+def _noise_table(rows: list[dict[str, Any]], scales: tuple[float, ...] = (0, 1, 3, 5, 7, 10)) -> str:
+    """Markdown: one row per network, normalised reward ± interval [failure rate] per M."""
+    scales = tuple(m for m in scales if any(float(r["noise_scale"]) == m for r in rows))
+    lines = ["| network | " + " | ".join(f"M = {m:g}" for m in scales) + " |", "|---|" + "---|" * len(scales)]
+    for network in dict.fromkeys(r["network"] for r in rows):
+        cells = []
+        for m in scales:
+            r = _noise_at(rows, network, m)
+            cells.append("-" if r is None else
+                         f"{r['normalized_reward']:.2f} ± {r['normalized_ci95']:.2f} [{_pct(r['failure_rate'])}]")
+        lines.append(f"| {network} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves_dir: Path = Path("runs/curves"),
+                 tasks: int = 20, maneuver_episodes: int = 20, noise_episodes: int = 10, refresh: bool = False,
+                 workers: int | None = None, seed: int = 0) -> Path:
+    """Evaluate what is missing, draw the figures and write ``out/REPORT.md``; return its path.
+
+    :param run_dir: run folder; ``None``: the shipped policies
+    :param out: the report folder (``data/`` and the PNGs in it)
+    :param curves_dir: the folder of ``hrl-highway curves``
+    :param tasks: driving tasks per protocol and policy
+    :param maneuver_episodes: episodes of each maneuver
+    :param noise_episodes: episodes per network and noise scale
+    :param refresh: redo the evaluations even if their files exist
+    :param workers: worker processes of the evaluations
+    :param seed: first seed of the evaluations
+    """
+    from hrl_highway import figures
+
+    out = Path(out)
+    check_writable(out)
+    data = out / "data"
+    source = "--run-dir " + str(run_dir) if run_dir else ""
+    if refresh or not (data / "evaluation.json").is_file():
+        evaluate(run_dir, data, tasks=tasks, maneuver_episodes=maneuver_episodes, seed=seed, workers=workers,
+                 command=f"hrl-highway eval {source} --tasks {tasks} --maneuver-episodes {maneuver_episodes} "
+                         f"--seed {seed} --out {data}".replace("  ", " "))
+    if refresh or not (data / "noise.csv").is_file():
+        noise_sensitivity(run_dir, data, episodes=noise_episodes, seed=seed, workers=workers,
+                          command=f"hrl-highway noise {source} --episodes {noise_episodes} --seed {seed} "
+                                  f"--out {data}".replace("  ", " "))
+    evaluation = json.loads((data / "evaluation.json").read_text())
+    noise_info = json.loads((data / "noise.json").read_text())
+    task_rows = figures.read_csv(data / "tasks.csv")
+    traces = figures.read_csv(data / "traces.csv")
+    noise = figures.read_csv(data / "noise.csv")
+    images = []
+    for protocol in evaluation["settings"]["protocols"]:
+        for policy in evaluation["settings"]["policies"]:
+            name = f"timeline_{policy}_{protocol}.png"
+            figures.plot_timeline(traces, out / name, policy, protocol)
+            images.append((name, f"simulation timeline, {policy}, {protocol} protocol"))
+        name = f"hrl_vs_flat_{protocol}.png"
+        figures.plot_hrl_vs_flat(task_rows, traces, out / name, protocol)
+        images.append((name, f"H-RL vs flat, {protocol} protocol"))
+    figures.plot_noise(noise, out / "noise.png")
+    images.append(("noise.png", "noise sensitivity"))
+    curves_summary = None
+    curves_note = f"No training curves yet: `make curves` (`hrl-highway curves --out {curves_dir}`) trains them."
+    if curves_dir.is_dir():
+        from hrl_highway.curves import final_table, load_curves, plot_curves
+
+        runs = load_curves(curves_dir)
+        if runs:
+            plot_curves(runs, out / "curves.png")
+            images.insert(0, ("curves.png", "training curves, 32 learners vs 1"))
+            curves_summary = final_table(runs)
+            seeds = sorted({run.seed for run in runs})
+            curves_note = (f"{len(runs)} finished runs in `{curves_dir}` (seeds {seeds}); command: "
+                           f"`hrl-highway curves --out {curves_dir}`.")
+    lines = [
+        "# Reproduction report",
+        "",
+        "Duan et al. (2020), *Hierarchical reinforcement learning for self-driving decision-making without "
+        "reliance on labelled driving data*, against this project's measurements.",
+        "",
+        f"Regenerate with `make report` (`hrl-highway report{' ' + source if source else ''}`); "
+        f"`--refresh` re-runs the evaluations. Written {time.strftime('%Y-%m-%d')}; policies: "
+        f"{evaluation['policies_from']}; revision {evaluation['git_revision']}.",
+        "",
+        "## Claims",
+        "",
+        "| claim | paper | this project | command |",
+        "|---|---|---|---|",
+    ]
+    claims = _claims(evaluation, noise_info["rows"], curves_summary, task_rows) + _maneuver_claims(evaluation)
+    lines += [f"| {c} | {p} | {m} | `{cmd}` |" for c, p, m, cmd in claims]
+    lines += ["", "## Driving tasks", "",
+              f"{evaluation['settings']['tasks']} tasks per protocol and policy, H-RL and flat on the same tasks "
+              f"(seeds {evaluation['settings']['task_seeds']}), noise M = {evaluation['settings']['noise_scale']:g}. "
+              "Driving time over the tasks that reached the destination. "
+              f"Command: `{evaluation['command']}` ({evaluation['seconds']:.0f} s on {evaluation['workers']} workers).",
+              "", _markdown_table(format_table(evaluation["tasks"], TASK_TABLE)), "",
+              "## Maneuvers on their own", "",
+              f"{evaluation['settings']['maneuver_episodes']} episodes each (seeds "
+              f"{evaluation['settings']['maneuver_seeds']}); driving in lane runs up to 5000 steps (t_max), a "
+              "lane change to its success or failure after the 200-step hand-over.", "",
+              _markdown_table(format_table(evaluation["maneuvers"], MANEUVER_TABLE)), "",
+              "## Noise sensitivity", "",
+              f"Normalised reward = mean return at M / mean return at M = 0, {noise_info['settings']['episodes']} "
+              f"episodes per network and M, 95 % interval over episodes of the one trained policy (the paper's is over "
+              f"10 trained policies); in brackets the share of episodes with a collision or lane departure "
+              f"(maneuvers) or without reaching the destination (H-RL). Command: `{noise_info['command']}`.", ""]
+    lines += [_noise_table(noise_info["rows"]), "",
+              "## Training curves (32 learners vs 1)", "", curves_note, ""]
+    if curves_summary:
+        lines += ["Final normalised reward per network (mean ± 95 % half-width [raw ep_rew_mean]):", "",
+                  _code(curves_summary), ""]
+    lines += ["## Figures", ""]
+    lines += [f"![{caption}]({name})\n" for name, caption in images]
+    discussion = out / "discussion.md"
+    if discussion.is_file():
+        lines += ["## Discussion", "", discussion.read_text().strip(), ""]
+    report = out / "REPORT.md"
+    from hrl_highway.pipeline import write_atomic
+
+    write_atomic(report, "\n".join(lines) + "\n")
+    return report
+
+
+def _report_command(args: argparse.Namespace) -> int:
+    path = build_report(args.run_dir, args.out, args.curves, args.tasks, args.maneuver_episodes, args.noise_episodes,
+                        args.refresh, args.workers, args.seed)
+    print(path)
+    return 0
+
+
+def add_report_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register the ``report`` sub-command on the CLI's sub-parsers."""
+    parser = subparsers.add_parser(
+        "report", help="the reproduction report (report/REPORT.md): the paper's claims beside the measurements",
+        description="Evaluate (if not done), draw every figure and write the reproduction report.")
+    parser.add_argument("--run-dir", type=Path, default=None,
+                        help="run folder of trained stages (default: the shipped hrl_highway/pretrained/)")
+    parser.add_argument("--out", type=Path, default=Path("report"), help="report folder (default: report)")
+    parser.add_argument("--curves", type=Path, default=Path("runs/curves"),
+                        help="folder of `hrl-highway curves` (default: runs/curves)")
+    parser.add_argument("--tasks", type=int, default=20, help="driving tasks per protocol and policy (default 20)")
+    parser.add_argument("--maneuver-episodes", type=int, default=20, help="episodes per maneuver (default 20)")
+    parser.add_argument("--noise-episodes", type=int, default=10, help="episodes per network and M (default 10)")
+    parser.add_argument("--refresh", action="store_true", help="re-run the evaluations even if their files exist")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: available cores)")
+    parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    parser.set_defaults(func=_report_command)
+    return parser
+

@@ -1,0 +1,117 @@
+"""Noise sensitivity, figures and the reproduction report on the smoke run (tiny budgets, content asserted)."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from hrl_highway import figures
+from hrl_highway.cli import main
+from hrl_highway.evaluation import NOISE_COLUMNS, EvaluationError, mean_ci95, noise_sensitivity
+from hrl_highway.report import build_report
+
+NETWORKS = ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right", "master")
+
+
+@pytest.fixture(scope="module")
+def report(smoke_run, tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    (out / "discussion.md").write_text("The smoke run learns nothing; these numbers test the plumbing.\n")
+    path = build_report(smoke_run, out, curves_dir=out / "no-curves", tasks=2, maneuver_episodes=1,
+                        noise_episodes=2, workers=2)
+    return path
+
+
+def test_mean_ci95_against_hand_computed_values():
+    mean, half = mean_ci95([1.0, 2.0, 3.0])
+    assert mean == 2.0 and half == pytest.approx(4.303 * 1.0 / np.sqrt(3))
+    assert mean_ci95([5.0]) == (5.0, 0.0)
+    values = np.arange(100.0)
+    assert mean_ci95(values)[1] == pytest.approx(1.96 * values.std(ddof=1) / 10)
+
+
+def test_noise_csv_has_every_network_and_scale_normalised_to_m0(report):
+    with open(report.parent / "data" / "noise.csv", newline="") as file:
+        reader = csv.DictReader(file)
+        rows = list(reader)
+    assert tuple(reader.fieldnames) == NOISE_COLUMNS
+    assert sorted({r["network"] for r in rows}) == sorted(NETWORKS)
+    for network in NETWORKS:
+        mine = [r for r in rows if r["network"] == network]
+        assert [float(r["noise_scale"]) for r in mine] == [float(m) for m in range(11)]
+        assert all(r["episodes"] == "2" for r in mine)
+        reference = float(mine[0]["mean_return"])
+        assert float(mine[0]["normalized_reward"]) == pytest.approx(1.0)
+        for r in mine:
+            assert float(r["normalized_reward"]) == pytest.approx(float(r["mean_return"]) / reference)
+
+
+def test_noise_changes_what_a_policy_sees(smoke_run, tmp_path):
+    """The untrained smoke networks may drive alike under any noise; what they observe must change."""
+    from hrl_highway.evaluation import _maneuver_env_and_policy
+
+    observations = {}
+    for m in (0.0, 10.0):
+        env, _ = _maneuver_env_and_policy(str(smoke_run), "lane_keeping_left", m, {})
+        obs, _ = env.reset(seed=3)
+        observations[m] = obs["lateral"]
+        assert env.unwrapped.config["noise_scale"] == m
+    assert not np.allclose(observations[0.0], observations[10.0])
+    with pytest.raises(EvaluationError, match="noise scales must be >= 0"):
+        noise_sensitivity(smoke_run, tmp_path, scales=[-1.0])
+
+
+def test_report_has_the_claims_tables_and_every_figure(report):
+    text = report.read_text()
+    for heading in ("## Claims", "## Driving tasks", "## Maneuvers on their own", "## Noise sensitivity",
+                    "## Training curves (32 learners vs 1)", "## Discussion"):
+        assert heading in text
+    assert "about 25 % less driving time" in text and "`hrl-highway eval" in text
+    assert "No training curves yet: `make curves`" in text
+    assert "The smoke run learns nothing" in text
+    images = [line.split("](")[1].rstrip(")") for line in text.splitlines() if line.startswith("![")]
+    assert sorted(images) == sorted(["timeline_hrl_paper.png", "timeline_flat_paper.png", "timeline_hrl_random.png",
+                                     "timeline_flat_random.png", "hrl_vs_flat_paper.png", "hrl_vs_flat_random.png",
+                                     "noise.png"])
+    for name in images:
+        with Image.open(report.parent / name) as image:
+            assert image.format == "PNG" and image.width > 500 and image.height > 300
+    for network in NETWORKS:
+        assert f"| {network} | 1.00 ± " in text  # the noise table, normalised to 1 at M = 0
+
+
+def test_report_reuses_its_data_unless_refreshed(smoke_run, report):
+    data = report.parent / "data"
+    before = {p.name: p.stat().st_mtime_ns for p in data.iterdir()}
+    build_report(smoke_run, report.parent, curves_dir=report.parent / "no-curves", tasks=2, maneuver_episodes=1,
+                 noise_episodes=2)
+    assert {p.name: p.stat().st_mtime_ns for p in data.iterdir()} == before
+
+
+def test_timeline_figure_has_the_papers_panels(report):
+    traces = figures.read_csv(report.parent / "data" / "traces.csv")
+    figure = figures.plot_timeline(traces, report.parent / "t.png", "hrl", "paper")
+    labels = [ax.get_ylabel() for ax in figure.axes]
+    assert {"front-wheel angle [deg]", "speed [km/h]", "gap to car [m]", "speed of car [km/h]"} <= set(labels)
+    steps = len(figures.select_trace(traces, "hrl", "paper"))
+    assert len(figure.axes[1].lines[0].get_xdata()) == steps
+    with pytest.raises(ValueError, match="no trace of flat task 3"):
+        figures.select_trace(traces, "flat", "paper", task=3)
+
+
+def test_hrl_vs_flat_box_plots_count_the_tasks(report):
+    tasks = figures.read_csv(report.parent / "data" / "tasks.csv")
+    traces = figures.read_csv(report.parent / "data" / "traces.csv")
+    figure = figures.plot_hrl_vs_flat(tasks, traces, report.parent / "b.png", "random")
+    labels = [t.get_text() for t in figure.axes[0].get_xticklabels()]
+    assert labels == ["H-RL (n=2)", "flat (n=2)"]
+
+
+def test_report_cli_refuses_an_unwritable_folder(smoke_run, tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("keep me\n")
+    assert main(["report", "--run-dir", str(smoke_run), "--out", str(blocker / "report")]) == 2
+    assert "is a file" in capsys.readouterr().err and blocker.read_text() == "keep me\n"
