@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install train-all test lint bench tensorboard clean-venv video eval
+.PHONY: install train-all test lint bench tensorboard clean-venv video curves eval
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -36,6 +36,10 @@ eval: $(STAMP)
 
 video: $(STAMP)
 	$(BIN)/hrl-highway video
+
+# training curves, 32 learners vs 1 learner (about an hour; finished runs in runs/curves are skipped)
+curves: $(STAMP)
+	$(BIN)/hrl-highway curves
 
 clean-venv:
 	rm -rf $(VENV)

@@ -5,6 +5,7 @@
     hrl-highway bench-env
     hrl-highway eval [--run-dir DIR] [--tasks 20] [--protocols paper,random] [--out eval]
     hrl-highway video [--policy hrl] [--run-dir DIR | --stand-ins] [--episodes 2] [--out videos]
+    hrl-highway curves [--out runs/curves] [--seeds 3] [--epochs 4] [--stages ...] [--figure PATH]
 """
 
 from __future__ import annotations
@@ -83,6 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_eval_parser(commands)
     add_video_parser(commands)
+    from hrl_highway.curves import add_curves_parser
+
+    add_curves_parser(commands)
     return parser
 
 

@@ -1,0 +1,691 @@
+"""Training curves of every maneuver network, 32 parallel learners against 1 learner (the paper's Fig. "reward").
+
+``hrl-highway curves`` (``make curves``) trains the maneuver pair learners
+(:class:`~hrl_highway.agents.maneuver_a2c.ManeuverA2C`: lateral SP-Net/SV-Net and longitudinal AP-Net/AV-Net)
+of each chosen stage with the stage's env id, env config and hyperparameters from the ``default`` profile
+(:func:`hrl_highway.config.load_config`), once with 32 envs and once with 1 env, for several seeds; reads
+``lateral/ep_rew_mean`` and ``longitudinal/ep_rew_mean`` back from the TensorBoard logs; and plots the
+normalised reward of every network against the epoch, mean and 95 % interval over the seeds.
+
+**Epochs.** As in the paper, one epoch is 1000 updates of the shared networks. One update of this
+synchronous stand-in is one SB3 ``A2C.train()`` of each learner on ``n_envs x n_steps`` samples
+(``n_steps = 10``): 320 samples with 32 learners, 10 with 1 learner. So one epoch is 320,000 env steps with
+32 envs and 10,000 with 1 env, and both settings get the same number of updates. (``configs/paper.yaml``
+counts an epoch as 32,000 env steps, reading the paper's "updates after every 32 actions"; the curves here
+count updates, so one of their epochs is ten of those with 32 envs.) The logs are written every
+``updates_per_epoch / 50`` updates (20), i.e. 50 points per epoch.
+
+**Reward.** ``<role>/ep_rew_mean`` is SB3's mean episode return of the learner's own reward over the last
+100 finished episodes (``stats_window_size``), as the training logs it. With 1 env fewer episodes finish per
+update, so that window spans more updates (its curve lags and is smoother). In the lane-change envs both
+roles mostly get the same reward (+100 success, -100 failure, -0.5 per step), so their curves nearly
+coincide.
+
+**Normalisation.** For each network (stage x role) the mean curves over the seeds of both settings are put
+on a common epoch grid (each run linearly interpolated, never extrapolated); the normalised reward is
+``(r - lo) / (hi - lo)`` with ``lo`` and ``hi`` the smallest and largest mean over both settings and the
+grid: 0 is the worst mean seen for that network, 1 the best. (Dividing by the largest absolute value would
+not put the best at 1 when returns are negative, as a lane change's are at first.) Where a network barely
+moves, ``hi - lo`` is small and the normalisation magnifies small differences: each subplot states the raw
+``lo`` and ``hi``, and the final table the raw means. The interval is the
+95 % t-interval of the mean over the seeds, ``mean +- t(0.975, n - 1) s / sqrt(n)``, scaled alike.
+
+**Hand-over.** The lane-change envs hand over to a driving-in-lane policy of the new lane after completion
+(env config ``handover_policy``). ``--handover-policy RUN_DIR`` uses the trained ``lane_keeping_<lane>/``
+networks of a run folder; by default the shipped networks of ``hrl_highway/pretrained/`` if installed, else
+the hand-written :class:`~hrl_highway.envs.controllers.LaneKeepingController`. Which one each run used is
+recorded in its ``run.json``, printed, and written on the lane-change subplots.
+
+**Budget (the default: 4 stages x 2 roles = 8 networks, 3 seeds, 4 epochs, 24 runs).** Measured on the
+2-core development machine with a ``make train-all`` running beside it (first 300 or 2000 updates of a run
+of the default profile, ``ManeuverA2C(...).learn(updates * n_envs * 10, log_interval=50)``; env steps/s in
+brackets; ``hrl-highway curves --epochs 0.3 --seeds 1 --stages lane_keeping_left lane_change_left`` gave
+the same within 11 %):
+
+=====================  =========================  =========================
+stage                  32 envs ("multi" layout)   1 env ("dummy" layout)
+=====================  =========================  =========================
+lane keeping           16.5 updates/s (5,300)     72 updates/s (720)
+lane change            15.1 updates/s (4,800)     70 updates/s (700)
+flat (not by default)  11.9 updates/s (3,800)     64 updates/s (640)
+=====================  =========================  =========================
+
+One epoch of a driving-in-lane network thus takes about 61 s with 32 envs and 14 s with 1 env, of a lane
+change about 66 s and 14 s; 4 epochs x 3 seeds of the four stages take about 62 min, plus about 3 s to
+build each of the 24 runs. A lane change slows down as it learns (a success also drives the 200
+hand-over steps inside one env step: with the stand-in policies the env steps at 6,300 instead of 9,500
+steps/s), so count about 65 min. On an idle machine (not measured here; about 6,500 env steps/s for 32
+LaneKeeping envs were reported earlier) an estimated 50 min. The 32-learner runs of 4 epochs (1.28M env
+steps) are about the ``default`` profile's own budgets (1.2M driving in lane, 1.5M lane changes).
+
+The master is left out: its env runs the frozen maneuver policies for whole options (one master step is
+tens to hundreds of env steps; measured 165 decisions/s in one process with the stand-in policies), so one
+epoch of the 32-learner setting (1000 updates of 32 x 10 = 320,000 decisions) would take about 20-30 min
+with both cores, 3 seeds of a few epochs several hours; and it needs trained maneuver networks first.
+
+**Files.** Each run writes ``<out>/<stage>/n<envs>_seed<seed>/``: ``run.json`` (the settings, written first),
+``tensorboard_1/`` (the event file) and, written last and atomically, ``done.json`` (timings). A run with
+``done.json`` and the same settings is skipped; one without it (interrupted) is deleted and trained again;
+one with other settings (budget, profile values, hand-over) is an error, so that curves never mix settings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hrl_highway.config import StageConfig, load_config
+
+#: Learner roles and the paper's names of their policy networks
+ROLES: tuple[str, ...] = ("lateral", "longitudinal")
+NETWORK_NAMES: dict[str, str] = {"lateral": "SP-Net", "longitudinal": "AP-Net"}
+#: TensorBoard tag of each role's episode return (logged by ``ManeuverA2C.dump_logs``)
+TAGS: dict[str, str] = {role: f"{role}/ep_rew_mean" for role in ROLES}
+#: Stages this experiment can train (every ManeuverA2C stage); the master is left out (module docstring)
+CURVE_STAGES: tuple[str, ...] = ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right",
+                                 "flat")
+DEFAULT_STAGES: tuple[str, ...] = CURVE_STAGES[:4]
+#: Numbers of parallel learners (envs) compared
+SETTINGS: tuple[int, ...] = (32, 1)
+DEFAULT_SEEDS = 3
+DEFAULT_EPOCHS = 4.0
+UPDATES_PER_EPOCH = 1000
+#: Log points per epoch
+POINTS_PER_EPOCH = 50
+RUN_FILE = "run.json"
+DONE_FILE = "done.json"
+TB_LOG_NAME = "tensorboard"
+#: Settings of a run that must match for a finished run to be reused
+RUN_KEYS: tuple[str, ...] = ("stage", "n_envs", "seed", "profile", "env_id", "env_config", "hyperparams", "vec_env",
+                             "updates", "updates_per_epoch", "log_interval", "handover")
+#: Updates per second measured on the 2-core machine under load (module docstring): (stage kind, n_envs)
+MEASURED_UPDATES_PER_SECOND: dict[tuple[str, int], float] = {
+    ("lane_keeping", 32): 16.5, ("lane_keeping", 1): 72.0,
+    ("lane_change", 32): 15.1, ("lane_change", 1): 70.0,
+    ("flat", 32): 11.9, ("flat", 1): 64.0,
+}
+#: Seconds to build one run's learners and envs (measured: 1 s with 1 env, 3.5 s with 32)
+BUILD_SECONDS = 3.0
+
+#: Two-sided 95 % critical values t(0.975, df) of Student's t-distribution, df = 1..30
+T_975: tuple[float, ...] = (
+    12.706205, 4.302653, 3.182446, 2.776445, 2.570582, 2.446912, 2.364624, 2.306004, 2.262157, 2.228139,
+    2.200985, 2.178813, 2.160369, 2.144787, 2.131450, 2.119905, 2.109816, 2.100922, 2.093024, 2.085963,
+    2.079614, 2.073873, 2.068658, 2.063899, 2.059539, 2.055529, 2.051831, 2.048407, 2.045230, 2.042272,
+)
+Z_975 = 1.959964
+
+
+# ---------------------------------------------------------------------- statistics
+def t_critical(df: int) -> float:
+    """The 97.5 % quantile of Student's t-distribution (the factor of a two-sided 95 % interval).
+
+    :param df: degrees of freedom (at least 1): the number of seeds minus one
+    :return: ``t(0.975, df)``: from a table up to 30, beyond it from the Cornish-Fisher expansion around the
+        normal quantile (error below 1e-6)
+    """
+    if df < 1:
+        raise ValueError(f"degrees of freedom must be at least 1, got {df}")
+    if df <= len(T_975):
+        return T_975[df - 1]
+    z = Z_975
+    return (z + (z**3 + z) / (4 * df) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * df**2)
+            + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * df**3))
+
+
+def mean_and_interval(values: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and 95 % t-interval half-width along an axis, ignoring NaNs (runs without a value there).
+
+    :param values: e.g. shape ``(seeds, points)``
+    :param axis: the axis of the seeds
+    :return: mean (NaN where no value), half-width ``t(0.975, n - 1) * s / sqrt(n)`` (NaN where fewer than two
+        values) and the number ``n`` of values, each with ``axis`` removed
+    """
+    values = np.asarray(values, dtype=float)
+    present = ~np.isnan(values)
+    count = present.sum(axis=axis)
+    total = np.where(present, values, 0.0).sum(axis=axis)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(count > 0, total / np.maximum(count, 1), np.nan)
+        deviations = np.where(present, values - np.expand_dims(mean, axis), 0.0)
+        std = np.sqrt((deviations**2).sum(axis=axis) / np.maximum(count - 1, 1))
+    factor = np.array([t_critical(int(n) - 1) if n >= 2 else np.nan for n in np.ravel(count)]).reshape(count.shape)
+    half_width = np.where(count >= 2, factor * std / np.sqrt(np.maximum(count, 1)), np.nan)
+    return mean, half_width, count
+
+
+# ---------------------------------------------------------------------- files
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file renamed over it.
+
+    :param path: the file
+    :param text: its content
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    with open(tmp, "rb+") as file:
+        os.fsync(file.fileno())
+    os.replace(tmp, path)
+
+
+def run_folder(out: Path, stage: str, n_envs: int, seed: int) -> Path:
+    """
+    :param out: the experiment folder
+    :param stage: the stage
+    :param n_envs: the number of learners
+    :param seed: the seed
+    :return: the run's folder ``<out>/<stage>/n<envs>_seed<seed>``
+    """
+    return Path(out) / stage / f"n{n_envs}_seed{seed}"
+
+
+# ---------------------------------------------------------------------- training
+def resolve_handover(stage: str, handover_policy: str | os.PathLike | None) -> tuple[str | None, str | None]:
+    """The ``handover_policy`` env config of a stage and what it means.
+
+    :param stage: the stage
+    :param handover_policy: a run folder with ``lane_keeping_<lane>/``, or ``None`` (shipped networks, else the
+        stand-in controller, as the lane-change envs do)
+    :return: the config value (an absolute path or ``None``) and its description; ``(None, None)`` for a stage
+        without hand-over
+    :raises FileNotFoundError: if the run folder has no ``lane_keeping_<lane>/``
+    """
+    if not stage.startswith("lane_change_"):
+        return None, None
+    from hrl_highway.envs.maneuver_selection import pretrained_folder
+
+    needed = f"lane_keeping_{stage.removeprefix('lane_change_')}"
+    if handover_policy is not None:
+        folder = Path(handover_policy).resolve()
+        if not (folder / needed).is_dir():
+            raise FileNotFoundError(f"hand-over run folder {folder} has no {needed}/ (the {stage} hand-over needs it)")
+        return str(folder), f"trained networks {folder / needed}"
+    shipped = pretrained_folder() / needed
+    if shipped.is_dir():
+        return None, f"shipped networks {shipped}"
+    return None, "stand-in LaneKeepingController (no shipped networks)"
+
+
+def _settings(config: StageConfig, n_envs: int, seed: int, profile: str, epochs: float, updates_per_epoch: int,
+              handover_policy: str | os.PathLike | None, vec_env: str | None,
+              env_config: dict[str, Any] | None) -> dict[str, Any]:
+    """The settings of one run (what ``run.json`` records), from the profile's stage."""
+    stage = config.name
+    updates = round(epochs * updates_per_epoch)
+    if updates < 1:
+        raise ValueError(f"epochs x updates_per_epoch must be at least one update, got {epochs} x {updates_per_epoch}")
+    handover_value, handover = resolve_handover(stage, handover_policy)
+    full_env_config = {**config.env_config, **(env_config or {})}
+    if handover is not None:
+        full_env_config["handover_policy"] = handover_value
+    layout = vec_env or (config.vec_env if n_envs > 1 else "dummy")
+    return {
+        "stage": stage, "n_envs": n_envs, "seed": seed, "profile": profile, "env_id": config.env_id,
+        "env_config": full_env_config, "hyperparams": config.hyperparams, "vec_env": layout,
+        "n_steps": int(config.hyperparams.get("n_steps", 10)), "epochs": epochs, "updates": updates,
+        "updates_per_epoch": updates_per_epoch, "log_interval": max(1, round(updates_per_epoch / POINTS_PER_EPOCH)),
+        "handover": handover,
+    }
+
+
+def _comparable(settings: dict[str, Any]) -> dict[str, Any]:
+    """The settings that must match for a finished run to be reused, as JSON would give them back."""
+    return json.loads(json.dumps({key: settings.get(key) for key in RUN_KEYS}))
+
+
+def train_run(settings: dict[str, Any], folder: Path, progress: bool = False) -> dict[str, Any]:
+    """Train one run from scratch and write its files (``run.json`` first, ``done.json`` last).
+
+    :param settings: the run's settings (see :func:`run_curves`)
+    :param folder: the run's folder (a previous partial run in it is deleted)
+    :param progress: SB3's progress bar
+    :return: the content of ``done.json``
+    """
+    from hrl_highway.agents.maneuver_a2c import ManeuverA2C
+
+    if folder.exists():
+        shutil.rmtree(folder)
+    write_atomic(folder / RUN_FILE, json.dumps(settings, indent=2) + "\n")
+    started = time.time()
+    model = ManeuverA2C(settings["env_id"], n_envs=settings["n_envs"], vec_env=settings["vec_env"],
+                        env_kwargs={"config": dict(settings["env_config"])}, seed=settings["seed"],
+                        tensorboard_log=str(folder), **settings["hyperparams"])
+    built = time.time()
+    try:
+        model.learn(settings["updates"] * settings["n_envs"] * model.n_steps, log_interval=settings["log_interval"],
+                    tb_log_name=TB_LOG_NAME, progress_bar=progress)
+    finally:
+        model.get_env().close()
+    finished = time.time()
+    record = {
+        "env_steps": int(model.num_timesteps),
+        "updates": int(model.num_timesteps // (settings["n_envs"] * model.n_steps)),
+        "build_seconds": round(built - started, 2),
+        "train_seconds": round(finished - built, 2),
+        "updates_per_second": round(settings["updates"] / max(finished - built, 1e-9), 2),
+        "env_steps_per_second": round(model.num_timesteps / max(finished - built, 1e-9), 1),
+    }
+    write_atomic(folder / DONE_FILE, json.dumps(record, indent=2) + "\n")
+    return record
+
+
+def estimated_seconds(settings: Iterable[dict[str, Any]]) -> float | None:
+    """Wall time of runs at the measured speeds (:data:`MEASURED_UPDATES_PER_SECOND`).
+
+    :param settings: the runs' settings
+    :return: seconds, or ``None`` if a run's stage kind or number of envs was not measured
+    """
+    total = 0.0
+    for run in settings:
+        kind = "flat" if run["stage"] == "flat" else run["stage"].rsplit("_", 1)[0]
+        speed = MEASURED_UPDATES_PER_SECOND.get((kind, run["n_envs"]))
+        if speed is None:
+            return None
+        total += run["updates"] / speed + BUILD_SECONDS
+    return total
+
+
+def run_curves(
+    out: str | os.PathLike,
+    stages: Sequence[str] = DEFAULT_STAGES,
+    seeds: int | Sequence[int] = DEFAULT_SEEDS,
+    epochs: float = DEFAULT_EPOCHS,
+    settings: Sequence[int] = SETTINGS,
+    profile: str = "default",
+    updates_per_epoch: int = UPDATES_PER_EPOCH,
+    handover_policy: str | os.PathLike | None = None,
+    vec_env: str | None = None,
+    env_config: dict[str, Any] | None = None,
+    progress: bool = False,
+    log: Callable[[str], None] | None = print,
+) -> list[dict[str, Any]]:
+    """Train every missing run of the experiment (stages x settings x seeds); skip the finished ones.
+
+    :param out: the experiment folder; run ``<out>/<stage>/n<envs>_seed<seed>/``
+    :param stages: ManeuverA2C stages (of :data:`CURVE_STAGES`)
+    :param seeds: a number ``n`` of seeds (``0 .. n - 1``) or the seeds themselves
+    :param epochs: training length of every run [epochs of ``updates_per_epoch`` updates]
+    :param settings: numbers of parallel learners (envs) to compare
+    :param profile: the profile giving each stage's env id, env config and hyperparameters
+    :param updates_per_epoch: updates per epoch: 1000 as in the paper; smaller only to try things out
+    :param handover_policy: the lane changes' hand-over: a run folder with the ``lane_keeping_<lane>/``
+        networks, or ``None`` (shipped networks, else the stand-in controller)
+    :param vec_env: env layout; ``None``: the stage's (``"multi"``) with several envs, ``"dummy"`` with one
+    :param env_config: env config values over the profile's (e.g. a short ``duration`` for tests)
+    :param progress: SB3's progress bar during each run
+    :param log: where to write one line per run (``None``: nowhere)
+    :return: one record per run: its settings, ``folder``, ``trained`` (False if skipped) and ``done.json``
+    :raises ValueError: for an unknown stage, or a finished run made with other settings
+    """
+    unknown = [stage for stage in stages if stage not in CURVE_STAGES]
+    if unknown:
+        raise ValueError(f"unknown curve stage(s) {unknown}; allowed: {list(CURVE_STAGES)} (the master is not trained here)")
+    seed_list = list(range(seeds)) if isinstance(seeds, int) else list(seeds)
+    out = Path(out)
+    pipeline = load_config(profile)
+    planned = []
+    for stage in stages:
+        for n_envs in settings:
+            for seed in seed_list:
+                run = _settings(pipeline.stages[stage], n_envs, seed, profile, epochs, updates_per_epoch,
+                                handover_policy, vec_env, env_config)
+                planned.append((run, run_folder(out, stage, n_envs, seed)))
+    missing: list[tuple[dict[str, Any], Path]] = []
+    for run, folder in planned:
+        if (folder / DONE_FILE).is_file():
+            recorded = _comparable(json.loads((folder / RUN_FILE).read_text()))
+            if recorded != _comparable(run):
+                changed = sorted(key for key in RUN_KEYS if recorded.get(key) != _comparable(run).get(key))
+                raise ValueError(
+                    f"finished run {folder} was made with other settings ({', '.join(changed)} differ): "
+                    f"use another --out, or delete that folder to train it again"
+                )
+        else:
+            missing.append((run, folder))
+    say = log or (lambda text: None)
+    estimate = estimated_seconds(run for run, _ in missing)
+    say(f"curves: {len(planned)} runs in {out}, {len(planned) - len(missing)} finished, {len(missing)} to train"
+        + (f" (about {estimate / 60:.0f} min at the measured speeds)" if estimate and missing else ""))
+    for stage in stages:
+        _, handover = resolve_handover(stage, handover_policy)
+        if handover is not None:
+            say(f"curves: {stage} hands over to the {handover}")
+    to_train = {folder: index for index, (_, folder) in enumerate(missing, start=1)}
+    records = []
+    for run, folder in planned:
+        trained = folder in to_train
+        if trained:
+            index = to_train[folder]
+            say(f"[{index}/{len(missing)}] {run['stage']} n{run['n_envs']} seed{run['seed']}: {run['epochs']:g} epochs = "
+                f"{run['updates']:,} updates = {run['updates'] * run['n_envs'] * run['n_steps']:,} env steps")
+            done = train_run(run, folder, progress=progress)
+            say(f"[{index}/{len(missing)}] done in {done['train_seconds']:.0f} s ({done['updates_per_second']:.1f} "
+                f"updates/s, {done['env_steps_per_second']:,.0f} env steps/s)")
+        else:
+            done = json.loads((folder / DONE_FILE).read_text())
+        records.append({**run, "folder": str(folder), "trained": trained, **done})
+    return records
+
+
+# ---------------------------------------------------------------------- loading
+@dataclass(frozen=True)
+class RunCurves:
+    """The curves of one finished run.
+
+    :param stage: the stage
+    :param n_envs: the number of parallel learners
+    :param seed: the seed
+    :param series: role -> array of shape ``(points, 2)``: (epoch, ``<role>/ep_rew_mean``), by epoch
+    :param info: the run's ``run.json`` (settings) merged with its ``done.json`` (timings)
+    """
+
+    stage: str
+    n_envs: int
+    seed: int
+    series: dict[str, np.ndarray]
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def read_scalars(folder: Path, tag: str) -> np.ndarray:
+    """Every value of a scalar tag in the TensorBoard event files under a folder.
+
+    :param folder: searched recursively for ``events.out.tfevents.*``
+    :param tag: the scalar tag
+    :return: shape ``(points, 2)``: (step, value), sorted by step (the last value of a repeated step kept)
+    """
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    points: dict[int, float] = {}
+    for file in sorted(Path(folder).rglob("events.out.tfevents.*")):
+        accumulator = EventAccumulator(str(file), size_guidance={"scalars": 0})
+        accumulator.Reload()
+        if tag in accumulator.Tags()["scalars"]:
+            points.update({event.step: event.value for event in accumulator.Scalars(tag)})
+    return np.array(sorted(points.items()), dtype=float).reshape(-1, 2)
+
+
+def load_curves(folder: str | os.PathLike, include_unfinished: bool = False) -> list[RunCurves]:
+    """Read the curves of the runs of an experiment folder from their TensorBoard logs.
+
+    :param folder: the experiment folder (``<folder>/<stage>/n<envs>_seed<seed>/``)
+    :param include_unfinished: also read runs without ``done.json`` (interrupted or still training)
+    :return: one :class:`RunCurves` per run, ordered by stage, learners (most first) and seed; the TensorBoard step
+        (env steps) is converted to epochs with the run's ``n_envs``, ``n_steps`` and ``updates_per_epoch``
+    """
+    runs = []
+    for settings_file in Path(folder).glob(f"*/n*_seed*/{RUN_FILE}"):
+        run_dir = settings_file.parent
+        done = run_dir / DONE_FILE
+        if not done.is_file() and not include_unfinished:
+            continue
+        info = json.loads(settings_file.read_text())
+        if done.is_file():
+            info.update(json.loads(done.read_text()))
+        steps_per_epoch = info["n_envs"] * info["n_steps"] * info["updates_per_epoch"]
+        series = {}
+        for role, tag in TAGS.items():
+            points = read_scalars(run_dir, tag)
+            points[:, 0] /= steps_per_epoch
+            series[role] = points
+        runs.append(RunCurves(info["stage"], info["n_envs"], info["seed"], series, info))
+    order = {stage: index for index, stage in enumerate(CURVE_STAGES)}
+    return sorted(runs, key=lambda run: (order.get(run.stage, len(order)), run.stage, -run.n_envs, run.seed))
+
+
+# ---------------------------------------------------------------------- aggregation
+@dataclass
+class NetworkCurves:
+    """The curves of one network (stage x role), every setting on one epoch grid, normalised.
+
+    :param stage: the stage
+    :param role: ``"lateral"`` or ``"longitudinal"``
+    :param grid: the epochs
+    :param mean: n_envs -> mean over the seeds of the raw reward on the grid (NaN where no run has a value)
+    :param half_width: n_envs -> 95 % t-interval half-width (NaN where fewer than two runs have a value)
+    :param seeds: n_envs -> number of runs
+    :param low: the smallest mean over both settings (normalised to 0)
+    :param high: the largest (normalised to 1)
+    :param handover: the lane-change hand-over the runs used (``None`` without one)
+    """
+
+    stage: str
+    role: str
+    grid: np.ndarray
+    mean: dict[int, np.ndarray]
+    half_width: dict[int, np.ndarray]
+    seeds: dict[int, int]
+    low: float
+    high: float
+    handover: str | None = None
+
+    @property
+    def span(self) -> float:
+        """``high - low`` (1 when they coincide or there is no data)."""
+        span = self.high - self.low
+        return span if np.isfinite(span) and span > 1e-12 else 1.0
+
+    def normalised(self, n_envs: int) -> tuple[np.ndarray, np.ndarray]:
+        """
+        :param n_envs: the setting
+        :return: normalised mean and half-width on the grid
+        """
+        return (self.mean[n_envs] - self.low) / self.span, self.half_width[n_envs] / self.span
+
+    def final(self, n_envs: int) -> tuple[float, float, float]:
+        """
+        :param n_envs: the setting
+        :return: normalised mean and half-width at the last grid point that has a mean, and the raw mean there
+        """
+        mean, half = self.normalised(n_envs)
+        valid = np.flatnonzero(~np.isnan(mean))
+        if valid.size == 0:
+            return math.nan, math.nan, math.nan
+        last = valid[-1]
+        return float(mean[last]), float(half[last]), float(self.mean[n_envs][last])
+
+
+def on_grid(points: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """A series linearly interpolated onto a grid, NaN outside its own epochs (no extrapolation).
+
+    :param points: shape ``(k, 2)``: (epoch, value)
+    :param grid: the epochs
+    :return: the values on the grid
+    """
+    if len(points) == 0:
+        return np.full(grid.shape, np.nan)
+    values = np.interp(grid, points[:, 0], points[:, 1])
+    tolerance = 1e-9 * max(1.0, float(grid[-1]))
+    outside = (grid < points[0, 0] - tolerance) | (grid > points[-1, 0] + tolerance)
+    return np.where(outside, np.nan, values)
+
+
+def aggregate(curves: Sequence[RunCurves], points: int = 201) -> list[NetworkCurves]:
+    """Group the runs by network and setting, interpolate onto a common grid, average and normalise.
+
+    :param curves: runs, as :func:`load_curves` returns them
+    :param points: grid points per network, from the earliest to the latest logged epoch of its runs
+    :return: one :class:`NetworkCurves` per stage and role, in the order of the runs
+    """
+    networks = []
+    stages = list(dict.fromkeys(run.stage for run in curves))
+    for stage in stages:
+        runs = [run for run in curves if run.stage == stage]
+        settings = sorted({run.n_envs for run in runs}, reverse=True)
+        handover = next((run.info.get("handover") for run in runs if run.info.get("handover")), None)
+        for role in ROLES:
+            series = [run.series[role] for run in runs if len(run.series[role])]
+            if series:
+                grid = np.linspace(min(s[0, 0] for s in series), max(s[-1, 0] for s in series), points)
+            else:
+                grid = np.zeros(1)
+            mean, half_width, seeds = {}, {}, {}
+            for n_envs in settings:
+                group = [run for run in runs if run.n_envs == n_envs]
+                values = np.array([on_grid(run.series[role], grid) for run in group])
+                mean[n_envs], half_width[n_envs], _ = mean_and_interval(values, axis=0)
+                seeds[n_envs] = len(group)
+            every_mean = np.concatenate(list(mean.values()))
+            has_data = bool(np.any(~np.isnan(every_mean)))
+            low = float(np.nanmin(every_mean)) if has_data else 0.0
+            high = float(np.nanmax(every_mean)) if has_data else 1.0
+            networks.append(NetworkCurves(stage, role, grid, mean, half_width, seeds, low, high, handover))
+    return networks
+
+
+# ---------------------------------------------------------------------- plotting and table
+def setting_label(n_envs: int) -> str:
+    """
+    :param n_envs: the number of parallel learners
+    :return: e.g. ``"32 learners"``, ``"1 learner"``
+    """
+    return f"{n_envs} learner{'s' if n_envs != 1 else ''}"
+
+
+def plot_curves(curves: Sequence[RunCurves], path: str | os.PathLike, dpi: int = 100):
+    """Plot every network's normalised reward against the epoch, mean and 95 % interval per setting, as a PNG.
+
+    One row per stage, one column per role (lateral SP-Net, longitudinal AP-Net); each subplot has one mean line
+    and shaded interval per number of learners (the y axis shows at most [-0.5, 1.5]). The figure is ``10 x 2.8 * rows`` inches at ``dpi``; the file is
+    written under a temporary name and renamed.
+
+    :param curves: runs, as :func:`load_curves` returns them
+    :param path: the PNG file
+    :param dpi: resolution
+    :return: the matplotlib ``Figure`` (with an Agg canvas; no pyplot state)
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    networks = aggregate(curves)
+    stages = list(dict.fromkeys(network.stage for network in networks))
+    rows = max(len(stages), 1)
+    figure = Figure(figsize=(10.0, 2.8 * rows), dpi=dpi)
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(rows, len(ROLES), squeeze=False)
+    settings = sorted({run.n_envs for run in curves}, reverse=True)
+    colours = {n_envs: f"C{index}" for index, n_envs in enumerate(settings)}
+    updates_per_epoch = sorted({run.info.get("updates_per_epoch", UPDATES_PER_EPOCH) for run in curves}) or [UPDATES_PER_EPOCH]
+    for network in networks:
+        ax = axes[stages.index(network.stage)][ROLES.index(network.role)]
+        lows, highs = [0.0], [1.0]
+        for n_envs in network.mean:
+            mean, half = network.normalised(n_envs)
+            colour = colours[n_envs]
+            ax.plot(network.grid, mean, color=colour, linewidth=1.5,
+                    label=f"{setting_label(n_envs)} ({network.seeds[n_envs]} seed{'s' if network.seeds[n_envs] != 1 else ''})")
+            ax.fill_between(network.grid, mean - half, mean + half, color=colour, alpha=0.25, linewidth=0)
+            with np.errstate(invalid="ignore"):
+                lows.extend(np.ravel(mean - np.nan_to_num(half))[~np.isnan(mean)])
+                highs.extend(np.ravel(mean + np.nan_to_num(half))[~np.isnan(mean)])
+        # the means lie in [0, 1]; intervals of a few seeds can be far wider, so the axis stops at [-0.5, 1.5]
+        ax.set_ylim(max(-0.5, min(lows)) - 0.05, min(1.5, max(highs)) + 0.05)
+        ax.set_title(f"{network.stage.replace('_', ' ')}: {network.role} ({NETWORK_NAMES[network.role]})", fontsize=10)
+        ax.set_xlabel(f"epoch ({'/'.join(str(n) for n in updates_per_epoch)} updates)", fontsize=9)
+        ax.set_ylabel("normalised reward", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="best")
+        ax.text(0.01, 0.98, f"0 = {network.low:.3g}, 1 = {network.high:.3g}"
+                + (f"\nhand-over: {network.handover.split(' (')[0]}" if network.handover else ""),
+                transform=ax.transAxes, fontsize=7, va="top", ha="left", color="0.3")
+    figure.suptitle("Training curves: normalised ep_rew_mean, mean and 95 % t-interval over seeds", fontsize=11)
+    figure.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
+    figure.savefig(tmp, dpi=dpi)
+    os.replace(tmp, path)
+    return figure
+
+
+def final_table(curves: Sequence[RunCurves]) -> str:
+    """A fixed-width table of every network's final normalised reward per setting (mean +- half-width).
+
+    :param curves: runs, as :func:`load_curves` returns them
+    :return: the table; a column per setting, the raw final mean in brackets
+    """
+    networks = aggregate(curves)
+    settings = sorted({run.n_envs for run in curves}, reverse=True)
+    header = ["network", "epoch"] + [setting_label(n_envs) for n_envs in settings]
+    rows = []
+    for network in networks:
+        cells = [f"{network.stage} {network.role} ({NETWORK_NAMES[network.role]})", f"{network.grid[-1]:.2f}"]
+        for n_envs in settings:
+            if n_envs not in network.mean:
+                cells.append("-")
+                continue
+            mean, half, raw = network.final(n_envs)
+            if math.isnan(mean):
+                cells.append("-")
+            elif math.isnan(half):  # a single seed: no interval
+                cells.append(f"{mean:.2f} [{raw:.1f}]")
+            else:
+                cells.append(f"{mean:.2f} ± {half:.2f} [{raw:.1f}]")
+        rows.append(cells)
+    widths = [max(len(row[i]) for row in [header] + rows) for i in range(len(header))]
+    lines = ["  ".join(cell.ljust(width) if i == 0 else cell.rjust(width) for i, (cell, width) in
+                       enumerate(zip(row, widths, strict=True))) for row in [header] + rows]
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- command line
+def _curves_command(args: argparse.Namespace) -> int:
+    seeds = list(range(args.seeds))
+    run_curves(args.out, stages=args.stages, seeds=seeds, epochs=args.epochs, settings=args.learners,
+               profile=args.profile, updates_per_epoch=args.updates_per_epoch,
+               handover_policy=args.handover_policy, progress=not args.no_progress)
+    curves = [run for run in load_curves(args.out)
+              if run.stage in args.stages and run.n_envs in args.learners and run.seed in seeds]
+    figure_path = args.figure or Path(args.out) / "curves.png"
+    plot_curves(curves, figure_path)
+    print(figure_path)
+    print("final normalised reward (mean ± 95 % half-width [raw ep_rew_mean]):")
+    print(final_table(curves))
+    return 0
+
+
+def add_curves_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register the ``curves`` sub-command on the CLI's sub-parsers.
+
+    :param subparsers: what ``parser.add_subparsers()`` returned
+    :return: the sub-command's parser
+    """
+    parser = subparsers.add_parser(
+        "curves", help="training curves of every maneuver network, 32 learners vs 1 learner (about an hour)",
+        description="Train the maneuver networks with 32 parallel learners and with 1 learner for several seeds "
+                    "(what is missing in --out; finished runs are skipped), then plot the normalised "
+                    "lateral/longitudinal ep_rew_mean per epoch (1000 updates; 320k env steps with 32 envs, 10k "
+                    "with 1), mean and 95 % t-interval over the seeds, and print the final values. Default: "
+                    "the four maneuver stages x 2 roles, 3 seeds, 4 epochs = 24 runs, measured at about "
+                    "60-65 min on the 2-core machine with another training beside it (an estimated 50 min idle). "
+                    "The master is not trained here (one 32-learner epoch of it alone: about 20-30 min).")
+    parser.add_argument("--out", type=Path, default=Path("runs/curves"), help="experiment folder (default: runs/curves)")
+    parser.add_argument("--seeds", type=int, default=DEFAULT_SEEDS,
+                        help=f"seeds 0 .. N-1 per stage and setting (default {DEFAULT_SEEDS})")
+    parser.add_argument("--epochs", type=float, default=DEFAULT_EPOCHS,
+                        help=f"epochs per run, 1000 updates each (default {DEFAULT_EPOCHS:g}; one epoch of the four "
+                             "stages and both settings takes about 5 min)")
+    parser.add_argument("--stages", nargs="+", choices=list(CURVE_STAGES), default=list(DEFAULT_STAGES),
+                        help="stages to train (default: the four maneuvers; flat is the non-hierarchical baseline)")
+    parser.add_argument("--learners", nargs="+", type=int, default=list(SETTINGS),
+                        help="numbers of parallel learners compared (default: 32 1)")
+    parser.add_argument("--figure", type=Path, default=None, help="the PNG (default: <out>/curves.png)")
+    parser.add_argument("--handover-policy", type=Path, default=None, metavar="RUN_DIR",
+                        help="lane changes hand over to RUN_DIR/lane_keeping_<lane>/ (default: the shipped networks "
+                             "if installed, else the stand-in controller)")
+    parser.add_argument("--profile", default="default", help="profile giving env configs and hyperparameters (default)")
+    parser.add_argument("--updates-per-epoch", type=int, default=UPDATES_PER_EPOCH,
+                        help="updates per epoch (default 1000 as in the paper; smaller only to try the command)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.set_defaults(func=_curves_command)
+    return parser
