@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install train-all test lint bench tensorboard clean-venv video curves eval
+.PHONY: install train-all test lint bench tensorboard clean-venv video curves eval noise report
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,13 @@ bench: $(STAMP)
 
 eval: $(STAMP)
 	$(BIN)/hrl-highway eval
+
+noise: $(STAMP)
+	$(BIN)/hrl-highway noise
+
+# the reproduction report (report/REPORT.md): evaluations of the shipped policies, figures, curves
+report: $(STAMP)
+	$(BIN)/hrl-highway report
 
 video: $(STAMP)
 	$(BIN)/hrl-highway video

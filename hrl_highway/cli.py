@@ -5,6 +5,8 @@
     hrl-highway bench-env
     hrl-highway eval [--run-dir DIR] [--tasks 20] [--protocols paper,random] [--out eval]
     hrl-highway video [--policy hrl] [--run-dir DIR | --stand-ins] [--episodes 2] [--out videos]
+    hrl-highway noise [--run-dir DIR] [--scales 0,1,...,10] [--episodes 10] [--out eval]
+    hrl-highway report [--run-dir DIR] [--out report] [--refresh]
     hrl-highway curves [--out runs/curves] [--seeds 3] [--epochs 4] [--stages ...] [--figure PATH]
 """
 
@@ -79,14 +81,13 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--stock-steps", type=int, default=2_000, help="steps of stock highway-v0 (default 2000)")
     bench.add_argument("--noise-scale", type=float, default=1.0, help="M of the scenarios (default 1)")
     bench.set_defaults(func=_bench_env)
-    from hrl_highway.evaluation import add_eval_parser
+    from hrl_highway.curves import add_curves_parser
+    from hrl_highway.evaluation import add_eval_parser, add_noise_parser
+    from hrl_highway.report import add_report_parser
     from hrl_highway.video import add_video_parser
 
-    add_eval_parser(commands)
-    add_video_parser(commands)
-    from hrl_highway.curves import add_curves_parser
-
-    add_curves_parser(commands)
+    for add in (add_eval_parser, add_noise_parser, add_video_parser, add_curves_parser, add_report_parser):
+        add(commands)
     return parser
 
 
@@ -97,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except KeyboardInterrupt:
-        print("interrupted: the stage resumes from its last checkpoint when run again", file=sys.stderr)
+        print("interrupted: run the command again to continue (a training stage resumes from its last "
+              "checkpoint; finished curve runs are kept)", file=sys.stderr)
         return 130
     except (ValueError, FileNotFoundError, RuntimeError) as error:
         print(f"hrl-highway: error: {error}", file=sys.stderr)
