@@ -47,6 +47,7 @@ import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.envs.road import LANE_NAMES, LEFT
+from hrl_highway.stats import mean_ci95
 
 #: start and destination of each protocol (DrivingTask config keys)
 PROTOCOLS: dict[str, dict[str, Any]] = {
@@ -669,22 +670,6 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
 
 
 # ---------------------------------------------------------------------- noise sensitivity
-#: two-sided 95 % quantiles of Student's t for 1..30 degrees of freedom (beyond: 1.96)
-_T95 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
-        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
-
-
-def mean_ci95(values: Sequence[float]) -> tuple[float, float]:
-    """Mean and half-width of its 95 % confidence interval (Student's t; 0 for fewer than two values)."""
-    values = np.asarray(values, dtype=float)
-    if values.size == 0:
-        return float("nan"), float("nan")
-    if values.size == 1:
-        return float(values[0]), 0.0
-    t = _T95[values.size - 2] if values.size - 1 <= len(_T95) else 1.96
-    return float(values.mean()), float(t * values.std(ddof=1) / np.sqrt(values.size))
-
-
 NOISE_COLUMNS = ("network", "noise_scale", "episodes", "mean_return", "ci95", "normalized_reward", "normalized_ci95",
                  "failure_rate")
 
@@ -805,15 +790,25 @@ def _names(allowed: Iterable[str]) -> Callable[[str], list[str]]:
     return parse
 
 
+def add_common_arguments(parser: argparse.ArgumentParser, out: Path) -> None:
+    """The arguments every evaluating command shares: ``--run-dir``, ``--out``, ``--seed``, ``--workers``.
+
+    :param parser: the sub-command's parser
+    :param out: the default output folder
+    """
+    parser.add_argument("--run-dir", type=Path, default=None,
+                        help="run folder of trained stages (default: the shipped hrl_highway/pretrained/)")
+    parser.add_argument("--out", type=Path, default=out, help=f"output folder (default: {out})")
+    parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: available cores)")
+
+
 def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Register the ``eval`` sub-command on the CLI's sub-parsers."""
     parser = subparsers.add_parser(
         "eval", help="driving tasks (H-RL and flat, paper and random protocol) and maneuver episodes",
         description="Evaluate H-RL and the flat baseline on the same driving tasks and each maneuver on its own "
                     "scenario; write tasks.csv, maneuvers.csv, traces.csv and evaluation.json and print tables.")
-    parser.add_argument("--run-dir", type=Path, default=None,
-                        help="run folder of trained stages (default: the shipped hrl_highway/pretrained/)")
-    parser.add_argument("--out", type=Path, default=Path("eval"), help="output folder (default: eval)")
     parser.add_argument("--tasks", type=int, default=20, help="driving tasks per protocol and policy (default 20)")
     parser.add_argument("--protocols", type=_names(PROTOCOLS), default=list(PROTOCOLS),
                         help="comma-separated: paper (start on the right lane, destination 800-1000 m ahead on it), "
@@ -826,8 +821,7 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.Argument
     parser.add_argument("--maneuvers", type=_names(MANEUVERS), default=list(MANEUVERS),
                         help=f"comma-separated, default all: {','.join(MANEUVERS)}")
     parser.add_argument("--noise-scale", type=float, default=1.0, help="M, sensing noise relative to training (default 1)")
-    parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
-    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: available cores)")
+    add_common_arguments(parser, Path("eval"))
     parser.set_defaults(func=_eval_command)
     return parser
 
@@ -857,13 +851,9 @@ def add_noise_parser(subparsers: argparse._SubParsersAction) -> argparse.Argumen
         "noise", help="noise sensitivity: each maneuver and H-RL under M times the training noise",
         description="Evaluate the frozen maneuvers and H-RL (paper protocol) for noise scales M; write noise.csv "
                     "and noise.json with the reward normalised by its value at M = 0.")
-    parser.add_argument("--run-dir", type=Path, default=None,
-                        help="run folder of trained stages (default: the shipped hrl_highway/pretrained/)")
-    parser.add_argument("--out", type=Path, default=Path("eval"), help="output folder (default: eval)")
     parser.add_argument("--scales", type=_scales, default=list(range(11)),
                         help="comma-separated M values (default 0,1,...,10)")
     parser.add_argument("--episodes", type=int, default=10, help="episodes per network and M (default 10)")
-    parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
-    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: available cores)")
+    add_common_arguments(parser, Path("eval"))
     parser.set_defaults(func=_noise_command)
     return parser

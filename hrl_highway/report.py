@@ -24,6 +24,7 @@ from typing import Any
 from hrl_highway.evaluation import (
     MANEUVER_TABLE,
     TASK_TABLE,
+    add_common_arguments,
     check_writable,
     evaluate,
     format_table,
@@ -248,17 +249,13 @@ def add_report_parser(subparsers: argparse._SubParsersAction) -> argparse.Argume
     parser = subparsers.add_parser(
         "report", help="the reproduction report (report/REPORT.md): the paper's claims beside the measurements",
         description="Evaluate (if not done), draw every figure and write the reproduction report.")
-    parser.add_argument("--run-dir", type=Path, default=None,
-                        help="run folder of trained stages (default: the shipped hrl_highway/pretrained/)")
-    parser.add_argument("--out", type=Path, default=Path("report"), help="report folder (default: report)")
+    add_common_arguments(parser, Path("report"))
     parser.add_argument("--curves", type=Path, default=Path("runs/curves"),
                         help="folder of `hrl-highway curves` (default: runs/curves)")
     parser.add_argument("--tasks", type=int, default=20, help="driving tasks per protocol and policy (default 20)")
     parser.add_argument("--maneuver-episodes", type=int, default=20, help="episodes per maneuver (default 20)")
     parser.add_argument("--noise-episodes", type=int, default=10, help="episodes per network and M (default 10)")
     parser.add_argument("--refresh", action="store_true", help="re-run the evaluations even if their files exist")
-    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: available cores)")
-    parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     parser.set_defaults(func=_report_command)
     return parser
 

@@ -10,8 +10,9 @@ from PIL import Image
 
 from hrl_highway import figures
 from hrl_highway.cli import main
-from hrl_highway.evaluation import NOISE_COLUMNS, EvaluationError, mean_ci95, noise_sensitivity
+from hrl_highway.evaluation import NOISE_COLUMNS, EvaluationError, noise_sensitivity
 from hrl_highway.report import build_report
+from hrl_highway.stats import mean_ci95
 
 NETWORKS = ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right", "master")
 
@@ -27,10 +28,10 @@ def report(smoke_run, tmp_path_factory):
 
 def test_mean_ci95_against_hand_computed_values():
     mean, half = mean_ci95([1.0, 2.0, 3.0])
-    assert mean == 2.0 and half == pytest.approx(4.303 * 1.0 / np.sqrt(3))
+    assert mean == 2.0 and half == pytest.approx(4.302653 * 1.0 / np.sqrt(3))
     assert mean_ci95([5.0]) == (5.0, 0.0)
     values = np.arange(100.0)
-    assert mean_ci95(values)[1] == pytest.approx(1.96 * values.std(ddof=1) / 10)
+    assert mean_ci95(values)[1] == pytest.approx(1.984217 * values.std(ddof=1) / 10, rel=1e-5)  # t(0.975, 99)
 
 
 def test_noise_csv_has_every_network_and_scale_normalised_to_m0(report):
