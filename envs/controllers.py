@@ -1,7 +1,7 @@
 r"""A simple driving-in-lane controller that stands in for trained driving-in-lane networks.
 
 It reads only the driving-in-lane observation of its lane (the ``lk_<lane>_sp`` and
-``lk_<lane>_ap`` subsets) and answers an action of ``MultiDiscrete([9, 9])``, so it is a
+``lk_<lane>_ap`` subsets, turned back into the paper's units) and answers an action of ``MultiDiscrete([9, 9])``, so it is a
 policy like any other and can be handed to the lane-change envs as ``handover_policy``.
 
 Lateral: a speed-scheduled PD law on the lateral offset :math:`e` from the lane centre and the
@@ -25,6 +25,7 @@ from hrl_highway.envs.ego import (
     STEERING_INCREMENTS_DEG,
     BicycleParameters,
 )
+from hrl_highway.envs.indicators import NAMES, SUBSETS, from_network_input
 from hrl_highway.envs.road import LANE_NAMES
 
 _STEP_DEG = float(STEERING_INCREMENTS_DEG[1] - STEERING_INCREMENTS_DEG[0])
@@ -63,10 +64,11 @@ class LaneKeepingController:
         self.target_fraction = target_fraction
         self.time_gap = time_gap
         self.min_gap = min_gap
+        self._lateral_index, self._longitudinal_index = SUBSETS[f"lk_{lane}_sp"], SUBSETS[f"lk_{lane}_ap"]
 
     def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        lat = observation["lateral"]
-        lon = observation["longitudinal"]
+        lat = from_network_input(observation["lateral"], self._lateral_index)
+        lon = from_network_input(observation["longitudinal"], self._longitudinal_index)
         # lateral: delta, V, A, phi, then (D_L, D_M) on the left lane or (D_M, D_R) on the right
         delta_deg, speed_kmh, phi_deg, first_distance = float(lat[0]), float(lat[1]), float(lat[3]), float(lat[4])
         offset = first_distance - 0.5 * self.lane_width  # positive: right of the lane centre
@@ -144,9 +146,6 @@ class LaneChangeController:
         deceleration: float = 3.0,
         commit_offset: float = 0.75,
     ) -> None:
-        # imported here: this class is appended to a module whose imports predate it
-        from hrl_highway.envs.indicators import NAMES, SUBSETS
-
         if direction not in LANE_NAMES:
             raise ValueError(f"direction must be one of {LANE_NAMES}, got {direction!r}")
         self.direction = direction
@@ -163,7 +162,8 @@ class LaneChangeController:
         self.commit_offset = commit_offset
         #: -1 for a change to the left (towards -y), +1 to the right
         self.side = -1.0 if direction == "left" else 1.0
-        names = [NAMES[i] for i in SUBSETS[f"lane_change_{direction}"]]
+        self._subset = SUBSETS[f"lane_change_{direction}"]
+        names = [NAMES[i] for i in self._subset]
         target, source = ("L", "R") if direction == "left" else ("R", "L")
         self._index = {
             key: names.index(name)
@@ -182,7 +182,7 @@ class LaneChangeController:
         return dv * self.reaction_time + dv * dv / (2.0 * self.deceleration)
 
     def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
-        obs = observation["lateral"]
+        obs = from_network_input(observation["lateral"], self._subset)
         x = {key: float(obs[i]) for key, i in self._index.items()}
         v = x["V"]
         half = 0.5 * self.lane_width

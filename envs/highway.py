@@ -22,7 +22,7 @@ from highway_env.vehicle.objects import Landmark
 
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.ego import ACCELERATION_INCREMENTS, STEERING_INCREMENTS_DEG, EgoCar
-from hrl_highway.envs.indicators import INDEX, NAMES, SUBSETS, IndicatorNoise, box, true_bounds
+from hrl_highway.envs.indicators import INDEX, NAMES, SUBSETS, IndicatorNoise, box, network_input, true_bounds
 from hrl_highway.envs.road import KMH, LANE_NAMES, LEFT, RIGHT, TwoLaneHighway
 from hrl_highway.envs.traffic import CAR_LENGTH, CAR_WIDTH, TRAFFIC_MODELS, TrafficFlow
 
@@ -64,7 +64,8 @@ class IncrementAction(ActionType):
 
 
 class IndicatorObservation(ObservationType):
-    """``Dict(lateral=Box, longitudinal=Box)``: the noisy indicator subsets of the two networks."""
+    """``Dict(lateral=Box, longitudinal=Box)``: the noisy indicator subsets of the two networks, as network
+    inputs (:func:`~hrl_highway.envs.indicators.network_input`)."""
 
     def __init__(self, env: TwoLaneHighwayEnv, lateral: str, longitudinal: str) -> None:
         super().__init__(env)
@@ -83,8 +84,8 @@ class IndicatorObservation(ObservationType):
     def observe(self) -> dict[str, np.ndarray]:
         noisy = self.env.noisy_indicators()
         return {
-            "lateral": noisy[self.lateral_index].astype(np.float32),
-            "longitudinal": noisy[self.longitudinal_index].astype(np.float32),
+            "lateral": network_input(noisy, self.lateral_index),
+            "longitudinal": network_input(noisy, self.longitudinal_index),
         }
 
 

@@ -22,6 +22,14 @@ all in the paper's units (deg, km/h, m/s^2, m):
 
 Observed values get noise ``U[-M * max_noise, +M * max_noise]`` with ``M = noise_scale``;
 the true values (for rewards, terminations and metrics) never do.
+
+Network inputs: an observation is the noisy indicator divided by its :data:`INPUT_SCALE` (100 for speeds
+in km/h and gaps in m, 1000 for ``D_D`` in m, 1 for the rest), so every input is of order one
+(:func:`network_input`; :func:`from_network_input` gives the paper's units back). Unscaled, speeds of
+about 100 and gaps of up to 200 saturate the freshly initialised networks: measured on the lane-change
+env, the SP-Net started at an entropy of 0.1 (of ln 9 = 2.2 for a uniform policy) and had no lane-change
+success after 700k steps; with these inputs it starts at 2.2 and succeeded in 70 % of its training
+episodes after 240k. The paper does not say how its inputs are scaled.
 """
 
 from __future__ import annotations
@@ -50,6 +58,27 @@ SUBSETS: dict[str, np.ndarray] = {
     net: np.array([i for i, row in enumerate(TABLE) if row[net] == "1"], dtype=np.intp) for net in NETWORKS
 }
 NEIGHBOUR_SLOTS = (("L", "F"), ("L", "B"), ("R", "F"), ("R", "B"))
+#: what each indicator is divided by in a network's input (in the indicator's unit)
+_INPUT_SCALES = {
+    "D_D": 1000.0,
+    **{name: 100.0 for name in NAMES if UNITS[name] == "km/h"},
+    **{f"D_{lane}{side}": 100.0 for lane, side in NEIGHBOUR_SLOTS},
+}
+INPUT_SCALE = np.array([_INPUT_SCALES.get(name, 1.0) for name in NAMES])
+
+
+def network_input(values: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """The float32 network input of an indicator subset: ``values[indices] / INPUT_SCALE[indices]``.
+
+    :param values: all 26 (noisy) indicators in the paper's units
+    :param indices: the subset (a value of :data:`SUBSETS`)
+    """
+    return (values[indices] / INPUT_SCALE[indices]).astype(np.float32)
+
+
+def from_network_input(observation: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """The indicators of a subset in the paper's units from their network input (float64)."""
+    return np.asarray(observation, dtype=np.float64) * INPUT_SCALE[indices]
 
 
 def true_bounds(lane_width: float, sensing_range: float, steering_limit_deg: float,
@@ -103,10 +132,11 @@ class IndicatorNoise:
 
 
 def box(indices: np.ndarray, low: np.ndarray, high: np.ndarray, noise_scale: float) -> spaces.Box:
-    """The float32 Box of an indicator subset, widened by the noise amplitude."""
+    """The float32 Box of an indicator subset's network input, widened by the noise amplitude."""
     margin = noise_scale * MAX_NOISE[indices]
+    scale = INPUT_SCALE[indices]
     return spaces.Box(
-        low=(low[indices] - margin).astype(np.float32),
-        high=(high[indices] + margin).astype(np.float32),
+        low=((low[indices] - margin) / scale).astype(np.float32),
+        high=((high[indices] + margin) / scale).astype(np.float32),
         dtype=np.float32,
     )

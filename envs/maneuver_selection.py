@@ -73,7 +73,7 @@ from hrl_highway.envs import validation as check
 from hrl_highway.envs.controllers import LaneChangeController, LaneKeepingController
 from hrl_highway.envs.driving_task import DrivingTaskEnv
 from hrl_highway.envs.highway import N_ACCELERATION, N_STEERING
-from hrl_highway.envs.indicators import SUBSETS, box
+from hrl_highway.envs.indicators import SUBSETS, box, network_input
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 #: master actions, the paper's maneuvers
@@ -367,7 +367,7 @@ class ManeuverSelectionEnv(gym.Env):
         return self.task.indicators()
 
     def _observation(self) -> np.ndarray:
-        return self._noisy.astype(np.float32)
+        return network_input(self._noisy, SUBSETS["master"])
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
@@ -421,7 +421,7 @@ class ManeuverSelectionEnv(gym.Env):
         inner_action = None
         while end is None:
             inner_action = policy(
-                {"lateral": noisy[lateral_index].astype(np.float32), "longitudinal": noisy[longitudinal_index].astype(np.float32)}
+                {"lateral": network_input(noisy, lateral_index), "longitudinal": network_input(noisy, longitudinal_index)}
             )
             task.time += dt
             task._simulate(inner_action)

@@ -47,7 +47,7 @@ import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.envs.driving_task import DrivingTaskEnv
-from hrl_highway.envs.indicators import NAMES, SUBSETS
+from hrl_highway.envs.indicators import NAMES, SUBSETS, from_network_input
 from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.lane_keeping import LaneKeepingEnv
 from hrl_highway.envs.maneuver_selection import (
@@ -146,7 +146,7 @@ class RuleBasedMaster:
         self._lane, self._destination_lane, self._distance = (names.index(n) for n in ("L_C", "L_D", "D_D"))
 
     def __call__(self, observation: np.ndarray, env: gym.Env) -> int:
-        obs = np.asarray(observation, dtype=np.float64).reshape(-1)
+        obs = from_network_input(np.reshape(observation, -1), SUBSETS["master"])
         lane = int(round(obs[self._lane]))
         wanted = int(round(obs[self._destination_lane])) if obs[self._distance] < self.approach else LEFT
         if wanted != lane:
