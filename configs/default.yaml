@@ -8,13 +8,16 @@ stages:
     checkpoint_freq: 200000
     # model selection (not in the paper): A2C at a constant learning rate does not settle; one run's
     # deterministic policy drove 4/4 clean 5000-step episodes at 1.0M steps and departed from its lane
-    # in 20/20 at 1.2M. Every 150k steps 5 episodes on their own seeds; the best model is kept.
+    # in 20/20 at 1.2M (unscaled inputs). Every 150k steps 5 episodes on their own seeds; the best
+    # model is kept.
     select_freq: 150000
     select_episodes: 5
     hyperparams:
-      # AP-Net entropy weight 0.05 instead of 0.01: at 0.01 its entropy collapses within 150k steps
-      # and it never learns to brake for a slower leader (95 % of deterministic 5000-step episodes
-      # ended in a rear-end collision after 2M steps); at 0.05, 0 of 10 after 1M steps
+      # AP-Net entropy weight 0.05 instead of 0.01: measured with unscaled inputs, at 0.01 its
+      # entropy collapsed within 150k steps and it never learned to brake for a slower leader (95 %
+      # of deterministic 5000-step episodes ended in a rear-end collision after 2M steps); at 0.05
+      # 0 of 10 after 1M. With the network inputs of hrl_highway.envs.indicators at 0.05: 7 of 7
+      # clean 5000-step episodes at 105-108 km/h after 1.2M steps.
       longitudinal_kwargs: {ent_coef: 0.05}
   lane_keeping_right:
     total_timesteps: 1200000   # as the left lane

@@ -23,13 +23,19 @@ all in the paper's units (deg, km/h, m/s^2, m):
 Observed values get noise ``U[-M * max_noise, +M * max_noise]`` with ``M = noise_scale``;
 the true values (for rewards, terminations and metrics) never do.
 
-Network inputs: an observation is the noisy indicator divided by its :data:`INPUT_SCALE` (100 for speeds
-in km/h and gaps in m, 1000 for ``D_D`` in m, 1 for the rest), so every input is of order one
-(:func:`network_input`; :func:`from_network_input` gives the paper's units back). Unscaled, speeds of
-about 100 and gaps of up to 200 saturate the freshly initialised networks: measured on the lane-change
-env, the SP-Net started at an entropy of 0.1 (of ln 9 = 2.2 for a uniform policy) and had no lane-change
-success after 700k steps; with these inputs it starts at 2.2 and succeeded in 70 % of its training
-episodes after 240k. The paper does not say how its inputs are scaled.
+Network inputs: an observation is the noisy indicator minus its :data:`INPUT_OFFSET`, divided by its
+:data:`INPUT_SCALE`: speeds ``(V - 90) / 30`` (60-120 km/h becomes -1..1, 10 km/h of closing speed 0.33),
+gaps to other cars ``/ 10`` m, ``D_D / 1000`` m, the rest as they are (:func:`network_input`;
+:func:`from_network_input` gives the paper's units back). The paper does not say how its inputs are
+scaled; these are measured choices (lane-keeping and lane-change learners, 32 envs, default profile):
+
+- unscaled, speeds of about 100 and gaps of up to 200 saturate the freshly initialised networks: the
+  lane-change SP-Net started at an entropy of 0.1 (uniform: ln 9 = 2.2) and had no success after 700k
+  steps; scaled it starts at 2.2 and succeeded in 89 % of its training episodes after 600k;
+- gaps divided by 100 leave the last 10 m before a rear-end collision a change of 0.1 in the input: the
+  driving-in-lane AP-Net then never learned to brake (every deterministic episode at 118 km/h into a
+  car ahead at 105 km/h); divided by 10 it drove 7 of 7 clean 5000-step episodes at 105-108 km/h in the
+  left lane after 1.2M steps.
 """
 
 from __future__ import annotations
@@ -59,26 +65,28 @@ SUBSETS: dict[str, np.ndarray] = {
 }
 NEIGHBOUR_SLOTS = (("L", "F"), ("L", "B"), ("R", "F"), ("R", "B"))
 #: what each indicator is divided by in a network's input (in the indicator's unit)
+#: network inputs: each indicator minus its offset, divided by its scale (in the indicator's unit)
 _INPUT_SCALES = {
     "D_D": 1000.0,
-    **{name: 100.0 for name in NAMES if UNITS[name] == "km/h"},
-    **{f"D_{lane}{side}": 100.0 for lane, side in NEIGHBOUR_SLOTS},
+    **{name: 30.0 for name in NAMES if UNITS[name] == "km/h"},
+    **{f"D_{lane}{side}": 10.0 for lane, side in NEIGHBOUR_SLOTS},
 }
 INPUT_SCALE = np.array([_INPUT_SCALES.get(name, 1.0) for name in NAMES])
+INPUT_OFFSET = np.array([90.0 if UNITS[name] == "km/h" else 0.0 for name in NAMES])
 
 
 def network_input(values: np.ndarray, indices: np.ndarray) -> np.ndarray:
-    """The float32 network input of an indicator subset: ``values[indices] / INPUT_SCALE[indices]``.
+    """The float32 network input of an indicator subset: ``(values - INPUT_OFFSET) / INPUT_SCALE`` on ``indices``.
 
     :param values: all 26 (noisy) indicators in the paper's units
     :param indices: the subset (a value of :data:`SUBSETS`)
     """
-    return (values[indices] / INPUT_SCALE[indices]).astype(np.float32)
+    return ((values[indices] - INPUT_OFFSET[indices]) / INPUT_SCALE[indices]).astype(np.float32)
 
 
 def from_network_input(observation: np.ndarray, indices: np.ndarray) -> np.ndarray:
     """The indicators of a subset in the paper's units from their network input (float64)."""
-    return np.asarray(observation, dtype=np.float64) * INPUT_SCALE[indices]
+    return np.asarray(observation, dtype=np.float64) * INPUT_SCALE[indices] + INPUT_OFFSET[indices]
 
 
 def true_bounds(lane_width: float, sensing_range: float, steering_limit_deg: float,
@@ -134,9 +142,9 @@ class IndicatorNoise:
 def box(indices: np.ndarray, low: np.ndarray, high: np.ndarray, noise_scale: float) -> spaces.Box:
     """The float32 Box of an indicator subset's network input, widened by the noise amplitude."""
     margin = noise_scale * MAX_NOISE[indices]
-    scale = INPUT_SCALE[indices]
+    scale, offset = INPUT_SCALE[indices], INPUT_OFFSET[indices]
     return spaces.Box(
-        low=((low[indices] - margin) / scale).astype(np.float32),
-        high=((high[indices] + margin) / scale).astype(np.float32),
+        low=((low[indices] - margin - offset) / scale).astype(np.float32),
+        high=((high[indices] + margin - offset) / scale).astype(np.float32),
         dtype=np.float32,
     )

@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 from env_helpers import DRIVING_TASK, LANE_CHANGE_LEFT, LANE_KEEPING, make, scene
 
-from hrl_highway.envs.indicators import INPUT_SCALE, MAX_NOISE, NAMES, SUBSETS, from_network_input
+from hrl_highway.envs.indicators import (
+    INPUT_OFFSET,
+    INPUT_SCALE,
+    MAX_NOISE,
+    NAMES,
+    SUBSETS,
+    from_network_input,
+)
 
 W = 3.75  # lane width [m]
 
@@ -84,26 +91,31 @@ def test_observation_without_noise_is_the_exact_subset(env_id, config, lateral, 
     values = env.indicator_values()
     for key, subset in (("lateral", lateral), ("longitudinal", longitudinal)):
         indices = SUBSETS[subset]
-        np.testing.assert_array_equal(obs[key], (values[indices] / INPUT_SCALE[indices]).astype(np.float32))
+        expected = (values[indices] - INPUT_OFFSET[indices]) / INPUT_SCALE[indices]
+        np.testing.assert_array_equal(obs[key], expected.astype(np.float32))
         np.testing.assert_allclose(from_network_input(obs[key], indices), values[indices], rtol=1e-6)
 
 
-def test_network_inputs_are_of_order_one():
-    """Speeds [km/h] and gaps [m] divided by 100, the destination distance [m] by 1000, the rest as they are."""
+def test_network_inputs_are_offset_and_scaled():
+    """Speeds (V - 90 km/h) / 30, gaps [m] / 10, the destination distance [m] / 1000, the rest as they are."""
     scale = dict(zip(NAMES, INPUT_SCALE, strict=True))
-    assert scale["V"] == scale["V_LU"] == scale["V_RB"] == scale["D_LF"] == scale["D_RB"] == 100.0
-    assert scale["D_D"] == 1000.0
+    offset = dict(zip(NAMES, INPUT_OFFSET, strict=True))
+    for name in ("V", "V_LU", "V_RB"):
+        assert (scale[name], offset[name]) == (30.0, 90.0)
+    assert scale["D_LF"] == scale["D_RB"] == 10.0 and scale["D_D"] == 1000.0
+    for name in ("delta", "phi", "D_M", "A_LF", "L_C", "D_LF", "D_D"):
+        assert offset[name] == 0.0
     assert scale["delta"] == scale["phi"] == scale["D_M"] == scale["A_LF"] == scale["L_C"] == 1.0
     env = build(DRIVING_TASK)
     obs = env.observation_type.observe()["lateral"]
-    assert np.all(np.abs(obs) <= 10.0), dict(zip(NAMES, obs, strict=True))  # at most D_L and D_R (m) of the far lane
+    assert np.all(np.abs(obs) <= 20.5), dict(zip(NAMES, obs, strict=True))  # at most a gap at the 200 m sensing range
 
 
 def test_lk_right_lateral_subset_is_delta_v_a_phi_dm_dr():
     env = build(LANE_KEEPING, lane="right")
     obs = env.observation_type.observe()
     ind = env.indicators()
-    np.testing.assert_allclose(obs["lateral"] * np.array([1, 100, 1, 1, 1, 1]),
+    np.testing.assert_allclose(obs["lateral"] * np.array([1, 30, 1, 1, 1, 1]) + np.array([0, 90, 0, 0, 0, 0]),
                                [ind[n] for n in ("delta", "V", "A", "phi", "D_M", "D_R")], rtol=1e-6)
 
 

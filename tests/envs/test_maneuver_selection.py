@@ -23,7 +23,15 @@ import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.envs import maneuver_selection as ms
 from hrl_highway.envs.controllers import LaneChangeController
-from hrl_highway.envs.indicators import INPUT_SCALE, MAX_NOISE, NAMES, SUBSETS, box, from_network_input
+from hrl_highway.envs.indicators import (
+    INPUT_OFFSET,
+    INPUT_SCALE,
+    MAX_NOISE,
+    NAMES,
+    SUBSETS,
+    box,
+    from_network_input,
+)
 from hrl_highway.envs.maneuver_selection import STAGES, ManeuverSelectionEnv, stand_in_policies
 from hrl_highway.envs.road import LEFT, RIGHT
 
@@ -194,22 +202,22 @@ def test_stand_in_lane_changes_complete_in_light_traffic():
 def test_lane_change_controller_waits_for_a_gap():
     controller = LaneChangeController("left")
     names = [NAMES[i] for i in SUBSETS["lane_change_left"]]
-    scale = INPUT_SCALE[SUBSETS["lane_change_left"]].astype(np.float32)  # the subset's inputs from its values
+    indices = SUBSETS["lane_change_left"]  # the subset's inputs from its values
     state = {name: 0.0 for name in names}
     state.update({"V": 90.0, "D_M": 1.875, "V_LU": 120.0, "V_LL": 100.0, "D_LF": 150.0, "V_LF": 110.0,
                   "D_LB": 150.0, "V_LB": 110.0, "D_RF": 150.0, "V_RF": 90.0})
-    obs = (np.array([state[n] for n in names]) / scale).astype(np.float32)
+    obs = (np.array([state[n] for n in names]) - INPUT_OFFSET[indices]) / INPUT_SCALE[indices]
     steer_free, _ = controller({"lateral": obs, "longitudinal": obs})
     assert steer_free < 4  # free target lane: steer left (negative increment)
     state["D_LB"] = -2.0  # a car alongside in the target lane
-    obs = (np.array([state[n] for n in names]) / scale).astype(np.float32)
+    obs = (np.array([state[n] for n in names]) - INPUT_OFFSET[indices]) / INPUT_SCALE[indices]
     steer_blocked, _ = controller({"lateral": obs, "longitudinal": obs})
     assert steer_blocked == 4  # waits at the source lane centre
     state.update({"D_LB": 30.0, "V_LB": 140.0})  # 30 m behind but 50 km/h faster: cannot brake in time
-    obs = (np.array([state[n] for n in names]) / scale).astype(np.float32)
+    obs = (np.array([state[n] for n in names]) - INPUT_OFFSET[indices]) / INPUT_SCALE[indices]
     assert controller({"lateral": obs, "longitudinal": obs})[0] == 4
     state.update({"D_LB": 30.0, "V_LB": 95.0})  # the same gap at 5 km/h closing speed is fine
-    obs = (np.array([state[n] for n in names]) / scale).astype(np.float32)
+    obs = (np.array([state[n] for n in names]) - INPUT_OFFSET[indices]) / INPUT_SCALE[indices]
     assert controller({"lateral": obs, "longitudinal": obs})[0] < 4
 
 
