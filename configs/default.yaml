@@ -45,6 +45,14 @@ stages:
     checkpoint_freq: 25000
     select_freq: 25000         # model selection as the maneuvers
     select_episodes: 5
+    hyperparams:
+      # gamma 0.999 per 40 Hz step instead of the paper's 0.99 (the master's options env and its learner
+      # discount per simulation step, SPEC section 5 leaves open what the paper's master discounts per):
+      # at 0.99 the +200 of the destination 10 s (400 steps) ahead is worth 200 * 0.99^400 = 3.6, less
+      # than the left lane's extra +0.5 per step over the same 10 s (about 49), so the best policy never
+      # returns to the destination lane. At 0.999 returning pays from about 5-8 s before the destination
+      # (a lane change takes 3-4 s).
+      gamma: 0.999
   flat:
     total_timesteps: 2000000   # not given by the paper: more than one driving-in-lane stage
     checkpoint_freq: 250000
