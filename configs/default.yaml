@@ -53,6 +53,11 @@ stages:
       # returns to the destination lane. At 0.999 returning pays from about 5-8 s before the destination
       # (a lane change takes 3-4 s).
       gamma: 0.999
+      # learning rate 7e-4 (SB3's A2C default) and 5 steps per update instead of 1e-4 and 10: 200k master
+      # decisions are only 625 updates of 32 x 10; at 1e-4 the deterministic master chose the same maneuver
+      # at every one of 8 evaluations over 200k decisions (measured), i.e. it had not moved from its start
+      learning_rate: 7.0e-4
+      n_steps: 5
   flat:
     total_timesteps: 2000000   # not given by the paper: more than one driving-in-lane stage
     checkpoint_freq: 250000
