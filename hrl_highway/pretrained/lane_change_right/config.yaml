@@ -1,0 +1,24 @@
+profile: default
+source: /work/main/configs/default.yaml
+seed: 0
+stage:
+  name: lane_change_right
+  env_id: hrl_highway/LaneChangeRight-v0
+  learner: maneuver_a2c
+  total_timesteps: 1500000
+  n_envs: 32
+  vec_env: multi
+  checkpoint_freq: 250000
+  eval_episodes: 20
+  select_freq: 150000
+  select_episodes: 10
+  log_interval: 10
+  env_config:
+    noise_scale: 1.0
+  hyperparams:
+    learning_rate: 0.0001
+    n_steps: 10
+    gamma: 0.99
+    ent_coef: 0.01
+    longitudinal_kwargs:
+      ent_coef: 0.05
