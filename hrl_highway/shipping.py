@@ -2,7 +2,8 @@
 
 The exported models are the run's final models with a fresh (empty) optimizer state, which
 halves their size and changes nothing in inference: each maneuver network stays a plain SB3
-``A2C`` zip (``A2C.load``), the master a ``master.zip`` of its learner. Each stage folder also
+``A2C`` zip (``A2C.load``), with a ``.npz`` export of its actor beside it that the envs load without
+torch, and the master a ``master.zip`` of its learner. Each stage folder also
 keeps the run's ``config.yaml``, ``evaluation.json`` and ``done.json``.
 """
 
@@ -32,6 +33,8 @@ def export_run(run_dir: Path, destination: Path | None = None) -> Path:
     """
     from stable_baselines3 import A2C
 
+    from hrl_highway.agents import NumpyPolicy
+
     destination = destination or pretrained_dir()
     missing = [stage for stage in STAGES if not (run_dir / stage / DONE).is_file()]
     if missing:
@@ -53,6 +56,8 @@ def export_run(run_dir: Path, destination: Path | None = None) -> Path:
                 model = A2C.load(source / f"{role}.zip", device="cpu")
                 _fresh_optimizer(model)
                 model.save(target / f"{role}.zip")
+                # written after the zip, so the envs load it (no torch in env workers)
+                NumpyPolicy.from_model(model).save_npz(target / f"{role}.npz")
         for name in ("config.yaml", "evaluation.json", DONE):
             shutil.copy2(source / name, target / name)
     if destination.exists():

@@ -41,3 +41,20 @@ def test_export_refuses_an_unfinished_run(tmp_path):
     with pytest.raises(FileNotFoundError, match="hrl-highway train-all --run-dir"):
         export_run(tmp_path / "runs", tmp_path / "pretrained")
     assert not (tmp_path / "pretrained").exists()
+
+
+def test_shipped_maneuver_networks_have_torch_free_exports_that_act_alike(smoke_run, tmp_path):
+    from hrl_highway.agents import NumpyPolicy
+    from hrl_highway.envs.maneuver_selection import load_network
+
+    destination = export_run(smoke_run, tmp_path / "pretrained")
+    rng = np.random.default_rng(0)
+    for stage in ("lane_keeping_left", "lane_change_right", "flat"):
+        for role in ("lateral", "longitudinal"):
+            zip_file, npz = destination / stage / f"{role}.zip", destination / stage / f"{role}.npz"
+            assert npz.stat().st_mtime >= zip_file.stat().st_mtime  # so the envs prefer the export
+            exported, model = NumpyPolicy.load_npz(npz), A2C.load(zip_file, device="cpu")
+            obs = rng.uniform(-2, 2, size=(200, *model.observation_space.shape)).astype(np.float32)
+            np.testing.assert_array_equal(exported.predict(obs), model.predict(obs, deterministic=True)[0])
+    _, path = load_network(destination, "lane_change_left", "lateral")
+    assert path.suffix == ".npz"
