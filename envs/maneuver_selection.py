@@ -139,8 +139,8 @@ def load_network(folder: str | os.PathLike, stage: str, role: str) -> tuple[Nump
     """Load and check the ``role`` network of ``stage`` from a run folder.
 
     ``<folder>/<stage>/<role>.npz`` (a :meth:`NumpyPolicy.save_npz` export, loaded without torch) is used
-    when it exists and is not older than ``<role>.zip``; otherwise ``<role>.zip`` (an SB3 file) is read once
-    with :meth:`NumpyPolicy.from_zip`.
+    when it exists and is not older than ``<role>.zip`` (always, in the shipped ``hrl_highway/pretrained/``);
+    otherwise ``<role>.zip`` (an SB3 file) is read once with :meth:`NumpyPolicy.from_zip`.
 
     :param folder: the run folder
     :param stage: one of :data:`STAGES`
@@ -151,7 +151,12 @@ def load_network(folder: str | os.PathLike, stage: str, role: str) -> tuple[Nump
     """
     base = Path(folder) / stage
     zip_file, npz_file = base / f"{role}.zip", base / f"{role}.npz"
-    use_npz = npz_file.is_file() and (not zip_file.is_file() or npz_file.stat().st_mtime >= zip_file.stat().st_mtime)
+    # the shipped folder is only written by export-pretrained (both files together), and a git checkout
+    # does not keep modification times: there the export is always the one to use
+    shipped = Path(folder).resolve() == pretrained_folder().resolve()
+    use_npz = npz_file.is_file() and (
+        shipped or not zip_file.is_file() or npz_file.stat().st_mtime >= zip_file.stat().st_mtime
+    )
     if use_npz:
         path = npz_file
     elif zip_file.is_file():

@@ -58,3 +58,19 @@ def test_shipped_maneuver_networks_have_torch_free_exports_that_act_alike(smoke_
             np.testing.assert_array_equal(exported.predict(obs), model.predict(obs, deterministic=True)[0])
     _, path = load_network(destination, "lane_change_left", "lateral")
     assert path.suffix == ".npz"
+
+
+def test_the_shipped_folder_uses_its_exports_whatever_the_file_times(smoke_run, tmp_path, monkeypatch):
+    """A git checkout gives the files of the shipped folder arbitrary times; its exports are used anyway
+    (a run folder still falls back to a zip newer than its export)."""
+    import os
+
+    import hrl_highway.envs.maneuver_selection as ms
+
+    destination = export_run(smoke_run, tmp_path / "pretrained")
+    zip_file = destination / "lane_keeping_left" / "lateral.zip"
+    later = zip_file.stat().st_mtime + 100
+    os.utime(zip_file, (later, later))
+    assert ms.load_network(destination, "lane_keeping_left", "lateral")[1].suffix == ".zip"  # a run folder
+    monkeypatch.setattr(ms, "pretrained_folder", lambda: destination)
+    assert ms.load_network(destination, "lane_keeping_left", "lateral")[1].suffix == ".npz"
