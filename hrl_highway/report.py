@@ -185,8 +185,13 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
             images.insert(0, ("curves.png", "training curves, 32 learners vs 1"))
             curves_summary = final_table(runs)
             seeds = sorted({run.seed for run in runs})
-            curves_note = (f"{len(runs)} finished runs in `{curves_dir}` (seeds {seeds}); command: "
-                           f"`hrl-highway curves --out {curves_dir}`.")
+            epochs = sorted({run.info.get("epochs") for run in runs})
+            handovers = sorted({run.info["handover"] for run in runs if run.info.get("handover")})
+            curves_note = (f"{len(runs)} finished runs in `{curves_dir}`: seeds {seeds}, epochs {epochs} of 1000 "
+                           f"updates (32 learners: 320k env steps per epoch, 1 learner: 10k); lane changes hand "
+                           f"over to {'; '.join(handovers) or '-'}. Command: `hrl-highway curves --out {curves_dir} "
+                           f"--seeds {len(seeds)} --epochs {epochs[-1]:g}` (the default, 3 seeds x 4 epochs, "
+                           "takes about an hour).")
     lines = [
         "# Reproduction report",
         "",
