@@ -122,9 +122,13 @@ class ManeuverNetworks:
         )
 
 
+#: the subsets of every stage whose networks :func:`load_network` loads: the maneuvers and the flat baseline
+NETWORK_SUBSETS: dict[str, tuple[str, str]] = {**STAGE_SUBSETS, "flat": ("master", "master")}
+
+
 def stage_spaces(stage: str, role: str) -> tuple[int, int]:
     """``(observation size, number of actions)`` the ``role`` network of ``stage`` must have."""
-    subset = STAGE_SUBSETS[stage][ROLES.index(role)]
+    subset = NETWORK_SUBSETS[stage][ROLES.index(role)]
     return len(SUBSETS[subset]), ROLE_ACTIONS[role]
 
 
@@ -143,7 +147,7 @@ def load_network(folder: str | os.PathLike, stage: str, role: str) -> tuple[Nump
     otherwise ``<role>.zip`` (an SB3 file) is read once with :meth:`NumpyPolicy.from_zip`.
 
     :param folder: the run folder
-    :param stage: one of :data:`STAGES`
+    :param stage: a key of :data:`NETWORK_SUBSETS` (one of :data:`STAGES`, or ``"flat"``)
     :param role: ``"lateral"`` or ``"longitudinal"``
     :return: the policy and the file it came from
     :raises FileNotFoundError: naming the file when neither exists

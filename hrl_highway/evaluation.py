@@ -38,7 +38,7 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from multiprocessing import get_context
+from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +46,7 @@ import gymnasium as gym
 import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
+from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.envs.road import LANE_NAMES, LEFT
 from hrl_highway.stats import mean_ci95
 
@@ -161,7 +162,7 @@ def masked_model_actor(model) -> Callable[[Any, gym.Env], Any]:
 
     def act(obs, env):
         masks = env.unwrapped.action_masks()
-        if hasattr(model, "logits"):  # NumpyPolicy: deterministic by construction
+        if isinstance(model, NumpyPolicy):  # deterministic by construction
             return int(model.predict(obs, action_masks=masks))
         action, _ = model.predict(obs, deterministic=True, action_masks=masks)
         return int(action)
@@ -252,31 +253,17 @@ def check_writable(out: Path, error: type[Exception] = EvaluationError) -> None:
 
 
 def load_pair(run_dir: Path, stage: str):
-    """A stage's two networks as a :class:`~hrl_highway.envs.maneuver_selection.ManeuverNetworks`
-    (``.npz`` exports where not older than the SB3 zips, else the zips; spaces checked against the stage's env)."""
-    from hrl_highway.agents import NumpyPolicy
+    """A stage's two networks (a maneuver's or the flat baseline's) as a
+    :class:`~hrl_highway.envs.maneuver_selection.ManeuverNetworks`, by
+    :func:`~hrl_highway.envs.maneuver_selection.load_network` (spaces checked against the stage's env)."""
     from hrl_highway.envs.maneuver_selection import ManeuverNetworks, load_network
 
-    if stage != "flat":
-        return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in ("lateral", "longitudinal")))
-    networks = []
-    for role in ("lateral", "longitudinal"):
-        npz, zip_file = run_dir / stage / f"{role}.npz", run_dir / stage / f"{role}.zip"
-        use_npz = npz.is_file() and (not zip_file.is_file() or npz.stat().st_mtime >= zip_file.stat().st_mtime)
-        policy = NumpyPolicy.load_npz(npz) if use_npz else NumpyPolicy.from_zip(zip_file)
-        expected = (26,)
-        if tuple(policy.obs_shape) != expected:
-            raise EvaluationError(f"{npz if use_npz else zip_file}: observation shape {tuple(policy.obs_shape)}, "
-                                  f"but the flat baseline's env DrivingTask-v0 has {expected}")
-        networks.append(policy)
-    return ManeuverNetworks(*networks)
+    return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in ("lateral", "longitudinal")))
 
 
 def load_master(run_dir: Path):
     """The master's policy network as a :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` (masked argmax =
     ``predict(deterministic=True, action_masks=...)`` of the saved model), checked against the options env."""
-    from hrl_highway.agents import NumpyPolicy
-
     path = run_dir / "master" / "master.zip"
     policy = NumpyPolicy.from_zip(path)
     if tuple(policy.obs_shape) != (26,) or list(policy.nvec) != [3]:
@@ -484,8 +471,7 @@ def run_jobs(jobs: Sequence[tuple], workers: int) -> list[tuple[str, Any]]:
     """Run ``jobs`` (see :func:`_run_job`) in ``workers`` processes (in this one if 1); results in job order."""
     if workers <= 1 or len(jobs) <= 1:
         return [_run_job(job) for job in jobs]
-    context = get_context("forkserver" if "forkserver" in __import__("multiprocessing").get_all_start_methods()
-                          else "spawn")
+    context = get_context("forkserver" if "forkserver" in get_all_start_methods() else "spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_worker_init) as pool:
         return list(pool.map(_run_job, jobs, chunksize=max(1, len(jobs) // (4 * workers))))
 

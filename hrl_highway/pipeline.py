@@ -105,7 +105,31 @@ class StageProgress(BaseCallback):
             self.bar.close()
 
 
-class AtomicCheckpoint(BaseCallback):
+class PeriodicCallback(BaseCallback):
+    """Calls :meth:`fire` every ``every`` env steps (counted from the start of ``learn``, resumes included).
+
+    :param every: env steps between two calls
+    """
+
+    def __init__(self, every: int) -> None:
+        super().__init__()
+        self.every = every
+        self._last = 0
+
+    def _on_training_start(self) -> None:
+        self._last = self.model.num_timesteps
+
+    def _on_step(self) -> bool:
+        if self.model.num_timesteps - self._last >= self.every:
+            self._last = self.model.num_timesteps
+            self.fire()
+        return True
+
+    def fire(self) -> Any:
+        raise NotImplementedError
+
+
+class AtomicCheckpoint(PeriodicCallback):
     """Save the model every ``every`` env steps into ``folder/step_<n>`` (renamed when complete).
 
     :param folder: the stage's checkpoint folder
@@ -114,24 +138,15 @@ class AtomicCheckpoint(BaseCallback):
     """
 
     def __init__(self, folder: Path, every: int, keep: int = 2) -> None:
-        super().__init__()
-        self.folder, self.every, self.keep = folder, every, keep
-        self._last = 0
+        super().__init__(every)
+        self.folder, self.keep = folder, keep
 
-    def _on_training_start(self) -> None:
-        self._last = self.model.num_timesteps
-
-    def _on_step(self) -> bool:
-        if self.model.num_timesteps - self._last >= self.every:
-            self.save()
-        return True
-
-    def save(self) -> Path:
-        self._last = self.model.num_timesteps
+    def fire(self) -> Path:
         return save_checkpoint(self.model, self.folder, self.keep)
 
 
-class BestModelSelection(BaseCallback):
+
+class BestModelSelection(PeriodicCallback):
     """Model selection: every ``every`` env steps, drive ``episodes`` deterministic episodes of the stage's env
     on fixed seeds and keep the model with the highest mean return in ``folder`` (as rl-baselines3-zoo's
     ``EvalCallback`` keeps ``best_model.zip``); ``folder/selection.json`` records every evaluation.
@@ -151,10 +166,9 @@ class BestModelSelection(BaseCallback):
     """
 
     def __init__(self, stage: StageConfig, run_dir: Path, folder: Path, every: int, episodes: int, seed: int) -> None:
-        super().__init__()
+        super().__init__(every)
         self.stage, self.run_dir, self.folder = stage, run_dir, folder
-        self.every, self.episodes, self.seed = every, episodes, seed
-        self._last = 0
+        self.episodes, self.seed = episodes, seed
         self.history: list[dict[str, Any]] = []
         self.best: dict[str, Any] | None = None
         record = folder / "selection.json"
@@ -162,20 +176,11 @@ class BestModelSelection(BaseCallback):
             data = json.loads(record.read_text())
             self.history, self.best = data["history"], data["best"]
 
-    def _on_training_start(self) -> None:
-        self._last = self.model.num_timesteps
-
-    def _on_step(self) -> bool:
-        if self.model.num_timesteps - self._last >= self.every:
-            self.select()
-        return True
-
-    def select(self) -> dict[str, Any]:
+    def fire(self) -> dict[str, Any]:
         """Evaluate the current model; keep it if it is the best so far. Returns the evaluation's record."""
         from hrl_highway.agents import ManeuverA2C, NumpyPolicy
         from hrl_highway.envs.maneuver_selection import ManeuverNetworks
 
-        self._last = self.model.num_timesteps
         if any(entry["step"] == self.model.num_timesteps for entry in self.history):
             return next(entry for entry in self.history if entry["step"] == self.model.num_timesteps)
         if isinstance(self.model, ManeuverA2C):
@@ -357,7 +362,7 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
             model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=False,
                         tb_log_name=stage.name, log_interval=stage.log_interval)
     except KeyboardInterrupt:
-        checkpoint.save()
+        checkpoint.fire()
         model.get_env().close()
         raise
     if selection is None:
@@ -365,7 +370,7 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
     else:  # the last model stays in checkpoints/, the selected one becomes the stage's model
         save_checkpoint(model, folder / "checkpoints")
         selection.init_callback(model)
-        selection.select()
+        selection.fire()
         for path in (folder / "best").iterdir():
             shutil.copy2(path, folder / f".{path.name}.{os.getpid()}.tmp")
             os.replace(folder / f".{path.name}.{os.getpid()}.tmp", folder / path.name)

@@ -179,6 +179,11 @@ def test_a_model_for_the_wrong_env_is_named(smoke_run, tmp_path):
     with pytest.raises(EvaluationError, match="master.zip.*Discrete\\(3\\)"):
         evaluate(run_dir, tmp_path / "out", tasks=1, policies=("hrl",), protocols=("paper",), maneuver_episodes=0,
                  workers=1, overrides=SHORT)
+    for name in ("lateral.zip", "lateral.npz"):
+        shutil.copy(run_dir / "lane_keeping_left" / name, run_dir / "flat" / name)
+    with pytest.raises(ValueError, match="flat.*Box\\(shape=\\(26,\\)\\)"):
+        evaluate(run_dir, tmp_path / "out", tasks=1, policies=("flat",), protocols=("paper",), maneuver_episodes=0,
+                 workers=1, overrides=SHORT)
 
 
 def test_an_unwritable_output_is_refused_before_anything_runs_and_nothing_is_lost(smoke_run, tmp_path):
