@@ -41,27 +41,42 @@ stages:
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
   master:
+    # MaskablePPO instead of the paper's A2C (SPEC section 5's stand-in), measured on this master: six
+    # SemiMDPMaskableA2C runs (learning rate 1e-4 to 7e-4, ent_coef 0.01 to 0.1, gamma 0.999 to 1, reward_scale
+    # 0.01, 18k to 60k decisions each) chose "change left, then stay" at every model-selection evaluation, and
+    # the previous default (A2C, 200k decisions) reached 0 % of paper-protocol tasks. In one of them after 25k
+    # decisions V was 11.1 at 900 m and 8.8 at 50 m from a destination it could no longer reach; PPO, which
+    # reuses each rollout for 10 epochs, had V 18.8 at 900 m and -1.1 at 50 m after 50k. With gamma = 1 it
+    # discounts per decision and per 40 Hz step alike. The shipped master.zip is a MaskableA2C file holding
+    # the same policy network (hrl_highway.shipping).
+    learner: maskable_ppo
     total_timesteps: 200000    # 6 epochs of master decisions: the paper's curve plateaus after about 10
     checkpoint_freq: 25000
     select_freq: 25000         # model selection as the maneuvers
-    select_episodes: 5
+    select_episodes: 20        # a master episode is cheap (about 35 decisions); one episode is 20 % of 5
+    env_config:
+      # the lane rewards per second (the master's driving-in-lane decision period) instead of per 40 Hz step:
+      # per step a task's lane rewards (about 1200) dwarf the +200, and the reward-optimal master gives up the
+      # destination. Measured with rule-based masters on 30 paper-protocol tasks (go left when a gap opens,
+      # return right within X m of the destination): X = 150 m reaches 70 % for a mean task reward of 1239,
+      # X = 450 m reaches 100 % for 1171, staying left 10 % for 1159; per second, X = 450 m earns 225 and
+      # staying left 39 (20 tasks). See hrl_highway.envs.driving_task.
+      lane_reward_interval: 40
+      reward_scale: 0.01       # option returns of order 1 for PPO's value and entropy weights
     hyperparams:
-      # gamma 0.999 per 40 Hz step instead of the paper's 0.99 (the master's options env and its learner
-      # discount per simulation step, SPEC section 5 leaves open what the paper's master discounts per):
-      # at 0.99 the +200 of the destination 10 s (400 steps) ahead is worth 200 * 0.99^400 = 3.6, less
-      # than the left lane's extra +0.5 per step over the same 10 s (about 49), so the best policy never
-      # returns to the destination lane. At 0.999 returning pays from about 5-8 s before the destination
-      # (a lane change takes 3-4 s).
-      gamma: 0.999
-      # learning rate 7e-4 (SB3's A2C default) and 5 steps per update instead of 1e-4 and 10: 200k master
-      # decisions are only 625 updates of 32 x 10; at 1e-4 the deterministic master chose the same maneuver
-      # at every one of 8 evaluations over 200k decisions (measured), i.e. it had not moved from its start
-      learning_rate: 7.0e-4
-      n_steps: 5
+      gamma: 1.0               # undiscounted: tasks end (at the destination, at t_max at the latest)
+      learning_rate: 3.0e-4    # the rest: MaskablePPO's defaults but n_steps 64 (x 32 envs = 2048 per rollout)
+      n_steps: 64
+      batch_size: 256
+      n_epochs: 10
+      gae_lambda: 0.95
+      ent_coef: 0.01           # the paper's entropy weight
   flat:
     total_timesteps: 2000000   # not given by the paper: more than one driving-in-lane stage
     checkpoint_freq: 250000
     select_freq: 250000        # model selection as H-RL's stages, so the comparison is fair
     select_episodes: 5
+    env_config:
+      lane_reward_interval: 40 # the master's task reward (see the master), so the comparison is fair
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane

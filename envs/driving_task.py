@@ -6,6 +6,14 @@ Task reward (SPEC section 4): +1 per step in the high-speed (left) lane, +0.5 in
 (right) lane, +200 when the car's centre passes the destination in the destination lane; 0 and
 terminal when it passes the destination in the other lane, collides or leaves the road.
 
+The lane rewards are per ``lane_reward_interval`` 40 Hz steps (config; 1 by default: per step, each 40 Hz
+step earns ``1 / lane_reward_interval`` or half that). The paper does not say which step its "+1 at each step"
+counts for the master, whose own step is a maneuver decision; per 40 Hz step, the lane rewards of a task
+(about 1200) outweigh the +200 so much that the reward-optimal master gives up the destination rather than
+leave the high-speed lane early enough (measured with rule-based masters, see the default profile), which
+contradicts the paper's results; per second (``lane_reward_interval = 40``, the master's driving-in-lane
+decision period) the +200 decides and the high-speed lane is still worth twice the low-speed one.
+
 Both networks observe all 26 indicators and both learn from the task reward, so
 ``info["rewards"] = {"lateral": r, "longitudinal": r}``; the scalar reward is the task reward
 ``r`` itself (the one exception to "the scalar is the sum of the parts", which would count
@@ -14,6 +22,7 @@ the task reward twice).
 
 from __future__ import annotations
 
+from hrl_highway.envs import validation as check
 from hrl_highway.envs.highway import TwoLaneHighwayEnv
 from hrl_highway.envs.road import LEFT
 
@@ -23,6 +32,18 @@ class DrivingTaskEnv(TwoLaneHighwayEnv):
 
     NETWORKS = ("master", "master")
     DESTINATION_PASSED_BOUND = -5.0  # [m] the episode ends within one step (about 1 m) past the destination
+
+    @classmethod
+    def default_config(cls) -> dict:
+        config = super().default_config()
+        config["lane_reward_interval"] = 1  # [steps] the lane rewards +1 / +0.5 are per this many 40 Hz steps
+        return config
+
+    @classmethod
+    def config_rules(cls) -> dict[str, check.Rule]:
+        rules = super().config_rules()
+        rules["lane_reward_interval"] = check.integer(1)
+        return rules
 
     def _outcome(self) -> tuple[bool, bool]:
         """``(passed, reached)``: whether the destination was passed, and in the right lane."""
@@ -35,7 +56,7 @@ class DrivingTaskEnv(TwoLaneHighwayEnv):
             return 200.0
         if passed or self.vehicle.crashed or self.off_road():
             return 0.0
-        return 1.0 if self.current_lane() == LEFT else 0.5
+        return (1.0 if self.current_lane() == LEFT else 0.5) / self.config["lane_reward_interval"]
 
     def _rewards(self, action) -> dict[str, float]:
         r = self.task_reward()

@@ -21,6 +21,9 @@ Reward: the option's discounted return :math:`\sum_{i<k} \gamma^i r_i` over the 
 the destination in its lane, 0 on failure) of its ``k`` 40 Hz steps, with ``gamma`` the config key
 (0.99, the paper's). A semi-MDP learner discounts the next state's value by :math:`\gamma^k`
 (``info["option_steps"]``): see :mod:`hrl_highway.agents.semi_mdp`.
+The learner's reward is that return times ``reward_scale`` (1 by default; the infos keep the task's
+rewards unscaled): with ``gamma`` near 1 the master's returns reach the hundreds, and A2C's entropy
+weight and value-loss weight are tuned for returns of order one.
 
 Option lengths (config, in 40 Hz steps): ``lane_keeping_duration = 40`` (1 s) lets the master
 reconsider about once per second while it drives in lane, often enough to take a gap that opens
@@ -73,7 +76,7 @@ from hrl_highway.envs import validation as check
 from hrl_highway.envs.controllers import LaneChangeController, LaneKeepingController
 from hrl_highway.envs.driving_task import DrivingTaskEnv
 from hrl_highway.envs.highway import N_ACCELERATION, N_STEERING
-from hrl_highway.envs.indicators import SUBSETS, box, network_input
+from hrl_highway.envs.indicators import NAMES, SUBSETS, box, from_network_input, network_input
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 #: master actions, the paper's maneuvers
@@ -259,6 +262,58 @@ def _gamma_rule(key: str, value: Any) -> None:
         raise ValueError(f"config key {key!r}: got {value!r}, allowed: a number in (0, 1]")
 
 
+def _reward_scale_rule(key: str, value: Any) -> None:
+    if not check.is_number(value) or not value > 0.0:
+        raise ValueError(f"config key {key!r}: got {value!r}, allowed: a number > 0")
+
+
+# ---------------------------------------------------------------------- the rule-based master
+class RuleBasedMaster:
+    """A hand-written master: for videos and tests without training, and the reference of what the maneuvers
+    allow (``hrl-highway eval --policies rule``).
+
+    From the master's (noisy) observation, the 26 indicators: within ``approach`` metres of the destination
+    (``D_D``) it wants the destination lane (``L_D``); farther away the high-speed left lane (the task pays
+    more there), but from the right lane only while more than ``approach + margin`` metres remain. In the lane
+    it wants it drives in lane; in the other it chooses the lane change towards it if the action mask allows
+    it and, with ``gap``, if the target lane has room: at least ``gap`` metres to the car ahead and behind
+    there, plus 2 s of the speed at which the faster of the two closes in (the car behind when changing left,
+    the ego car on the one ahead when changing right). Without ``gap``, gap acceptance is the lane-change
+    policy's (the stand-in waits for a gap); a change that times out comes back to this rule.
+
+    :param approach: distance to the destination below which the destination lane is wanted [m]
+    :param gap: minimal gaps in the target lane [m], ``None`` for no check
+    :param margin: distance beyond ``approach`` needed to change to the left lane [m]
+    """
+
+    def __init__(self, approach: float = 300.0, gap: float | None = None, margin: float = 0.0) -> None:
+        self.approach, self.gap, self.margin = approach, gap, margin
+        self._names = [NAMES[i] for i in SUBSETS["master"]]
+
+    def _room(self, ind: dict[str, float], target: int) -> bool:
+        if self.gap is None:
+            return True
+        closing = 2.0 / 3.6  # [s * m/s per km/h] 2 s of the closing speed
+        if target == LEFT:
+            return ind["D_LF"] > self.gap and ind["D_LB"] > self.gap + closing * max(0.0, ind["V_LB"] - ind["V"])
+        return ind["D_RF"] > self.gap + closing * max(0.0, ind["V"] - ind["V_RF"]) and ind["D_RB"] > self.gap
+
+    def __call__(self, observation: np.ndarray, env: gym.Env) -> int:
+        ind = dict(zip(self._names, from_network_input(np.reshape(observation, -1), SUBSETS["master"]), strict=True))
+        lane = int(round(ind["L_C"]))
+        if ind["D_D"] < self.approach:
+            wanted = int(round(ind["L_D"]))
+        elif lane == LEFT or ind["D_D"] > self.approach + self.margin:
+            wanted = LEFT
+        else:
+            wanted = lane
+        if wanted != lane:
+            action = LEFT_LANE_CHANGE if wanted == LEFT else RIGHT_LANE_CHANGE
+            if env.unwrapped.action_masks()[action] and self._room(ind, wanted):
+                return action
+        return DRIVING_IN_LANE
+
+
 # ---------------------------------------------------------------------- the options env
 class ManeuverSelectionEnv(gym.Env):
     """``hrl_highway/ManeuverSelection-v0``: the master's choice of maneuver, one option per step.
@@ -270,7 +325,7 @@ class ManeuverSelectionEnv(gym.Env):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 40}
     #: this env's own config keys; all others belong to the driving task
-    OWN_KEYS = ("maneuver_policies", "lane_keeping_duration", "lane_change_timeout", "gamma")
+    OWN_KEYS = ("maneuver_policies", "lane_keeping_duration", "lane_change_timeout", "gamma", "reward_scale")
 
     def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
         super().__init__()
@@ -299,6 +354,7 @@ class ManeuverSelectionEnv(gym.Env):
                 "lane_keeping_duration": 40,  # [steps] 1 s of driving in lane per master decision
                 "lane_change_timeout": 400,  # [steps] 10 s, then an unfinished lane change ends
                 "gamma": 0.99,  # [-] per 40 Hz step, discount of the option's return (the master learner's)
+                "reward_scale": 1.0,  # [-] factor on the option's return (the learner's reward); infos stay unscaled
             }
         )
         return config
@@ -312,6 +368,7 @@ class ManeuverSelectionEnv(gym.Env):
                 "lane_keeping_duration": check.integer(1),
                 "lane_change_timeout": check.integer(1),
                 "gamma": _gamma_rule,
+                "reward_scale": _reward_scale_rule,
             }
         )
         return rules
@@ -397,7 +454,7 @@ class ManeuverSelectionEnv(gym.Env):
         """Run the chosen maneuver's option to its end.
 
         :param action: the master's choice, an integer in 0..2
-        :return: observation after the option, its discounted return, terminated, truncated, info: the driving
+        :return: observation after the option, its discounted return (times ``reward_scale``), terminated, truncated, info: the driving
             task's info after the option's last step (``speed``, ``crashed``, ``lane_departure``, ``lane``,
             ``reached_destination``; ``rewards`` and ``action`` of that last step) plus ``option_steps`` (k),
             ``option_rewards`` (the k task rewards), ``option_return_undiscounted``, ``option_end`` (one of
@@ -453,7 +510,7 @@ class ManeuverSelectionEnv(gym.Env):
                 self._render_option_frame()
         self._noisy = noisy
         k = len(rewards)
-        discounted = float(np.dot(gamma ** np.arange(k), rewards))
+        discounted = float(np.dot(gamma ** np.arange(k), rewards)) * self.config["reward_scale"]
         info = task._info(None, inner_action)
         info.update(
             {

@@ -60,7 +60,14 @@ TASK_POLICIES: dict[str, tuple[str, tuple[str, ...]]] = {
     "hrl": ("hrl_highway/ManeuverSelection-v0",
             ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right", "master")),
     "flat": ("hrl_highway/DrivingTask-v0", ("flat",)),
+    # the maneuvers under a hand-written master (:data:`RULE_MASTER`): what they allow without a learned master
+    "rule": ("hrl_highway/ManeuverSelection-v0",
+             ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right")),
 }
+#: the rule-based master of the ``rule`` policy (:class:`~hrl_highway.envs.maneuver_selection.RuleBasedMaster`):
+#: back to the destination lane from 450 m before it, to the left lane only with 750 m or more to go, gaps of
+#: at least 15 m (plus 2 s of closing speed) in the target lane
+RULE_MASTER = {"approach": 450.0, "gap": 15.0, "margin": 300.0}
 #: the maneuvers evaluated on their own: env id, extra env config and the stages each needs
 MANEUVERS: dict[str, tuple[str, dict[str, Any], tuple[str, ...]]] = {
     "lane_keeping_left": ("hrl_highway/LaneKeeping-v0", {"lane": "left"}, ("lane_keeping_left",)),
@@ -277,7 +284,7 @@ def load_master(run_dir: Path):
 class TaskSetting:
     """Everything one driving task depends on.
 
-    :param policy: ``"hrl"`` or ``"flat"`` (:data:`TASK_POLICIES`)
+    :param policy: ``"hrl"``, ``"flat"`` or ``"rule"`` (:data:`TASK_POLICIES`)
     :param protocol: a key of :data:`PROTOCOLS`
     :param task: index of the task within its protocol
     :param seed: the env's seed
@@ -419,16 +426,18 @@ def _task_env_and_actor(run_dir: str, policy: str, protocol: str, noise_scale: f
     if key not in _CACHE:
         folder = Path(run_dir)
         env_id = TASK_POLICIES[policy][0]
-        stage = "master" if policy == "hrl" else "flat"
+        stage = "flat" if policy == "flat" else "master"  # the rule drives the master's task (its rewards)
         config = stage_env_config(folder, stage)
         config.update(PROTOCOLS[protocol])
         config.update(overrides)
         config["noise_scale"] = noise_scale
-        if policy == "hrl":
-            config["maneuver_policies"] = str(folder)
-            actor = masked_model_actor(load_master(folder))
-        else:
+        if policy == "flat":
             actor = policy_actor(load_pair(folder, "flat"))
+        else:
+            from hrl_highway.envs.maneuver_selection import RuleBasedMaster
+
+            config["maneuver_policies"] = str(folder)
+            actor = masked_model_actor(load_master(folder)) if policy == "hrl" else RuleBasedMaster(**RULE_MASTER)
         _CACHE[key] = (gym.make(env_id, config=config), actor)
     return _CACHE[key]
 
@@ -800,7 +809,7 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.Argument
                         help="comma-separated: paper (start on the right lane, destination 800-1000 m ahead on it), "
                              "random (random lanes, 500-1000 m); default both")
     parser.add_argument("--policies", type=_names(TASK_POLICIES), default=list(TASK_POLICIES),
-                        help="comma-separated: hrl, flat (default both)")
+                        help="comma-separated: hrl, flat, rule (the maneuvers under a hand-written master); default all")
     parser.add_argument("--maneuver-episodes", type=int, default=20,
                         help="episodes of each maneuver on its own scenario (default 20; driving in lane runs "
                              "5000 steps)")

@@ -66,11 +66,12 @@ def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summ
     claims.append(("H-RL drives the task faster than the non-hierarchical policy", "about 25 % less driving time",
                    measured, "hrl-highway eval --protocols paper"))
     summary = {(s["policy"], s["protocol"]): s for s in evaluation.get("tasks", [])}
-    for policy, name in (("hrl", "H-RL"), ("flat", "flat")):
+    for policy, name, paper in (("hrl", "H-RL", "safe and smooth (no rate given)"),
+                                ("flat", "flat", "safe and smooth (no rate given)"),
+                                ("rule", "the maneuvers under a rule-based master", "not in the paper: a reference")):
         s = summary.get((policy, "paper"))
         if s:
-            claims.append((f"{name} reaches the destination safely (paper protocol)",
-                           "safe and smooth (no rate given)",
+            claims.append((f"{name} reaches the destination safely (paper protocol)", paper,
                            f"reached {_pct(s['reached_rate'])}, collisions {_pct(s['collision_rate'])} of {s['tasks']}",
                            "hrl-highway eval"))
     hrl = [r for r in tasks if r["policy"] == "hrl" and r["protocol"] == "paper"]

@@ -3,7 +3,9 @@
 The exported models are the run's final models with a fresh (empty) optimizer state, which
 halves their size and changes nothing in inference: each maneuver network stays a plain SB3
 ``A2C`` zip (``A2C.load``), with a ``.npz`` export of its actor beside it that the envs load without
-torch, and the master a ``master.zip`` of its learner. Each stage folder also
+torch, and the master a ``master.zip`` that loads with ``MaskableA2C.load`` (a master trained with
+``MaskablePPO`` is shipped as a ``MaskableA2C`` file holding the same policy network: both algorithms
+use sb3-contrib's ``MaskableActorCriticPolicy``, and inference needs nothing else). Each stage folder also
 keeps the run's ``config.yaml``, ``evaluation.json`` and ``done.json``.
 """
 
@@ -11,6 +13,9 @@ from __future__ import annotations
 
 import shutil
 from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
 
 from hrl_highway.config import STAGES
 from hrl_highway.pipeline import DONE, ROLES, master_class, master_learner
@@ -24,6 +29,31 @@ def pretrained_dir() -> Path:
 def _fresh_optimizer(model) -> None:
     policy = model.policy
     policy.optimizer = policy.optimizer_class(policy.parameters(), lr=model.lr_schedule(1), **policy.optimizer_kwargs)
+
+
+class _Spaces(gym.Env):
+    """Only the spaces of an env (and every action available): what a model needs to be built, not to learn."""
+
+    def __init__(self, observation_space: gym.Space, action_space: gym.Space) -> None:
+        self.observation_space, self.action_space = observation_space, action_space
+
+    def action_masks(self) -> np.ndarray:
+        return np.ones(self.action_space.n, dtype=bool)
+
+
+def as_maskable_a2c(model):
+    """A ``MaskableA2C`` with ``model``'s policy network (its weights copied) and discount, fresh optimizer.
+
+    :param model: a trained master: ``MaskableA2C`` (or a subclass) or sb3-contrib's ``MaskablePPO``
+    """
+    from hrl_highway.agents.maskable_a2c import MaskableA2C
+
+    if isinstance(model, MaskableA2C):
+        return model
+    shipped = MaskableA2C(type(model.policy), _Spaces(model.observation_space, model.action_space),
+                          gamma=model.gamma, policy_kwargs=model.policy_kwargs, device="cpu")
+    shipped.policy.load_state_dict(model.policy.state_dict())
+    return shipped
 
 
 def export_run(run_dir: Path, destination: Path | None = None) -> Path:
@@ -48,7 +78,7 @@ def export_run(run_dir: Path, destination: Path | None = None) -> Path:
         target.mkdir(parents=True)
         if stage == "master":
             cls = master_class(master_learner(source))
-            model = cls.load(source / "master.zip", device="cpu")
+            model = as_maskable_a2c(cls.load(source / "master.zip", device="cpu"))
             _fresh_optimizer(model)
             model.save(target / "master.zip")
         else:

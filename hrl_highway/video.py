@@ -47,7 +47,6 @@ import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.envs.driving_task import DrivingTaskEnv
-from hrl_highway.envs.indicators import NAMES, SUBSETS, from_network_input
 from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.lane_keeping import LaneKeepingEnv
 from hrl_highway.envs.maneuver_selection import (
@@ -56,6 +55,7 @@ from hrl_highway.envs.maneuver_selection import (
     MANEUVERS,
     RIGHT_LANE_CHANGE,
     ManeuverSelectionEnv,
+    RuleBasedMaster,
 )
 from hrl_highway.envs.road import LANE_NAMES, LEFT
 from hrl_highway.evaluation import (
@@ -124,36 +124,6 @@ class VideoInfo:
     def duration_s(self) -> float:
         """Playing time of the file [s]."""
         return self.frames / self.fps
-
-
-# ---------------------------------------------------------------------- the rule-based master
-class RuleBasedMaster:
-    """A hand-written master for videos and tests without training (``--stand-ins``).
-
-    From the master's (noisy) observation, the 26 indicators: within ``approach`` metres of the
-    destination (``D_D``) it wants the destination lane (``L_D``), farther away the high-speed left lane
-    (the task pays +1 per step there, +0.5 in the right lane). In the lane it wants it drives in lane;
-    in the other it chooses the lane change towards it, if the action mask allows it. Gap acceptance is
-    the lane-change policy's (the stand-in waits for a gap); a change that times out comes back to this
-    rule, which chooses it again.
-
-    :param approach: distance to the destination below which the destination lane is wanted [m]
-    """
-
-    def __init__(self, approach: float = 300.0) -> None:
-        self.approach = approach
-        names = [NAMES[i] for i in SUBSETS["master"]]
-        self._lane, self._destination_lane, self._distance = (names.index(n) for n in ("L_C", "L_D", "D_D"))
-
-    def __call__(self, observation: np.ndarray, env: gym.Env) -> int:
-        obs = from_network_input(np.reshape(observation, -1), SUBSETS["master"])
-        lane = int(round(obs[self._lane]))
-        wanted = int(round(obs[self._destination_lane])) if obs[self._distance] < self.approach else LEFT
-        if wanted != lane:
-            action = LEFT_LANE_CHANGE if wanted == LEFT else RIGHT_LANE_CHANGE
-            if env.unwrapped.action_masks()[action]:
-                return action
-        return DRIVING_IN_LANE
 
 
 # ---------------------------------------------------------------------- the panel

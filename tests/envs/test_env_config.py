@@ -38,6 +38,14 @@ def test_lane_other_than_left_or_right_is_rejected():
         gym.make(LANE_KEEPING, config={"lane": "middle"})
 
 
+@pytest.mark.parametrize("value", [0, 2.5, "40"])
+def test_lane_reward_interval_is_a_positive_integer_of_the_driving_task(value):
+    with pytest.raises(ValueError, match="lane_reward_interval.*allowed"):
+        gym.make(DRIVING_TASK, config={"lane_reward_interval": value})
+    with pytest.raises(ValueError, match="unknown config key.*lane_reward_interval"):
+        gym.make(LANE_KEEPING, config={"lane_reward_interval": 40})
+
+
 def test_lane_key_belongs_only_to_lane_keeping():
     with pytest.raises(ValueError, match="unknown config key.*lane"):
         gym.make(DRIVING_TASK, config={"lane": "left"})

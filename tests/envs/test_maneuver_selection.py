@@ -31,6 +31,7 @@ from hrl_highway.envs.indicators import (
     SUBSETS,
     box,
     from_network_input,
+    network_input,
 )
 from hrl_highway.envs.maneuver_selection import STAGES, ManeuverSelectionEnv, stand_in_policies
 from hrl_highway.envs.road import LEFT, RIGHT
@@ -135,6 +136,16 @@ def test_lane_change_option_ends_at_completion_with_the_semi_mdp_return(start, a
     assert info["option_return_undiscounted"] == pytest.approx(before * (k - 1) + after)
 
 
+def test_reward_scale_scales_the_learner_reward_and_not_the_infos():
+    plain, scaled = make(seed=3, gamma=0.9), make(seed=3, gamma=0.9, reward_scale=0.01)
+    for action in (ms.DRIVING_IN_LANE, ms.DRIVING_IN_LANE):
+        _, r_plain, _, _, info_plain = plain.step(action)
+        _, r_scaled, _, _, info_scaled = scaled.step(action)
+        assert r_plain > 0 and r_scaled == pytest.approx(0.01 * r_plain, rel=1e-12)
+        assert info_scaled["option_rewards"] == info_plain["option_rewards"]
+        assert info_scaled["option_return_undiscounted"] == info_plain["option_return_undiscounted"]
+
+
 def test_driving_in_lane_option_lasts_its_duration():
     env = make(start_lane="left", lane_keeping_duration=25, gamma=0.9)
     _, reward, _, _, info = env.step(ms.DRIVING_IN_LANE)
@@ -229,6 +240,8 @@ def test_lane_change_controller_waits_for_a_gap():
         ({"lane_keeping_duration": 0}, "lane_keeping_duration"),
         ({"lane_change_timeout": "10"}, "lane_change_timeout"),
         ({"gamma": 1.5}, "gamma"),
+        ({"reward_scale": 0.0}, "reward_scale"),
+        ({"reward_scale": "0.01"}, "reward_scale"),
         ({"noise_scale": -1.0}, "noise_scale"),
         ({"start_lane": "middle"}, "start_lane"),
         ({"maneuver_policies": 3}, "maneuver_policies"),
@@ -427,3 +440,45 @@ def test_rgb_array_render_and_option_frames_for_a_video_recorder():
     env.set_record_video_wrapper(recorder)
     env.step(ms.DRIVING_IN_LANE)
     assert recorder.frames == 11  # every step of the option but its last, which the wrapper itself records
+
+
+# ---------------------------------------------------------------------- the rule-based master
+class _LaneMasks:
+    """Stands for an options env: ``unwrapped.action_masks()`` of a car in ``lane``."""
+
+    def __init__(self, lane: int) -> None:
+        self.unwrapped, self.lane = self, lane
+
+    def action_masks(self) -> np.ndarray:
+        return np.array([True, self.lane == RIGHT, self.lane == LEFT])
+
+
+def _master_obs(**values: float) -> np.ndarray:
+    indicators = dict.fromkeys(NAMES, 0.0)
+    indicators.update({"V": 90.0, "D_LF": 150.0, "D_LB": 150.0, "D_RF": 150.0, "D_RB": 150.0, "V_LF": 110.0,
+                       "V_LB": 110.0, "V_RF": 90.0, "V_RB": 90.0, "L_D": RIGHT, "D_D": 900.0})
+    indicators.update(values)
+    return network_input(np.array([indicators[name] for name in NAMES]), SUBSETS["master"])
+
+
+def test_rule_based_master_changes_left_only_into_a_gap_and_far_from_the_destination():
+    rule, blind = ms.RuleBasedMaster(approach=450.0, gap=15.0, margin=300.0), ms.RuleBasedMaster(approach=450.0)
+    right = _LaneMasks(RIGHT)
+    assert rule(_master_obs(L_C=RIGHT), right) == ms.LEFT_LANE_CHANGE
+    # a faster car 20 m behind in the left lane closes in at 20 km/h: 15 m + 2 s x 5.6 m/s > 20 m
+    alongside = _master_obs(L_C=RIGHT, D_LB=20.0, V_LB=110.0)
+    assert rule(alongside, right) == ms.DRIVING_IN_LANE and blind(alongside, right) == ms.LEFT_LANE_CHANGE
+    assert rule(_master_obs(L_C=RIGHT, D_LB=30.0, V_LB=110.0), right) == ms.LEFT_LANE_CHANGE
+    # 600 m to go: beyond the approach, within approach + margin, so it stays in the destination lane
+    assert rule(_master_obs(L_C=RIGHT, D_D=600.0), right) == ms.DRIVING_IN_LANE
+    assert blind(_master_obs(L_C=RIGHT, D_D=600.0), right) == ms.LEFT_LANE_CHANGE
+
+
+def test_rule_based_master_returns_to_the_destination_lane_when_there_is_room():
+    rule, left = ms.RuleBasedMaster(approach=450.0, gap=15.0, margin=300.0), _LaneMasks(LEFT)
+    assert rule(_master_obs(L_C=LEFT, D_D=900.0), left) == ms.DRIVING_IN_LANE
+    assert rule(_master_obs(L_C=LEFT, D_D=400.0), left) == ms.RIGHT_LANE_CHANGE
+    # closing in at 40 km/h on a car 30 m ahead in the right lane: 15 m + 2 s x 11.1 m/s > 30 m
+    assert rule(_master_obs(L_C=LEFT, D_D=400.0, V=110.0, D_RF=30.0, V_RF=70.0), left) == ms.DRIVING_IN_LANE
+    assert rule(_master_obs(L_C=LEFT, D_D=400.0, D_RB=10.0), left) == ms.DRIVING_IN_LANE
+    assert rule(_master_obs(L_C=LEFT, D_D=400.0, L_D=LEFT), left) == ms.DRIVING_IN_LANE

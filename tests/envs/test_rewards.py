@@ -146,9 +146,18 @@ def test_driving_task_lane_reward(lane, expected):
     assert not terminated and not info["reached_destination"]
 
 
+@pytest.mark.parametrize(("lane", "expected"), [(0, 1.0 / 40), (1, 0.5 / 40)])
+def test_driving_task_lane_reward_per_second(lane, expected):
+    env = make(DRIVING_TASK, noise_scale=0.0, lane_reward_interval=40)
+    scene(env, FAR, ego_lane=lane, ego_speed=25.0)
+    _, reward, _, _, _ = env.step(KEEP)
+    assert reward == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("interval", [1, 40])
 @pytest.mark.parametrize("right_lane", [True, False])
-def test_driving_task_destination_reached_or_missed(right_lane):
-    env = make(DRIVING_TASK, noise_scale=0.0)
+def test_driving_task_destination_reached_or_missed(right_lane, interval):
+    env = make(DRIVING_TASK, noise_scale=0.0, lane_reward_interval=interval)
     lane = env.destination_lane if right_lane else 1 - env.destination_lane
     scene(env, [], ego_x=env.destination_x - 0.3, ego_lane=lane, ego_speed=25.0)
     _, reward, terminated, _, info = env.step(KEEP)

@@ -12,6 +12,7 @@ import time
 
 import gymnasium as gym
 import numpy as np
+import torch as th
 import yaml
 from stable_baselines3 import A2C
 
@@ -150,6 +151,26 @@ def test_maskable_ppo_is_selectable_as_the_master_learner(smoke_run, tmp_path):
     model = MaskablePPO.load(run_dir / "master" / "master.zip", device="cpu")
     done = json.loads((run_dir / "master" / "done.json").read_text())
     assert done["timesteps"] >= 40 and model.num_timesteps == done["selected_step"] >= 16
+    # shipped as a MaskableA2C file of the same policy network: the same masked actions
+    from hrl_highway.agents import MaskableA2C
+    from hrl_highway.shipping import export_run
+
+    shutil.copytree(smoke_run / "flat", run_dir / "flat")
+    shipped_dir = export_run(run_dir, tmp_path / "pretrained")
+    shipped = MaskableA2C.load(shipped_dir / "master" / "master.zip", device="cpu")
+    assert type(shipped) is MaskableA2C and shipped.gamma == model.gamma
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    data, _, _ = load_from_zip_file(shipped_dir / "master" / "master.zip", device="cpu")
+    assert not {"clip_range", "n_epochs", "batch_size"} & set(data)  # an A2C file, not a renamed PPO one
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-1.0, 1.0, size=(64, 26)).astype(np.float32)
+    masks = np.stack([np.ones(64, bool), rng.random(64) < 0.5, rng.random(64) < 0.5], axis=1)
+    np.testing.assert_array_equal(shipped.predict(obs, deterministic=True, action_masks=masks)[0],
+                                  model.predict(obs, deterministic=True, action_masks=masks)[0])
+    logits = [m.policy.get_distribution(th.as_tensor(obs)).distribution.logits.detach().numpy()
+              for m in (shipped, model)]
+    np.testing.assert_allclose(logits[0], logits[1], rtol=1e-6)
 
 
 def test_lane_change_env_hands_over_to_the_runs_driving_in_lane_networks(smoke_run):
