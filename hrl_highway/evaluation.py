@@ -578,7 +578,7 @@ def _write_csv(path: Path, rows: list[dict[str, Any]], columns: Sequence[str]) -
 
 
 def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int = 20,
-             protocols: Sequence[str] = ("paper", "random"), policies: Sequence[str] = ("hrl", "flat"),
+             protocols: Sequence[str] = ("paper", "random"), policies: Sequence[str] = tuple(TASK_POLICIES),
              maneuver_episodes: int = 20, maneuvers: Sequence[str] = tuple(MANEUVERS), noise_scale: float = 1.0,
              seed: int = 0, workers: int | None = None, traces: bool = True,
              overrides: dict[str, Any] | None = None, command: str | None = None) -> dict[str, Any]:
