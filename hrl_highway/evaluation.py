@@ -8,7 +8,11 @@ Two levels, as in the paper's results:
   start, destination and traffic. :data:`PROTOCOLS`: ``paper`` (start on the low-speed right lane at a
   random speed, destination 800-1000 m ahead on the same lane) and ``random`` (random lanes, 500-1000 m).
   Per task (:data:`TASK_COLUMNS`): destination reached, collision, driving time, mean speed, total task
-  reward (undiscounted, SPEC section 4), lane changes, share of time in the high-speed lane.
+  reward (undiscounted, SPEC section 4), lane changes, share of time in the high-speed lane, and the lane
+  changes the master chose: attempts, timeouts (no completion within the options env's
+  ``lane_change_timeout``; the master drives on from the source lane) and failures (a collision or a lane
+  line crossed before completion or within :data:`HANDOVER_STEPS` after it: the lane-change scenarios' rule,
+  with the master's next options as the hand-over). A success is an attempt that is neither.
 - **maneuvers** (:func:`maneuver_episode`): driving in lane on each lane for ``duration`` steps (t_max =
   5000) and each lane change with its hand-over (:data:`MANEUVER_COLUMNS`): collisions, lane departures,
   lane-change success and duration.
@@ -79,8 +83,12 @@ MANEUVERS: dict[str, tuple[str, dict[str, Any], tuple[str, ...]]] = {
 TASK_COLUMNS = (
     "policy", "protocol", "task", "seed", "noise_scale", "reached_destination", "collision", "outcome",
     "driving_time_s", "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "steps",
-    "decisions", "start_lane", "destination_lane", "destination_distance_m",
+    "decisions", "lane_change_attempts", "lane_change_timeouts", "lane_change_failures", "start_lane", "destination_lane",
+    "destination_distance_m",
 )
+#: 40 Hz steps after a lane change's completion within which a collision or a line crossing fails it (SPEC
+#: section 4: the lane-change scenarios' hand-over)
+HANDOVER_STEPS = 200
 #: columns of ``maneuvers.csv``, one row per maneuver episode
 MANEUVER_COLUMNS = (
     "stage", "episode", "seed", "noise_scale", "steps", "collision", "lane_departure", "clean", "success",
@@ -351,14 +359,23 @@ def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSe
     obs, _ = env.reset(seed=setting.seed)
     sim = simulation_env(env)
     start_lane, start_x, decisions = sim.current_lane(), float(sim.vehicle.x), 0
+    attempts, timeouts, failures, completed_at = 0, 0, 0, None  # master-chosen lane changes; last completion step
     try:
         while True:
             obs, reward, terminated, truncated, info = env.step(act(obs, env))
             decisions += 1
             if not options_env:
                 tracer(sim, "flat", float(reward))
+            elif info["maneuver"].startswith("lane_change_") and info["option_end"] != "truncated":
+                attempts += 1
+                completed_at = sim.steps if info["option_end"] == "completed" else None
+                timeouts += info["option_end"] == "timeout"
+                failures += info["option_end"] == "terminated" and bool(info.get("crashed") or info.get("lane_departure"))
             if terminated or truncated:
                 break
+        # a change completed within the hand-over window of the task's end fails with a collision or departure
+        if completed_at is not None and sim.steps - completed_at <= HANDOVER_STEPS:
+            failures += bool(info.get("crashed") or info.get("lane_departure"))
     finally:
         if options_env:
             unwrapped.step_observer = None
@@ -377,6 +394,9 @@ def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSe
         "high_speed_lane_share": float(np.mean(lanes == LEFT)),
         "steps": int(sim.steps),
         "decisions": decisions if options_env else 0,
+        "lane_change_attempts": attempts,
+        "lane_change_timeouts": timeouts,
+        "lane_change_failures": failures,
         "start_lane": LANE_NAMES[start_lane],
         "destination_lane": LANE_NAMES[sim.destination_lane],
         "destination_distance_m": float(sim.destination_x - start_x),
@@ -498,6 +518,8 @@ def summarize_tasks(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     summary = []
     for (policy, protocol), group in groups.items():
         reached = [r for r in group if r["reached_destination"]]
+        attempts, timeouts, failures = (int(sum(r[f"lane_change_{k}"] for r in group))
+                                        for k in ("attempts", "timeouts", "failures"))
         summary.append({
             "policy": policy, "protocol": protocol, "tasks": len(group),
             "reached_rate": _mean([r["reached_destination"] for r in group]),
@@ -507,6 +529,9 @@ def summarize_tasks(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "total_reward": _mean([r["total_reward"] for r in group]),
             "lane_changes": _mean([r["lane_changes"] for r in group]),
             "high_speed_lane_share": _mean([r["high_speed_lane_share"] for r in group]),
+            "lane_change_attempts": attempts,
+            "lane_change_success_rate": 1.0 - (timeouts + failures) / attempts if attempts else float("nan"),
+            "lane_change_failure_rate": failures / attempts if attempts else float("nan"),
         })
     return summary
 
@@ -741,7 +766,8 @@ def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), sca
 
 
 TASK_TABLE = ("policy", "protocol", "tasks", "reached_rate", "collision_rate", "driving_time_s_reached",
-              "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share")
+              "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "lane_change_attempts",
+              "lane_change_success_rate", "lane_change_failure_rate")
 MANEUVER_TABLE = ("stage", "episodes", "steps", "clean_rate", "collision_rate", "lane_departure_rate",
                   "success_rate", "lane_change_duration_s", "mean_speed_kmh")
 

@@ -57,14 +57,15 @@ def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summ
             tasks: list[dict[str, Any]]) -> list[tuple[str, str, str, str]]:
     """(claim, paper, this project, command) rows."""
     claims = []
-    pair = evaluation.get("hrl_vs_flat", {}).get("paper", {})
-    if pair.get("pairs"):
-        measured = (f"{_pct(pair['time_saving'])} less ({pair['hrl_time_s']:.1f} s vs {pair['flat_time_s']:.1f} s, "
-                    f"{pair['pairs']} tasks both reached)")
-    else:
-        measured = "no task reached by both: not comparable"
-    claims.append(("H-RL drives the task faster than the non-hierarchical policy", "about 25 % less driving time",
-                   measured, "hrl-highway eval --protocols paper"))
+    for protocol, pair in evaluation.get("hrl_vs_flat", {}).items():
+        if pair.get("pairs"):
+            measured = (f"{_pct(pair['time_saving'])} less ({pair['hrl_time_s']:.1f} s vs {pair['flat_time_s']:.1f} s, "
+                        f"{pair['pairs']} tasks both reached)")
+        else:
+            measured = "no task reached by both: not comparable"
+        claims.append((f"H-RL drives the task faster than the non-hierarchical policy ({protocol} protocol)",
+                       "about 25 % less driving time" if protocol == "paper" else "(the paper's protocol only)",
+                       measured, f"hrl-highway eval --protocols {protocol}"))
     summary = {(s["policy"], s["protocol"]): s for s in evaluation.get("tasks", [])}
     for policy, name, paper in (("hrl", "H-RL", "safe and smooth (no rate given)"),
                                 ("flat", "flat", "safe and smooth (no rate given)"),
@@ -73,6 +74,14 @@ def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summ
         if s:
             claims.append((f"{name} reaches the destination safely (paper protocol)", paper,
                            f"reached {_pct(s['reached_rate'])}, collisions {_pct(s['collision_rate'])} of {s['tasks']}",
+                           "hrl-highway eval"))
+    for protocol in ("paper", "random"):
+        s = summary.get(("hrl", protocol))
+        if s and s.get("lane_change_attempts"):
+            claims.append((f"the lane changes H-RL's master chooses succeed ({protocol} protocol)",
+                           "smooth and safe (no rate given)",
+                           f"{_pct(s['lane_change_success_rate'])} of {s['lane_change_attempts']} "
+                           f"({_pct(s['lane_change_failure_rate'])} collisions or departures, the rest timed out)",
                            "hrl-highway eval"))
     hrl = [r for r in tasks if r["policy"] == "hrl" and r["protocol"] == "paper"]
     if hrl:
@@ -166,7 +175,7 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     noise = figures.read_csv(data / "noise.csv")
     images = []
     for protocol in evaluation["settings"]["protocols"]:
-        for policy in evaluation["settings"]["policies"]:
+        for policy in (p for p in evaluation["settings"]["policies"] if p in ("hrl", "flat")):  # the paper's two
             name = f"timeline_{policy}_{protocol}.png"
             figures.plot_timeline(traces, out / name, policy, protocol)
             images.append((name, f"simulation timeline, {policy}, {protocol} protocol"))

@@ -23,6 +23,7 @@ from hrl_highway.evaluation import (
     drive_task,
     evaluate,
     paired_time_ratio,
+    summarize_tasks,
 )
 
 SHORT = {"duration": 120}  # 3 s tasks and episodes: the plumbing, not the driving
@@ -45,9 +46,9 @@ def test_csv_files_have_the_columns_and_one_row_per_task_and_episode(evaluated):
     out, result = evaluated
     columns, tasks = _rows(out / "tasks.csv")
     assert tuple(columns) == TASK_COLUMNS
-    assert len(tasks) == 3 * 2 * 2  # tasks x protocols x policies
+    assert len(tasks) == 3 * 2 * 3  # tasks x protocols x policies (hrl, flat, rule)
     for protocol in PROTOCOLS:
-        for policy in ("hrl", "flat"):
+        for policy in ("hrl", "flat", "rule"):
             rows = [r for r in tasks if r["protocol"] == protocol and r["policy"] == policy]
             assert [int(r["seed"]) for r in rows] == [5, 6, 7]
             assert [int(r["task"]) for r in rows] == [0, 1, 2]
@@ -62,7 +63,7 @@ def test_csv_files_have_the_columns_and_one_row_per_task_and_episode(evaluated):
     assert data == json.loads(json.dumps(result))
     assert data["settings"]["task_seeds"] == [5, 7] and data["settings"]["maneuver_seeds"] == [100_005, 100_006]
     assert {(s["policy"], s["protocol"]): s["tasks"] for s in data["tasks"]} == {
-        (p, q): 3 for p in ("hrl", "flat") for q in PROTOCOLS}
+        (p, q): 3 for p in ("hrl", "flat", "rule") for q in PROTOCOLS}
     assert {s["stage"]: s["episodes"] for s in data["maneuvers"]} == {
         stage: 2 for stage in ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right")}
 
@@ -135,6 +136,32 @@ def test_a_lane_change_is_counted_and_the_time_in_the_left_lane_measured():
     rewards = [float(t["reward"]) for t in trace]
     assert row["total_reward"] == pytest.approx(lanes.count("left") * 1.0 + lanes.count("right") * 0.5)
     assert rewards == [1.0 if lane == "left" else 0.5 for lane in lanes]
+    assert (row["lane_change_attempts"], row["lane_change_timeouts"], row["lane_change_failures"]) == (1, 0, 0)
+
+
+def test_lane_change_timeouts_and_unsafe_changes_are_counted_apart():
+    # a left lane change that never steers: every attempt times out (after 20 steps) in the right lane
+    policies = stand_in_policies()
+    policies["lane_change_left"] = lambda observation: np.array([4, 4])
+    env = gym.make("hrl_highway/ManeuverSelection-v0", config={
+        "maneuver_policies": policies, **PROTOCOLS["paper"], "duration": 400, "traffic_density": 1.0,
+        "lane_change_timeout": 20})
+    row, _ = drive_task(env, lambda obs, env: 1, TaskSetting("hrl", "paper", 0, 1, 1.0))
+    assert row["decisions"] == 20 and row["lane_change_attempts"] == row["lane_change_timeouts"] == 19  # + truncated
+    assert row["lane_change_failures"] == 0 and row["lane_changes"] == 0
+    # a lane change that steers straight off the far side of the road is unsafe: it fails the attempt
+    policies = stand_in_policies()
+    policies["lane_change_left"] = lambda observation: np.array([0, 4])  # full steering to the right
+    env = gym.make("hrl_highway/ManeuverSelection-v0", config={
+        "maneuver_policies": policies, **PROTOCOLS["paper"], "duration": 400, "traffic_density": 1.0})
+    row, _ = drive_task(env, lambda obs, env: 1, TaskSetting("hrl", "paper", 0, 1, 1.0))
+    assert (row["lane_change_attempts"], row["lane_change_timeouts"], row["lane_change_failures"]) == (1, 0, 1)
+    assert row["outcome"] in ("off_road", "collision")
+    rows = [row, {**row, "lane_change_attempts": 3, "lane_change_timeouts": 1, "lane_change_failures": 0}]
+    summary = summarize_tasks(rows)[0]
+    assert summary["lane_change_attempts"] == 4
+    assert summary["lane_change_success_rate"] == pytest.approx(1 - 2 / 4)
+    assert summary["lane_change_failure_rate"] == pytest.approx(1 / 4)
 
 
 def test_paired_time_ratio_uses_only_tasks_both_reached():
