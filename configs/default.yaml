@@ -50,7 +50,7 @@ stages:
     # discounts per decision and per 40 Hz step alike. The shipped master.zip is a MaskableA2C file holding
     # the same policy network (hrl_highway.shipping).
     learner: maskable_ppo
-    total_timesteps: 400000    # 12 epochs of master decisions (the paper: a plateau after about 10); about 16 min
+    total_timesteps: 200000    # 6 epochs of master decisions: the paper's curve plateaus after about 10
     checkpoint_freq: 25000
     select_freq: 25000         # model selection as the maneuvers
     select_episodes: 20        # a master episode is cheap (about 35 decisions); one episode is 20 % of 5

@@ -69,7 +69,7 @@ def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summ
     summary = {(s["policy"], s["protocol"]): s for s in evaluation.get("tasks", [])}
     for policy, name, paper in (("hrl", "H-RL", "safe and smooth (no rate given)"),
                                 ("flat", "flat", "safe and smooth (no rate given)"),
-                                ("rule", "the maneuvers under a rule-based master", "not in the paper: a reference")):
+                                ("rule", "the rule-based master over the trained maneuvers", "not in the paper: a reference")):
         s = summary.get((policy, "paper"))
         if s:
             claims.append((f"{name} reaches the destination safely (paper protocol)", paper,

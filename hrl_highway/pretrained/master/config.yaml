@@ -4,18 +4,23 @@ seed: 0
 stage:
   name: master
   env_id: hrl_highway/ManeuverSelection-v0
-  learner: maskable_a2c
+  learner: maskable_ppo
   total_timesteps: 200000
   n_envs: 32
   vec_env: multi
   checkpoint_freq: 25000
   eval_episodes: 20
   select_freq: 25000
-  select_episodes: 5
+  select_episodes: 20
   log_interval: 10
-  env_config: {}
+  env_config:
+    lane_reward_interval: 40
+    reward_scale: 0.01
   hyperparams:
-    learning_rate: 0.0007
-    n_steps: 5
-    gamma: 0.999
+    learning_rate: 0.0003
+    n_steps: 64
+    gamma: 1.0
     ent_coef: 0.01
+    batch_size: 256
+    n_epochs: 10
+    gae_lambda: 0.95
