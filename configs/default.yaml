@@ -43,7 +43,8 @@ stages:
   master:
     # MaskablePPO instead of the paper's A2C (SPEC section 5's stand-in), measured on this master: six
     # SemiMDPMaskableA2C runs (learning rate 1e-4 to 7e-4, ent_coef 0.01 to 0.1, gamma 0.999 to 1, reward_scale
-    # 0.01, 18k to 60k decisions each) chose "change left, then stay" at every model-selection evaluation, and
+    # 0.01, 18k to 60k decisions each; five reached a model-selection evaluation) chose "change left, then
+    # stay" at every one of those evaluations, and
     # the previous default (A2C, 200k decisions) reached 0 % of paper-protocol tasks. In one of them after 25k
     # decisions V was 11.1 at 900 m and 8.8 at 50 m from a destination it could no longer reach; PPO, which
     # reuses each rollout for 10 epochs, had V 18.8 at 900 m and -1.1 at 50 m after 50k. With gamma = 1 it
