@@ -18,7 +18,8 @@ increments) drive the car of the driving task at 40 Hz until the option ends:
 
 Reward: the option's discounted return :math:`\sum_{i<k} \gamma^i r_i` over the task rewards
 :math:`r_i` (SPEC section 4: +1 per step in the left lane, +0.5 in the right lane, +200 on reaching
-the destination in its lane, 0 on failure) of its ``k`` 40 Hz steps, with ``gamma`` the config key
+the destination in its lane, 0 on failure; the lane rewards per ``lane_reward_interval`` steps, see
+:mod:`~hrl_highway.envs.driving_task`) of its ``k`` 40 Hz steps, with ``gamma`` the config key
 (0.99, the paper's). A semi-MDP learner discounts the next state's value by :math:`\gamma^k`
 (``info["option_steps"]``): see :mod:`hrl_highway.agents.semi_mdp`.
 The learner's reward is that return times ``reward_scale`` (1 by default; the infos keep the task's
