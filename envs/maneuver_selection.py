@@ -263,11 +263,6 @@ def _gamma_rule(key: str, value: Any) -> None:
         raise ValueError(f"config key {key!r}: got {value!r}, allowed: a number in (0, 1]")
 
 
-def _reward_scale_rule(key: str, value: Any) -> None:
-    if not check.is_number(value) or not value > 0.0:
-        raise ValueError(f"config key {key!r}: got {value!r}, allowed: a number > 0")
-
-
 # ---------------------------------------------------------------------- the rule-based master
 class RuleBasedMaster:
     """A hand-written master: for videos and tests without training, and the reference of what the maneuvers
@@ -369,7 +364,7 @@ class ManeuverSelectionEnv(gym.Env):
                 "lane_keeping_duration": check.integer(1),
                 "lane_change_timeout": check.integer(1),
                 "gamma": _gamma_rule,
-                "reward_scale": _reward_scale_rule,
+                "reward_scale": check.number(0.0, strict_minimum=True),
             }
         )
         return rules

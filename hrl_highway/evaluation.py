@@ -51,6 +51,7 @@ import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.numpy_policy import NumpyPolicy
+from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.road import LANE_NAMES, LEFT
 from hrl_highway.stats import mean_ci95
 
@@ -86,9 +87,9 @@ TASK_COLUMNS = (
     "decisions", "lane_change_attempts", "lane_change_timeouts", "lane_change_failures", "start_lane", "destination_lane",
     "destination_distance_m",
 )
-#: 40 Hz steps after a lane change's completion within which a collision or a line crossing fails it (SPEC
-#: section 4: the lane-change scenarios' hand-over)
-HANDOVER_STEPS = 200
+#: 40 Hz steps after a lane change's completion within which a collision or a line crossing fails it: the
+#: lane-change scenarios' hand-over (SPEC section 4)
+HANDOVER_STEPS: int = LaneChangeEnv.default_config()["handover_steps"]
 #: columns of ``maneuvers.csv``, one row per maneuver episode
 MANEUVER_COLUMNS = (
     "stage", "episode", "seed", "noise_scale", "steps", "collision", "lane_departure", "clean", "success",

@@ -15,10 +15,13 @@ import numpy as np
 import torch as th
 import yaml
 from stable_baselines3 import A2C
+from stable_baselines3.common.save_util import load_from_zip_file
 
 import hrl_highway.envs  # noqa: F401
+from hrl_highway.agents import MaskableA2C
 from hrl_highway.cli import main
 from hrl_highway.config import STAGES
+from hrl_highway.shipping import export_run
 
 
 def test_every_stage_folder_has_its_record(smoke_run, capsys):
@@ -36,8 +39,6 @@ def test_every_stage_folder_has_its_record(smoke_run, capsys):
 
 
 def test_maneuver_models_open_with_plain_a2c_and_master_with_maskable_a2c(smoke_run):
-    from hrl_highway.agents import MaskableA2C
-
     env = gym.make("hrl_highway/LaneChangeLeft-v0")
     obs, _ = env.reset(seed=0)
     for role in ("lateral", "longitudinal"):
@@ -121,8 +122,6 @@ def test_killed_stage_resumes_from_its_last_checkpoint(tmp_path):
 
 
 def test_model_selection_keeps_the_best_evaluated_model(smoke_run):
-    from hrl_highway.agents import MaskableA2C
-
     for stage, load in (("lane_keeping_left", lambda f: A2C.load(f / "lateral.zip", device="cpu")),
                         ("master", lambda f: MaskableA2C.load(f / "master.zip", device="cpu"))):
         folder = smoke_run / stage
@@ -152,15 +151,10 @@ def test_maskable_ppo_is_selectable_as_the_master_learner(smoke_run, tmp_path):
     done = json.loads((run_dir / "master" / "done.json").read_text())
     assert done["timesteps"] >= 40 and model.num_timesteps == done["selected_step"] >= 16
     # shipped as a MaskableA2C file of the same policy network: the same masked actions
-    from hrl_highway.agents import MaskableA2C
-    from hrl_highway.shipping import export_run
-
     shutil.copytree(smoke_run / "flat", run_dir / "flat")
     shipped_dir = export_run(run_dir, tmp_path / "pretrained")
     shipped = MaskableA2C.load(shipped_dir / "master" / "master.zip", device="cpu")
     assert type(shipped) is MaskableA2C and shipped.gamma == model.gamma
-    from stable_baselines3.common.save_util import load_from_zip_file
-
     data, _, _ = load_from_zip_file(shipped_dir / "master" / "master.zip", device="cpu")
     assert not {"clip_range", "n_epochs", "batch_size"} & set(data)  # an A2C file, not a renamed PPO one
     rng = np.random.default_rng(0)
