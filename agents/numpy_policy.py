@@ -233,18 +233,21 @@ class NumpyPolicy:
 
     # ------------------------------------------------------------------ npz export
 
-    def save_npz(self, path: str | os.PathLike) -> None:
+    def save_npz(self, path: str | os.PathLike, storage_dtype: type[np.floating] | np.dtype | None = None) -> None:
         """
         Save the actor as a plain numpy ``.npz`` (no pickle): ``weight_<i>`` (torch layout, out x in),
         ``bias_<i>``, ``n_layers``, ``activation``, ``elu_alpha``, ``nvec``, ``obs_shape``, ``discrete``,
         ``format_version``.
 
         :param path: Destination file (numpy appends ``.npz`` if missing)
+        :param storage_dtype: Floating point type of the stored weights and biases; default: the
+            computation dtype (``np.float16`` halves the file and rounds each weight to it)
         """
+        dtype = self.dtype if storage_dtype is None else np.dtype(storage_dtype)
         arrays: dict[str, np.ndarray] = {}
         for i, (w, b) in enumerate(zip(self._weights_t, self._biases, strict=True)):
-            arrays[f"weight_{i}"] = np.ascontiguousarray(w.T)
-            arrays[f"bias_{i}"] = b
+            arrays[f"weight_{i}"] = np.ascontiguousarray(w.T, dtype=dtype)
+            arrays[f"bias_{i}"] = b.astype(dtype)
         np.savez(
             path,
             format_version=np.array(NPZ_FORMAT_VERSION),
@@ -265,7 +268,8 @@ class NumpyPolicy:
         Load a policy written by :meth:`save_npz`. Never imports torch.
 
         :param path: The ``.npz`` file
-        :param dtype: Floating point type of the computation; default: the dtype of the stored weights
+        :param dtype: Floating point type of the computation; default: the dtype of the stored weights, but
+            float32 for weights stored in half precision
         :return: The numpy policy
         """
         with np.load(path, allow_pickle=False) as f:
@@ -283,7 +287,7 @@ class NumpyPolicy:
                 obs_shape=f["obs_shape"].tolist(),
                 discrete=bool(f["discrete"]),
                 elu_alpha=float(f["elu_alpha"]),
-                dtype=weights[0].dtype if dtype is None else dtype,
+                dtype=np.result_type(weights[0].dtype, np.float32) if dtype is None else dtype,
             )
 
     # ------------------------------------------------------------------ inference

@@ -1,7 +1,10 @@
 """Export a finished run's policies into the package (``hrl_highway/pretrained/<stage>/``).
 
-The exported models are the run's final models with a fresh (empty) optimizer state, which
-halves their size and changes nothing in inference: each maneuver network stays a plain SB3
+The exported models are the run's final models with a fresh (empty) optimizer state and their weights
+stored in half precision (float16), a quarter of the run's files together: ``A2C.load`` and
+:meth:`~hrl_highway.agents.NumpyPolicy.load_npz` cast them back to float32, so the shipped policies are
+the trained ones with each weight rounded to about 3 significant digits (their evaluation numbers are
+measured on the rounded weights). Each maneuver network stays a plain SB3
 ``A2C`` zip (``A2C.load``), with a ``.npz`` export of its actor beside it that the envs load without
 torch, and the master a ``master.zip`` that loads with ``MaskableA2C.load`` (a master trained with
 ``MaskablePPO`` is shipped as a ``MaskableA2C`` file holding the same policy network: both algorithms
@@ -26,8 +29,9 @@ def pretrained_dir() -> Path:
     return Path(__file__).resolve().parent / "pretrained"
 
 
-def _fresh_optimizer(model) -> None:
-    policy = model.policy
+def _for_shipping(model) -> None:
+    """Weights in float16 (loading casts them back to float32) and a fresh optimizer without state."""
+    policy = model.policy.half()
     policy.optimizer = policy.optimizer_class(policy.parameters(), lr=model.lr_schedule(1), **policy.optimizer_kwargs)
 
 
@@ -79,15 +83,15 @@ def export_run(run_dir: Path, destination: Path | None = None) -> Path:
         if stage == "master":
             cls = master_class(master_learner(source))
             model = as_maskable_a2c(cls.load(source / "master.zip", device="cpu"))
-            _fresh_optimizer(model)
+            _for_shipping(model)
             model.save(target / "master.zip")
         else:
             for role in ROLES:
                 model = A2C.load(source / f"{role}.zip", device="cpu")
-                _fresh_optimizer(model)
+                _for_shipping(model)
                 model.save(target / f"{role}.zip")
                 # written after the zip, so the envs load it (no torch in env workers)
-                NumpyPolicy.from_model(model).save_npz(target / f"{role}.npz")
+                NumpyPolicy.from_model(model).save_npz(target / f"{role}.npz", storage_dtype=np.float16)
         for name in ("config.yaml", "evaluation.json", DONE):
             shutil.copy2(source / name, target / name)
     if destination.exists():

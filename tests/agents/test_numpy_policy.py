@@ -167,6 +167,24 @@ def test_npz_round_trip(tmp_path) -> None:
     )
 
 
+def test_npz_in_half_precision_holds_the_rounded_weights_and_computes_in_float32(tmp_path) -> None:
+    model = make_model(A2C, spaces.MultiDiscrete([9, 9]), th.nn.ELU, net_arch=(256, 256))
+    np_policy = NumpyPolicy.from_model(model)
+    np_policy.save_npz(tmp_path / "full.npz")
+    np_policy.save_npz(tmp_path / "half.npz", storage_dtype=np.float16)
+    assert (tmp_path / "half.npz").stat().st_size < 0.6 * (tmp_path / "full.npz").stat().st_size
+    with np.load(tmp_path / "half.npz", allow_pickle=False) as f:
+        assert f["weight_0"].dtype == np.float16 and f["bias_2"].dtype == np.float16
+    loaded = NumpyPolicy.load_npz(tmp_path / "half.npz")
+    assert loaded.dtype == np.float32
+    rounded = NumpyPolicy.from_model(model.policy.half().float())  # the same rounding in torch
+    obs = random_obs()
+    np.testing.assert_array_equal(loaded.logits(obs), rounded.logits(obs))
+    full = np_policy.logits(obs)
+    assert np.abs(loaded.logits(obs) - full).max() < 1e-2 * np.abs(full).max()  # about float16's 3 digits
+    assert not np.array_equal(loaded.logits(obs), full)  # rounded, not copied
+
+
 def test_from_zip_equals_from_model(tmp_path) -> None:
     for algo, action_space, activation in [
         (PPO, spaces.Discrete(6), th.nn.ReLU),

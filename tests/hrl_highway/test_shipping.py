@@ -1,10 +1,12 @@
-"""Exporting a run into the package's pretrained folder: plain SB3 files, half the size, same actions."""
+"""Exporting a run into the package's pretrained folder: plain SB3 files, a quarter of the size, the
+trained weights rounded to float16."""
 
 from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 from stable_baselines3 import A2C
 
 from hrl_highway.agents import MaskableA2C
@@ -12,18 +14,23 @@ from hrl_highway.config import STAGES
 from hrl_highway.shipping import export_run
 
 
-def test_export_keeps_actions_and_records_and_halves_the_files(smoke_run, tmp_path):
+def test_export_rounds_the_weights_to_float16_keeps_records_and_quarters_the_files(smoke_run, tmp_path):
     destination = export_run(smoke_run, tmp_path / "pretrained")
     env = gym.make("hrl_highway/LaneKeeping-v0", config={"lane": "right"})
     obs = [env.reset(seed=s)[0] for s in range(50)]
     for role in ("lateral", "longitudinal"):
         shipped = A2C.load(destination / "lane_keeping_right" / f"{role}.zip", device="cpu")
         trained = A2C.load(smoke_run / "lane_keeping_right" / f"{role}.zip", device="cpu")
-        batch = np.stack([o[role] for o in obs])
-        np.testing.assert_array_equal(shipped.predict(batch, deterministic=True)[0],
-                                      trained.predict(batch, deterministic=True)[0])
+        shipped_weights, trained_weights = shipped.policy.state_dict(), trained.policy.state_dict()
+        for name, weight in trained_weights.items():
+            assert shipped_weights[name].dtype == th.float32  # loading casts back
+            th.testing.assert_close(shipped_weights[name], weight.half().float(), rtol=0, atol=0)
+        batch = th.as_tensor(np.stack([o[role] for o in obs]))
+        with th.no_grad():
+            th.testing.assert_close(shipped.policy.get_distribution(batch).distribution.logits,
+                                    trained.policy.get_distribution(batch).distribution.logits, rtol=0, atol=1e-2)
         size = (destination / "lane_keeping_right" / f"{role}.zip").stat().st_size
-        assert size < 0.6 * (smoke_run / "lane_keeping_right" / f"{role}.zip").stat().st_size
+        assert size < 0.3 * (smoke_run / "lane_keeping_right" / f"{role}.zip").stat().st_size
     master = MaskableA2C.load(destination / "master" / "master.zip", device="cpu")
     assert master.observation_space.shape == (26,)
     for stage in STAGES:
@@ -54,6 +61,7 @@ def test_shipped_maneuver_networks_have_torch_free_exports_that_act_alike(smoke_
             zip_file, npz = destination / stage / f"{role}.zip", destination / stage / f"{role}.npz"
             assert npz.stat().st_mtime >= zip_file.stat().st_mtime  # so the envs prefer the export
             exported, model = NumpyPolicy.load_npz(npz), A2C.load(zip_file, device="cpu")
+            assert exported.dtype == np.float32  # stored in float16, computed in float32 as torch
             obs = rng.uniform(-2, 2, size=(200, *model.observation_space.shape)).astype(np.float32)
             np.testing.assert_array_equal(exported.predict(obs), model.predict(obs, deterministic=True)[0])
     _, path = load_network(destination, "lane_change_left", "lateral")
