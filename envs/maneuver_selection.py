@@ -8,11 +8,13 @@ increments) drive the car of the driving task at 40 Hz until the option ends:
 
 - driving in lane (with the networks of the lane the car is in when the option starts): after
   ``lane_keeping_duration`` steps, or earlier when the car's centre leaves that lane;
-- a lane change: at completion, the step at which the car's centre crosses the middle line
-  (the car is then in the target lane, and the master chooses what follows: the paper's hand-over
-  to the driving-in-lane policy is the master's next option here), or at failure: a collision or the
-  centre crossing the far-side line (both end the driving task, see below), or no completion
-  within ``lane_change_timeout`` steps;
+- a lane change: ``lane_change_handover_steps`` after completion (the step at which the car's
+  centre crosses the middle line), during which the driving-in-lane networks of the new lane drive:
+  the maneuver as the lane-change scenarios train and judge it (200 steps, 5 s; 0 ends the option at
+  completion and leaves the hand-over to the master's next option); earlier if the car's centre
+  leaves the new lane in the hand-over; at failure: a collision or the centre crossing the far-side
+  line (both end the driving task, see below); or with no completion within ``lane_change_timeout``
+  steps;
 - any option: when the driving task ends (terminated: destination passed, collision, off the road;
   truncated: ``duration`` steps since the reset); the master's step is then terminated / truncated.
 
@@ -321,7 +323,8 @@ class ManeuverSelectionEnv(gym.Env):
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 40}
     #: this env's own config keys; all others belong to the driving task
-    OWN_KEYS = ("maneuver_policies", "lane_keeping_duration", "lane_change_timeout", "gamma", "reward_scale")
+    OWN_KEYS = ("maneuver_policies", "lane_keeping_duration", "lane_change_timeout", "lane_change_handover_steps",
+                "gamma", "reward_scale")
 
     def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
         super().__init__()
@@ -349,6 +352,7 @@ class ManeuverSelectionEnv(gym.Env):
                 "maneuver_policies": None,  # run folder | dict stage -> callable | None = hrl_highway/pretrained
                 "lane_keeping_duration": 40,  # [steps] 1 s of driving in lane per master decision
                 "lane_change_timeout": 400,  # [steps] 10 s, then an unfinished lane change ends
+                "lane_change_handover_steps": 200,  # [steps] 5 s of the new lane's driving in lane after completion
                 "gamma": 0.99,  # [-] per 40 Hz step, discount of the option's return (the master learner's)
                 "reward_scale": 1.0,  # [-] factor on the option's return (the learner's reward); infos stay unscaled
             }
@@ -363,6 +367,7 @@ class ManeuverSelectionEnv(gym.Env):
                 "maneuver_policies": _maneuver_policies_rule(),
                 "lane_keeping_duration": check.integer(1),
                 "lane_change_timeout": check.integer(1),
+                "lane_change_handover_steps": check.integer(0),
                 "gamma": _gamma_rule,
                 "reward_scale": check.number(0.0, strict_minimum=True),
             }
@@ -455,6 +460,7 @@ class ManeuverSelectionEnv(gym.Env):
             ``reached_destination``; ``rewards`` and ``action`` of that last step) plus ``option_steps`` (k),
             ``option_rewards`` (the k task rewards), ``option_return_undiscounted``, ``option_end`` (one of
             ``completed``, ``timeout``, ``duration``, ``left_lane``, ``terminated``, ``truncated``),
+            ``handover_steps`` (of the k, those driven after a lane change's completion),
             ``maneuver`` (the stage that drove), ``master_action`` and ``maneuver_available``
         :raises ValueError: for an action outside ``Discrete(3)``
         """
@@ -481,6 +487,8 @@ class ManeuverSelectionEnv(gym.Env):
         terminated = truncated = False
         end = None
         inner_action = None
+        handover_left: int | None = None  # steps of a lane change's hand-over still to drive; None before completion
+        handover_driven = 0
         while end is None:
             inner_action = policy(
                 {"lateral": network_input(noisy, lateral_index), "longitudinal": network_input(noisy, longitudinal_index)}
@@ -496,13 +504,25 @@ class ManeuverSelectionEnv(gym.Env):
                 end = TERMINATED
             elif truncated:
                 end = TRUNCATED
+            elif handover_left is not None:  # the new lane's driving in lane after a completed change
+                handover_left -= 1
+                handover_driven += 1
+                if task.current_lane() != target:
+                    end = LEFT_LANE
+                elif handover_left == 0:
+                    end = COMPLETED
             elif maneuver == DRIVING_IN_LANE and task.current_lane() != lane:
                 end = LEFT_LANE
             elif maneuver != DRIVING_IN_LANE and task.current_lane() == target:
-                end = COMPLETED
+                handover_left = self.config["lane_change_handover_steps"]
+                if handover_left == 0:
+                    end = COMPLETED
+                else:
+                    policy = self.policies[f"lane_keeping_{LANE_NAMES[target]}"]
+                    lateral_index, longitudinal_index = self._stage_index[f"lane_keeping_{LANE_NAMES[target]}"]
             elif len(rewards) >= limit:
                 end = TIMEOUT if maneuver != DRIVING_IN_LANE else DURATION
-            else:
+            if end is None:
                 self._render_option_frame()
         self._noisy = noisy
         k = len(rewards)
@@ -514,6 +534,7 @@ class ManeuverSelectionEnv(gym.Env):
                 "option_return_undiscounted": float(sum(rewards)),
                 "option_rewards": rewards,
                 "option_end": end,
+                "handover_steps": handover_driven,
                 "maneuver": stage,
                 "master_action": choice,
                 "maneuver_available": available,

@@ -12,7 +12,9 @@ Two levels, as in the paper's results:
   changes the master chose: attempts, timeouts (no completion within the options env's
   ``lane_change_timeout``; the master drives on from the source lane) and failures (a collision or a lane
   line crossed before completion or within :data:`HANDOVER_STEPS` after it: the lane-change scenarios' rule,
-  with the master's next options as the hand-over). A success is an attempt that is neither.
+  with the options env's ``lane_change_handover_steps`` as the hand-over, or the master's next options
+  where that is shorter; the car's centre leaving the new lane in the hand-over fails it too). A success is
+  an attempt that is neither.
 - **maneuvers** (:func:`maneuver_episode`): driving in lane on each lane for ``duration`` steps (t_max =
   5000) and each lane change with its hand-over (:data:`MANEUVER_COLUMNS`): collisions, lane departures,
   lane-change success and duration.
@@ -369,9 +371,12 @@ def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSe
                 tracer(sim, "flat", float(reward))
             elif info["maneuver"].startswith("lane_change_") and info["option_end"] != "truncated":
                 attempts += 1
-                completed_at = sim.steps if info["option_end"] == "completed" else None
                 timeouts += info["option_end"] == "timeout"
-                failures += info["option_end"] == "terminated" and bool(info.get("crashed") or info.get("lane_departure"))
+                unsafe = info["option_end"] == "left_lane" or (
+                    info["option_end"] == "terminated" and bool(info.get("crashed") or info.get("lane_departure")))
+                failures += unsafe
+                handed_over = not unsafe and (info["handover_steps"] > 0 or info["option_end"] == "completed")
+                completed_at = sim.steps - info["handover_steps"] if handed_over else None
             if terminated or truncated:
                 break
         # a change completed within the hand-over window of the task's end fails with a collision or departure

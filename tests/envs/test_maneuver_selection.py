@@ -34,7 +34,7 @@ from hrl_highway.envs.indicators import (
     network_input,
 )
 from hrl_highway.envs.maneuver_selection import STAGES, ManeuverSelectionEnv, stand_in_policies
-from hrl_highway.envs.road import LEFT, RIGHT
+from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 th.set_num_threads(1)
 
@@ -118,11 +118,11 @@ def test_invalid_actions_are_rejected():
 )
 def test_lane_change_option_ends_at_completion_with_the_semi_mdp_return(start, action, target, before, after):
     gamma = 0.95
-    env = make(seed=1, start_lane=start, gamma=gamma, **LIGHT)
+    env = make(seed=1, start_lane=start, gamma=gamma, lane_change_handover_steps=0, **LIGHT)
     y_mid = env.task.road.line_y[1]
     _, reward, terminated, truncated, info = env.step(action)
     k = info["option_steps"]
-    assert info["option_end"] == ms.COMPLETED and not (terminated or truncated)
+    assert info["option_end"] == ms.COMPLETED and not (terminated or truncated) and info["handover_steps"] == 0
     assert info["maneuver"] == f"lane_change_{'left' if target == LEFT else 'right'}"
     assert env.task.current_lane() == target and k > 1
     # completion is the first step whose end has the centre across the middle line
@@ -134,6 +134,30 @@ def test_lane_change_option_ends_at_completion_with_the_semi_mdp_return(start, a
     hand = before * (1 - gamma ** (k - 1)) / (1 - gamma) + after * gamma ** (k - 1)
     assert reward == pytest.approx(hand, rel=1e-12)
     assert info["option_return_undiscounted"] == pytest.approx(before * (k - 1) + after)
+
+
+@pytest.mark.parametrize("start, action, target", [("right", ms.LEFT_LANE_CHANGE, LEFT), ("left", ms.RIGHT_LANE_CHANGE, RIGHT)])
+def test_lane_change_option_drives_the_new_lanes_hand_over_after_completion(start, action, target):
+    handover = ms.ManeuverSelectionEnv.default_config()["lane_change_handover_steps"]
+    assert handover == 200  # the lane-change scenarios' 5 s
+    calls: list[str] = []
+
+    def recorded(stage, policy):
+        return lambda observation: calls.append(stage) or policy(observation)
+
+    policies = {stage: recorded(stage, policy) for stage, policy in stand_in_policies().items()}
+    short = make(seed=1, start_lane=start, lane_change_handover_steps=0, **LIGHT)
+    full = make(seed=1, start_lane=start, maneuver_policies=policies, **LIGHT)
+    _, _, _, _, at_completion = short.step(action)
+    _, _, terminated, truncated, info = full.step(action)
+    k0, name = at_completion["option_steps"], LANE_NAMES[target]
+    assert info["option_end"] == ms.COMPLETED and not (terminated or truncated)
+    assert info["option_steps"] == k0 + handover and info["handover_steps"] == handover
+    assert info["option_rewards"][:k0] == at_completion["option_rewards"]
+    # the change drives to completion, then the new lane's driving in lane for the hand-over
+    assert calls == [f"lane_change_{name}"] * k0 + [f"lane_keeping_{name}"] * handover
+    centre = full.task.road.lane_center(target)
+    assert abs(full.task.vehicle.y - centre) < 0.5 < abs(short.task.vehicle.y - centre)
 
 
 def test_reward_scale_scales_the_learner_reward_and_not_the_infos():

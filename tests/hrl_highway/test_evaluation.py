@@ -151,7 +151,7 @@ def test_lane_change_timeouts_and_unsafe_changes_are_counted_apart():
     assert row["lane_change_failures"] == 0 and row["lane_changes"] == 0
     # a lane change that steers straight off the far side of the road is unsafe: it fails the attempt
     policies = stand_in_policies()
-    policies["lane_change_left"] = lambda observation: np.array([0, 4])  # full steering to the right
+    policies["lane_change_left"] = lambda observation: np.array([0, 4])  # full steering: off the road in or after the change
     env = gym.make("hrl_highway/ManeuverSelection-v0", config={
         "maneuver_policies": policies, **PROTOCOLS["paper"], "duration": 400, "traffic_density": 1.0})
     row, _ = drive_task(env, lambda obs, env: 1, TaskSetting("hrl", "paper", 0, 1, 1.0))
