@@ -51,9 +51,10 @@ stages:
     # discounts per decision and per 40 Hz step alike. The shipped master.zip is a MaskableA2C file holding
     # the same policy network (hrl_highway.shipping).
     # A lane change is one option with its 5 s hand-over (the options env's lane_change_handover_steps = 200,
-    # the scenarios' rule): measured on the same maneuver networks and seed, ending the option at completion
-    # gave a master that switched lanes 14-20 times in a task (70 % of 40 paper tasks reached, 10 %
-    # collisions); with the hand-over 98 % / 2 %.
+    # the scenarios' rule), measured on the same maneuver networks and seed (hrl-highway eval --tasks 40
+    # --seed 500): ending the option at completion gave a master (400k decisions, best at 275k) that switched
+    # lanes 14-20 times in many tasks and reached 70 % of the paper-protocol tasks with 10 % collisions; with
+    # the hand-over, 200k decisions, 98 % with 2 %.
     learner: maskable_ppo
     total_timesteps: 200000    # 6 epochs of master decisions: the paper's curve plateaus after about 10
     checkpoint_freq: 25000
