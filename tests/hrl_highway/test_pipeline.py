@@ -160,11 +160,14 @@ def test_maskable_ppo_is_selectable_as_the_master_learner(smoke_run, tmp_path):
     rng = np.random.default_rng(0)
     obs = rng.uniform(-1.0, 1.0, size=(64, 26)).astype(np.float32)
     masks = np.stack([np.ones(64, bool), rng.random(64) < 0.5, rng.random(64) < 0.5], axis=1)
+    trained_logits = model.policy.get_distribution(th.as_tensor(obs)).distribution.logits.detach().numpy()
+    model.policy.half().float()  # the shipped weights are the trained ones rounded to float16
     np.testing.assert_array_equal(shipped.predict(obs, deterministic=True, action_masks=masks)[0],
                                   model.predict(obs, deterministic=True, action_masks=masks)[0])
     logits = [m.policy.get_distribution(th.as_tensor(obs)).distribution.logits.detach().numpy()
               for m in (shipped, model)]
     np.testing.assert_allclose(logits[0], logits[1], rtol=1e-6)
+    np.testing.assert_allclose(logits[0], trained_logits, atol=1e-2)
 
 
 def test_lane_change_env_hands_over_to_the_runs_driving_in_lane_networks(smoke_run):

@@ -47,9 +47,10 @@ def smoke_run(tmp_path_factory):
 
 
 def test_stand_in_master_video_has_every_40hz_frame_with_the_panel(tmp_path):
-    # right lane, destination on the left lane 100-150 m ahead: the rule-based master changes lanes at once
+    # right lane, destination on the left lane 250-300 m ahead: the rule-based master changes lanes at once,
+    # and drives in lane after the change and its 5 s hand-over
     config = {"maneuver_policies": stand_in_policies(), "start_lane": "right", "destination_lane": "left",
-              "destination_distance": [100.0, 150.0], "duration": 800}
+              "destination_distance": [250.0, 300.0], "duration": 800}
     env = OptionLog(gym.make("hrl_highway/ManeuverSelection-v0", config=config, render_mode="rgb_array"))
     (tmp_path / "keep.txt").write_text("not a video")
     path = tmp_path / "episode.mp4"
