@@ -80,6 +80,7 @@ from hrl_highway.envs.controllers import LaneChangeController, LaneKeepingContro
 from hrl_highway.envs.driving_task import DrivingTaskEnv
 from hrl_highway.envs.highway import N_ACCELERATION, N_STEERING
 from hrl_highway.envs.indicators import NAMES, SUBSETS, box, from_network_input, network_input
+from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 #: master actions, the paper's maneuvers
@@ -352,7 +353,8 @@ class ManeuverSelectionEnv(gym.Env):
                 "maneuver_policies": None,  # run folder | dict stage -> callable | None = hrl_highway/pretrained
                 "lane_keeping_duration": 40,  # [steps] 1 s of driving in lane per master decision
                 "lane_change_timeout": 400,  # [steps] 10 s, then an unfinished lane change ends
-                "lane_change_handover_steps": 200,  # [steps] 5 s of the new lane's driving in lane after completion
+                # [steps] the new lane's driving in lane after completion: the lane-change scenarios' 200 (5 s)
+                "lane_change_handover_steps": LaneChangeEnv.default_config()["handover_steps"],
                 "gamma": 0.99,  # [-] per 40 Hz step, discount of the option's return (the master learner's)
                 "reward_scale": 1.0,  # [-] factor on the option's return (the learner's reward); infos stay unscaled
             }
@@ -487,8 +489,8 @@ class ManeuverSelectionEnv(gym.Env):
         terminated = truncated = False
         end = None
         inner_action = None
-        handover_left: int | None = None  # steps of a lane change's hand-over still to drive; None before completion
-        handover_driven = 0
+        completed_at: int | None = None  # steps driven when a lane change completed; its hand-over follows
+        handover = self.config["lane_change_handover_steps"]
         while end is None:
             inner_action = policy(
                 {"lateral": network_input(noisy, lateral_index), "longitudinal": network_input(noisy, longitudinal_index)}
@@ -504,22 +506,21 @@ class ManeuverSelectionEnv(gym.Env):
                 end = TERMINATED
             elif truncated:
                 end = TRUNCATED
-            elif handover_left is not None:  # the new lane's driving in lane after a completed change
-                handover_left -= 1
-                handover_driven += 1
+            elif completed_at is not None:  # the new lane's driving in lane after a completed change
                 if task.current_lane() != target:
                     end = LEFT_LANE
-                elif handover_left == 0:
+                elif len(rewards) - completed_at == handover:
                     end = COMPLETED
             elif maneuver == DRIVING_IN_LANE and task.current_lane() != lane:
                 end = LEFT_LANE
             elif maneuver != DRIVING_IN_LANE and task.current_lane() == target:
-                handover_left = self.config["lane_change_handover_steps"]
-                if handover_left == 0:
+                completed_at = len(rewards)
+                if handover == 0:
                     end = COMPLETED
                 else:
-                    policy = self.policies[f"lane_keeping_{LANE_NAMES[target]}"]
-                    lateral_index, longitudinal_index = self._stage_index[f"lane_keeping_{LANE_NAMES[target]}"]
+                    handover_stage = f"lane_keeping_{LANE_NAMES[target]}"
+                    policy = self.policies[handover_stage]
+                    lateral_index, longitudinal_index = self._stage_index[handover_stage]
             elif len(rewards) >= limit:
                 end = TIMEOUT if maneuver != DRIVING_IN_LANE else DURATION
             if end is None:
@@ -534,7 +535,7 @@ class ManeuverSelectionEnv(gym.Env):
                 "option_return_undiscounted": float(sum(rewards)),
                 "option_rewards": rewards,
                 "option_end": end,
-                "handover_steps": handover_driven,
+                "handover_steps": 0 if completed_at is None else k - completed_at,
                 "maneuver": stage,
                 "master_action": choice,
                 "maneuver_available": available,
