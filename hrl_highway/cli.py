@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         print("interrupted: run the command again to continue (a training stage resumes from its last "
               "checkpoint; finished curve runs are kept)", file=sys.stderr)
         return 130
-    except (ValueError, FileNotFoundError, RuntimeError) as error:
+    except (ValueError, OSError, RuntimeError) as error:  # OSError: FileNotFoundError, NotADirectoryError...
         print(f"hrl-highway: error: {error}", file=sys.stderr)
         return 2
 

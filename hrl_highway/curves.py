@@ -85,7 +85,7 @@ from typing import Any
 import numpy as np
 
 from hrl_highway.config import StageConfig, load_config
-from hrl_highway.pipeline import write_atomic
+from hrl_highway.run_folder import display_path, write_atomic
 from hrl_highway.stats import mean_and_interval, t_critical  # noqa: F401  (t_critical: part of this API)
 
 #: Learner roles and the paper's names of their policy networks
@@ -151,10 +151,10 @@ def resolve_handover(stage: str, handover_policy: str | os.PathLike | None) -> t
         folder = Path(handover_policy).resolve()
         if not (folder / needed).is_dir():
             raise FileNotFoundError(f"hand-over run folder {folder} has no {needed}/ (the {stage} hand-over needs it)")
-        return str(folder), f"trained networks {folder / needed}"
+        return str(folder), f"trained networks {display_path(folder / needed)}"
     shipped = pretrained_folder() / needed
     if shipped.is_dir():
-        return None, f"shipped networks {shipped}"
+        return None, f"shipped networks {display_path(shipped)}"
     return None, "stand-in LaneKeepingController (no shipped networks)"
 
 

@@ -55,6 +55,7 @@ import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.road import LANE_NAMES, LEFT
+from hrl_highway.run_folder import display_path, write_atomic
 from hrl_highway.stats import mean_ci95
 
 #: start and destination of each protocol (DrivingTask config keys)
@@ -237,6 +238,8 @@ def check_stages(run_dir: Path, stages: Iterable[str], what: str, shipped: bool 
     :param shipped: ``run_dir`` is the package's shipped-policy folder (changes the advice)
     :param error: the exception class to raise
     """
+    if run_dir.exists() and not run_dir.is_dir():
+        raise error(f"run folder {run_dir} is a file, not a folder")
     missing = missing_stages(run_dir, stages)
     if not missing:
         return
@@ -599,7 +602,6 @@ def format_table(rows: list[dict[str, Any]], columns: Sequence[str]) -> str:
 
 
 def _write_csv(path: Path, rows: list[dict[str, Any]], columns: Sequence[str]) -> None:
-    from hrl_highway.pipeline import write_atomic
 
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=list(columns), lineterminator="\n")
@@ -635,7 +637,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     :raises EvaluationError: a needed stage is missing, ``out`` is not writable, an unknown name
     """
     from hrl_highway.envs.maneuver_selection import pretrained_folder
-    from hrl_highway.pipeline import git_revision, write_atomic
+    from hrl_highway.pipeline import git_revision
 
     for name, values, allowed in (("protocol", protocols, PROTOCOLS), ("policy", policies, TASK_POLICIES),
                                   ("maneuver", maneuvers, MANEUVERS)):
@@ -676,7 +678,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     _write_csv(out / "traces.csv", trace_rows, TRACE_COLUMNS)
     result = {
         "command": command or shlex.join(sys.argv),
-        "policies_from": "shipped (hrl_highway/pretrained)" if shipped else str(folder),
+        "policies_from": "shipped (hrl_highway/pretrained)" if shipped else display_path(folder),
         "git_revision": git_revision(),
         "settings": {"tasks": tasks, "protocols": list(protocols), "policies": list(policies),
                      "maneuver_episodes": maneuver_episodes, "maneuvers": list(maneuvers),
@@ -723,7 +725,6 @@ def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), sca
     :param command: the command line to record
     """
     from hrl_highway.envs.maneuver_selection import pretrained_folder
-    from hrl_highway.pipeline import write_atomic
 
     scales = sorted({0.0, *(float(m) for m in scales)})
     if scales[0] < 0 or episodes < 1:
@@ -765,7 +766,7 @@ def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), sca
     _write_csv(out / "noise.csv", rows, NOISE_COLUMNS)
     write_atomic(out / "noise.json", json.dumps({
         "command": command or shlex.join(sys.argv),
-        "policies_from": "shipped (hrl_highway/pretrained)" if shipped else str(folder),
+        "policies_from": "shipped (hrl_highway/pretrained)" if shipped else display_path(folder),
         "settings": {"scales": scales, "episodes": episodes, "seed": seed, "overrides": overrides},
         "seconds": round(time.perf_counter() - started, 1), "rows": rows}, indent=2) + "\n")
     return rows

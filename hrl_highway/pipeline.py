@@ -7,19 +7,25 @@ frozen maneuvers, and the flat baseline; each stage then gets a short evaluation
 
 - ``config.yaml`` (the stage's resolved settings and the profile), ``command.txt``, ``git_revision.txt``;
 - ``tensorboard/`` (the learners' losses, entropies, returns and the env's episode statistics);
-- ``checkpoints/step_<n>/`` every ``checkpoint_freq`` env steps (each written under a temporary
-  name and renamed when complete);
+- ``checkpoints/step_<n>/`` at the first rollout start past every multiple of ``checkpoint_freq`` env
+  steps, and at the end: the model with exactly ``n`` steps learned from, ``checkpoint.json`` (the step,
+  the weights' digest, the model selection's state) and the selection's ``best/`` (each written under
+  a temporary name and renamed when complete);
+- with model selection (``select_freq``), ``selection.json`` (every evaluation: step, weights' digest,
+  figures) and ``best/``;
 - the final models — ``lateral.zip`` and ``longitudinal.zip`` (plain SB3 ``A2C``) with ``.npz``
   exports for torch-free inference, or ``master.zip`` — and ``evaluation.json``;
 - ``done.json``, written last: a stage with it is finished and skipped unless forced.
 
-A stage interrupted (Ctrl-C, ``kill -9``) resumes from its last complete checkpoint; Ctrl-C also
-writes one on the way out. A forced stage moves the previous folder aside, never deletes it.
+A stage interrupted (Ctrl-C, ``kill -9``) resumes from its last complete checkpoint, with the model
+selection as it was at that checkpoint; Ctrl-C during a rollout also writes one on the way out. A forced
+stage moves the previous folder aside, never deletes it. One process at a time writes a run folder
+(:class:`~hrl_highway.run_folder.RunFolderLock`).
 """
 
 from __future__ import annotations
 
-import json
+import hashlib
 import os
 import shlex
 import shutil
@@ -33,8 +39,21 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from tqdm.auto import tqdm
 
+from hrl_highway.agents import ManeuverA2C, NumpyPolicy
 from hrl_highway.config import STAGES, PipelineConfig, StageConfig
+from hrl_highway.envs.maneuver_selection import ManeuverNetworks
 from hrl_highway.evaluation import masked_model_actor, policy_actor, run_episodes, summarize
+from hrl_highway.run_folder import (
+    RunFolderLock,
+    check_run_dir,
+    copy_folder,
+    crash_point,
+    read_json,
+    replace_folder,
+    temporary_name,
+    write_atomic,
+    write_json,
+)
 
 DONE = "done.json"
 ROLES = ("lateral", "longitudinal")
@@ -45,16 +64,6 @@ class StageError(RuntimeError):
 
 
 # ---------------------------------------------------------------------- files
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file renamed over it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    with open(tmp, "rb+") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def git_revision() -> str:
     try:
         out = subprocess.run(
@@ -82,6 +91,25 @@ def check_prerequisites(run_dir: Path, stage: StageConfig) -> None:
             )
 
 
+def weights_digest(*models: Any) -> str:
+    """A short digest of network weights, which labels every checkpoint and selection entry.
+
+    :param models: a stage's model (the :class:`ManeuverA2C` pair counts as its two learners, in the order
+        of :data:`ROLES`), or SB3 models whose policies are digested in the order given; so
+        ``weights_digest(pair) == weights_digest(A2C.load(lateral), A2C.load(longitudinal))``
+    :return: 16 hex digits of the SHA-256 of every policy tensor's name and bytes
+    """
+    digest = hashlib.sha256()
+    for model in models:
+        learners = getattr(model, "learners", None)
+        policies = [learners[role].policy for role in ROLES] if learners is not None else [model.policy]
+        for policy in policies:
+            for name, tensor in policy.state_dict().items():
+                digest.update(name.encode())
+                digest.update(tensor.detach().cpu().numpy().tobytes())
+    return digest.hexdigest()[:16]
+
+
 # ---------------------------------------------------------------------- callbacks
 class StageProgress(BaseCallback):
     """A progress bar with the stage's name, steps, steps/s and time left."""
@@ -106,7 +134,13 @@ class StageProgress(BaseCallback):
 
 
 class PeriodicCallback(BaseCallback):
-    """Calls :meth:`fire` every ``every`` env steps (counted from the start of ``learn``, resumes included).
+    """Calls :meth:`fire` once per multiple of ``every`` env steps, at the start of the first rollout that
+    begins at or past it.
+
+    At a rollout's start the weights are the ones learned from every step counted so far, so
+    ``num_timesteps`` labels them exactly (inside a rollout, SB3 has counted steps that no update has used
+    yet). The multiples are absolute step counts, so a run resumed from a checkpoint keeps the cadence of
+    the run it continues.
 
     :param every: env steps between two calls
     """
@@ -114,48 +148,38 @@ class PeriodicCallback(BaseCallback):
     def __init__(self, every: int) -> None:
         super().__init__()
         self.every = every
-        self._last = 0
+        self._fired = 0
 
     def _on_training_start(self) -> None:
-        self._last = self.model.num_timesteps
+        self._fired = self.model.num_timesteps  # what happened at the resume point is in its checkpoint
+
+    def _on_rollout_start(self) -> None:
+        if self.model.num_timesteps // self.every > self._fired // self.every:
+            self._fired = self.model.num_timesteps
+            self.fire()
 
     def _on_step(self) -> bool:
-        if self.model.num_timesteps - self._last >= self.every:
-            self._last = self.model.num_timesteps
-            self.fire()
         return True
 
     def fire(self) -> Any:
         raise NotImplementedError
 
 
-class AtomicCheckpoint(PeriodicCallback):
-    """Save the model every ``every`` env steps into ``folder/step_<n>`` (renamed when complete).
-
-    :param folder: the stage's checkpoint folder
-    :param every: env steps between checkpoints
-    :param keep: checkpoints kept (older ones are removed)
-    """
-
-    def __init__(self, folder: Path, every: int, keep: int = 2) -> None:
-        super().__init__(every)
-        self.folder, self.keep = folder, keep
-
-    def fire(self) -> Path:
-        return save_checkpoint(self.model, self.folder, self.keep)
-
-
-
 class BestModelSelection(PeriodicCallback):
     """Model selection: every ``every`` env steps, drive ``episodes`` deterministic episodes of the stage's env
-    on fixed seeds and keep the model with the highest mean return in ``folder`` (as rl-baselines3-zoo's
-    ``EvalCallback`` keeps ``best_model.zip``); ``folder/selection.json`` records every evaluation.
+    on fixed seeds and keep the model with the highest mean return in ``folder/best`` (as rl-baselines3-zoo's
+    ``EvalCallback`` keeps ``best_model.zip``); ``folder/selection.json`` records every evaluation with the
+    step and the :func:`weights_digest` of the weights it evaluated.
 
     A2C with a constant learning rate does not converge to a fixed policy: the deterministic policy of a
     maneuver can be clean at one million steps and depart from its lane a few hundred thousand steps
     later (measured on driving in lane, see the default profile). The selection seeds (``20000 + seed``
     onwards) differ from the training envs' and from the final evaluation's (``10000 + seed``), so the
     final evaluation of the selected model is not the one that selected it.
+
+    Every checkpoint carries the selection's state as it was when the checkpoint was written (its history,
+    its best entry and a copy of ``best/``); :meth:`restore` takes the selection back to it, so a resumed
+    run keeps nothing of the branch that the kill threw away.
 
     :param stage: the stage's settings
     :param run_dir: the run folder (earlier stages' networks for the stage's env)
@@ -171,51 +195,127 @@ class BestModelSelection(PeriodicCallback):
         self.episodes, self.seed = episodes, seed
         self.history: list[dict[str, Any]] = []
         self.best: dict[str, Any] | None = None
-        record = folder / "selection.json"
-        if record.is_file():  # a resumed stage keeps its best so far
-            data = json.loads(record.read_text())
-            self.history, self.best = data["history"], data["best"]
+
+    @property
+    def best_folder(self) -> Path:
+        return self.folder / "best"
+
+    def state(self) -> dict[str, Any]:
+        return {"history": self.history, "best": self.best}
+
+    def restore(self, checkpoint: Path | None) -> None:
+        """Take the selection back to its state at ``checkpoint`` (empty for a run started from scratch).
+
+        Evaluations made after the checkpoint belong to a discarded branch and are dropped, and ``best/``
+        is rebuilt from the checkpoint's copy; a ``best/`` or ``selection.json`` left broken by a kill is
+        never read. A checkpoint written before checkpoints carried the selection restarts the selection.
+        """
+        state = checkpoint_record(checkpoint).get("selection") if checkpoint is not None else None
+        if state and state["best"] is not None and not (checkpoint / "best").is_dir():
+            state = None
+        self.history = list(state["history"]) if state else []
+        self.best = state["best"] if state else None
+        if self.best is not None:
+            copy_folder(checkpoint / "best", self.best_folder)
+        else:
+            shutil.rmtree(self.best_folder, ignore_errors=True)
+        write_json(self.folder / "selection.json", self.state())
 
     def fire(self) -> dict[str, Any]:
         """Evaluate the current model; keep it if it is the best so far. Returns the evaluation's record."""
-        from hrl_highway.agents import ManeuverA2C, NumpyPolicy
-        from hrl_highway.envs.maneuver_selection import ManeuverNetworks
-
-        if any(entry["step"] == self.model.num_timesteps for entry in self.history):
-            return next(entry for entry in self.history if entry["step"] == self.model.num_timesteps)
+        step, weights = int(self.model.num_timesteps), weights_digest(self.model)
+        for entry in self.history:
+            if entry["step"] == step:
+                if entry["weights"] != weights:  # restore() drops every entry of a discarded branch
+                    raise StageError(f"{self.folder / 'selection.json'}: step {step} was evaluated with other weights")
+                return entry
         if isinstance(self.model, ManeuverA2C):
             actor = policy_actor(ManeuverNetworks(*(NumpyPolicy.from_model(self.model.learners[r]) for r in ROLES)))
         else:
             actor = masked_model_actor(NumpyPolicy.from_model(self.model))
         records = run_episodes(self.stage.env_id, stage_env_config(self.stage, self.run_dir), actor, self.episodes,
                                seed=20_000 + self.seed)
-        entry = {"step": int(self.model.num_timesteps), **summarize(records)}
+        entry = {"step": step, "weights": weights, **summarize(records)}
         self.history.append(entry)
         if self.best is None or entry["mean_return"] > self.best["mean_return"]:
-            self.best = entry
-            tmp = self.folder / f".tmp_best_{os.getpid()}"
+            tmp = temporary_name(self.best_folder)
             shutil.rmtree(tmp, ignore_errors=True)
             save_model(self.model, tmp)
-            shutil.rmtree(self.folder / "best", ignore_errors=True)
-            os.replace(tmp, self.folder / "best")
-        write_atomic(self.folder / "selection.json",
-                     json.dumps({"history": self.history, "best": self.best}, indent=2) + "\n")
+            replace_folder(tmp, self.best_folder, crash_label=f"best_{step}")
+            self.best = entry
+        write_json(self.folder / "selection.json", self.state())
+        crash_point("evaluation", step)
         if self.logger is not None:
             self.logger.record("selection/mean_return", entry["mean_return"])
         return entry
 
 
-def save_checkpoint(model, folder: Path, keep: int = 2) -> Path:
+class AtomicCheckpoint(PeriodicCallback):
+    """Save the model every ``every`` env steps into ``folder/step_<n>`` (see :func:`save_checkpoint`).
+
+    :param folder: the stage's checkpoint folder
+    :param every: env steps between checkpoints
+    :param selection: the stage's model selection, whose state each checkpoint carries
+    :param keep: checkpoints kept (older ones are removed)
+    """
+
+    def __init__(self, folder: Path, every: int, selection: BestModelSelection | None = None, keep: int = 2) -> None:
+        super().__init__(every)
+        self.folder, self.selection, self.keep = folder, selection, keep
+        self.collecting = False
+        self._rollout_start = 0
+
+    def _on_rollout_start(self) -> None:
+        self._rollout_start = self.model.num_timesteps
+        self.collecting = True
+        super()._on_rollout_start()
+
+    def _on_rollout_end(self) -> None:
+        self.collecting = False
+
+    def fire(self) -> Path:
+        return save_checkpoint(self.model, self.folder, self.selection, self.keep)
+
+    def save_interrupted(self) -> Path | None:
+        """After Ctrl-C: a checkpoint of the weights as they were at the interrupted rollout's start (its steps,
+        not yet learned from, are not counted), or nothing when the interrupt came during an update."""
+        if not self.collecting:
+            return None
+        self.model.num_timesteps = self._rollout_start
+        for learner in getattr(self.model, "learners", {}).values():
+            learner.num_timesteps = self._rollout_start
+        return self.fire()
+
+
+def checkpoint_record(checkpoint: Path) -> dict[str, Any]:
+    """``checkpoint.json`` of a checkpoint folder (``{}`` for a checkpoint written before it existed)."""
+    record = checkpoint / "checkpoint.json"
+    return read_json(record) if record.is_file() else {}
+
+
+def save_checkpoint(model, folder: Path, selection: BestModelSelection | None = None, keep: int = 2) -> Path:
+    """Save ``model`` into ``folder/step_<num_timesteps>``, complete before it is renamed in.
+
+    The checkpoint holds the model, ``checkpoint.json`` (the step, the :func:`weights_digest` and the
+    selection's state) and a copy of the selection's ``best/``. A checkpoint of the same step and weights
+    is kept as it is.
+    """
     folder.mkdir(parents=True, exist_ok=True)
-    final = folder / f"step_{model.num_timesteps}"
-    tmp = folder / f".tmp_step_{model.num_timesteps}_{os.getpid()}"
+    step, weights = int(model.num_timesteps), weights_digest(model)
+    final = folder / f"step_{step}"
+    if final.is_dir() and checkpoint_record(final).get("weights") == weights:
+        return final
+    tmp = temporary_name(final)
     shutil.rmtree(tmp, ignore_errors=True)
     save_model(model, tmp)
-    if final.exists():
-        shutil.rmtree(final)
-    os.replace(tmp, final)
-    for old in sorted(checkpoints(folder), key=lambda p: int(p.name.split("_")[1]))[:-keep]:
+    if selection is not None and selection.best is not None:
+        shutil.copytree(selection.best_folder, tmp / "best")
+    write_json(tmp / "checkpoint.json",
+               {"step": step, "weights": weights, "selection": selection.state() if selection else None})
+    replace_folder(tmp, final)
+    for old in checkpoints(folder)[:-keep]:
         shutil.rmtree(old, ignore_errors=True)
+    crash_point("checkpoint", step)
     return final
 
 
@@ -230,18 +330,15 @@ def checkpoints(folder: Path) -> list[Path]:
 # ---------------------------------------------------------------------- models
 def save_model(model, folder: Path) -> None:
     """Save a stage's model into ``folder``: the pair (plus ``.npz`` exports) or ``master.zip``."""
-    from hrl_highway.agents import ManeuverA2C, NumpyPolicy
-
     folder.mkdir(parents=True, exist_ok=True)
     if isinstance(model, ManeuverA2C):
         model.save(folder)
         for role in ROLES:
-            npz = folder / f"{role}.npz"
-            tmp = folder / f".{role}.{os.getpid()}.npz"
+            tmp = temporary_name(folder / role, ".npz")
             NumpyPolicy.from_model(model.learners[role]).save_npz(tmp)
-            os.replace(tmp, npz)
+            os.replace(tmp, folder / f"{role}.npz")
     else:
-        tmp = folder / f".master.{os.getpid()}.zip"
+        tmp = temporary_name(folder / "master", ".zip")
         model.save(tmp)
         os.replace(tmp, folder / "master.zip")
 
@@ -300,9 +397,6 @@ def master_learner(folder: Path) -> str:
 
 def load_stage_policy(run_dir: Path, stage: str):
     """The finished stage's deterministic policy: ``ManeuverNetworks`` or the master model."""
-    from hrl_highway.agents import NumpyPolicy
-    from hrl_highway.envs.maneuver_selection import ManeuverNetworks
-
     folder = run_dir / stage
     if stage == "master":
         return master_class(master_learner(folder)).load(folder / "master.zip", device="cpu")
@@ -323,6 +417,9 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
                 progress: bool = True, command: str | None = None) -> dict[str, Any]:
     """Train (or resume, or skip) one stage and evaluate it; return its ``done.json`` content.
 
+    The run folder is locked for the stage's duration (:class:`~hrl_highway.run_folder.RunFolderLock`):
+    a second writer refuses at once.
+
     :param stage: the stage's settings
     :param pipeline: the whole profile (written beside the stage for the record)
     :param run_dir: the run folder
@@ -330,10 +427,17 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
     :param progress: show a progress bar
     :param command: the command line to record
     """
+    command = command or shlex.join(sys.argv)
+    with RunFolderLock(run_dir, command):
+        return _train_stage(stage, pipeline, run_dir, force, progress, command)
+
+
+def _train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, force: bool, progress: bool,
+                 command: str) -> dict[str, Any]:
     folder = run_dir / stage.name
     if is_done(run_dir, stage.name):
         if not force:
-            return json.loads((folder / DONE).read_text())
+            return read_json(folder / DONE)
         aside = folder.with_name(f"{stage.name}.replaced-{time.strftime('%Y%m%d-%H%M%S')}")
         os.replace(folder, aside)
     check_prerequisites(run_dir, stage)
@@ -341,7 +445,7 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
     write_atomic(folder / "config.yaml", yaml.safe_dump(
         {"profile": pipeline.profile, "source": pipeline.source, "seed": pipeline.seed,
          "stage": {k: v for k, v in stage.__dict__.items()}}, sort_keys=False))
-    write_atomic(folder / "command.txt", (command or shlex.join(sys.argv)) + "\n")
+    write_atomic(folder / "command.txt", command + "\n")
     write_atomic(folder / "git_revision.txt", git_revision() + "\n")
     found = checkpoints(folder / "checkpoints")
     resume_from = found[-1] if found else None
@@ -349,12 +453,13 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
     model = build_model(stage, run_dir, pipeline.seed, resume_from)
     done_steps = model.num_timesteps
     remaining = max(stage.total_timesteps - done_steps, 0)
-    checkpoint = AtomicCheckpoint(folder / "checkpoints", stage.checkpoint_freq)
-    callbacks: list[BaseCallback] = [checkpoint]
     selection = None
     if stage.select_freq:
         selection = BestModelSelection(stage, run_dir, folder, stage.select_freq, stage.select_episodes, pipeline.seed)
-        callbacks.append(selection)
+        selection.restore(resume_from)
+    checkpoint = AtomicCheckpoint(folder / "checkpoints", stage.checkpoint_freq, selection)
+    # the selection first: a checkpoint at the same step carries that step's evaluation
+    callbacks: list[BaseCallback] = [c for c in (selection, checkpoint) if c is not None]
     if progress:
         callbacks.append(StageProgress(stage.name, stage.total_timesteps, done_steps))
     try:
@@ -362,41 +467,51 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
             model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=False,
                         tb_log_name=stage.name, log_interval=stage.log_interval)
     except KeyboardInterrupt:
-        checkpoint.fire()
+        checkpoint.save_interrupted()
         model.get_env().close()
         raise
+    # the final model, evaluated and checkpointed like the others
+    if selection is not None:
+        selection.init_callback(model)
+        selection.fire()
+    save_checkpoint(model, folder / "checkpoints", selection)
     if selection is None:
         save_model(model, folder)
     else:  # the last model stays in checkpoints/, the selected one becomes the stage's model
-        save_checkpoint(model, folder / "checkpoints")
-        selection.init_callback(model)
-        selection.fire()
-        for path in (folder / "best").iterdir():
-            shutil.copy2(path, folder / f".{path.name}.{os.getpid()}.tmp")
-            os.replace(folder / f".{path.name}.{os.getpid()}.tmp", folder / path.name)
+        for path in selection.best_folder.iterdir():
+            tmp = temporary_name(folder / path.name)
+            shutil.copy2(path, tmp)
+            os.replace(tmp, folder / path.name)
     model.get_env().close()
     trained = time.time() - started
     evaluation = evaluate_stage(stage, run_dir, pipeline.seed)
-    write_atomic(folder / "evaluation.json", json.dumps(evaluation, indent=2) + "\n")
+    write_json(folder / "evaluation.json", evaluation)
     record = {
         "stage": stage.name,
         "timesteps": int(model.num_timesteps),
-        "resumed_from": str(resume_from) if resume_from else None,
+        "resumed_from": str(resume_from.relative_to(folder)) if resume_from else None,
         "selected_step": selection.best["step"] if selection else int(model.num_timesteps),
+        "weights": selection.best["weights"] if selection else weights_digest(model),
         "train_seconds": round(trained, 1),
         "evaluation": evaluation,
     }
-    write_atomic(folder / DONE, json.dumps(record, indent=2) + "\n")
+    write_json(folder / DONE, record)
     return record
 
 
 def train_all(pipeline: PipelineConfig, run_dir: Path, force: bool = False, progress: bool = True,
               stages: list[str] | None = None, command: str | None = None) -> dict[str, dict[str, Any]]:
-    """Train every stage in order (skipping finished ones) and print the summary table."""
+    """Train every stage in order (skipping finished ones) and print the summary table.
+
+    The run folder stays locked from the first stage to the last.
+    """
+    check_run_dir(run_dir)
+    command = command or shlex.join(sys.argv)
     results = {}
-    for name in stages or list(STAGES):
-        results[name] = train_stage(pipeline.stages[name], pipeline, run_dir, force=force, progress=progress,
-                                    command=command)
+    with RunFolderLock(run_dir, command):
+        for name in stages or list(STAGES):
+            results[name] = train_stage(pipeline.stages[name], pipeline, run_dir, force=force, progress=progress,
+                                        command=command)
     print(summary_table(results))
     return results
 

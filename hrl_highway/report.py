@@ -16,7 +16,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -30,6 +29,7 @@ from hrl_highway.evaluation import (
     format_table,
     noise_sensitivity,
 )
+from hrl_highway.run_folder import display_path, read_json
 
 
 def _pct(value: float) -> str:
@@ -159,7 +159,7 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     out = Path(out)
     check_writable(out)
     data = out / "data"
-    source = "--run-dir " + str(run_dir) if run_dir else ""
+    source = "--run-dir " + display_path(run_dir) if run_dir else ""
     if refresh or not (data / "evaluation.json").is_file():
         evaluate(run_dir, data, tasks=tasks, maneuver_episodes=maneuver_episodes, seed=seed, workers=workers,
                  command=f"hrl-highway eval {source} --tasks {tasks} --maneuver-episodes {maneuver_episodes} "
@@ -168,8 +168,8 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
         noise_sensitivity(run_dir, data, episodes=noise_episodes, seed=seed, workers=workers,
                           command=f"hrl-highway noise {source} --episodes {noise_episodes} --seed {seed} "
                                   f"--out {data}".replace("  ", " "))
-    evaluation = json.loads((data / "evaluation.json").read_text())
-    noise_info = json.loads((data / "noise.json").read_text())
+    evaluation = read_json(data / "evaluation.json")
+    noise_info = read_json(data / "noise.json")
     task_rows = figures.read_csv(data / "tasks.csv")
     traces = figures.read_csv(data / "traces.csv")
     noise = figures.read_csv(data / "noise.csv")
@@ -196,10 +196,11 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
             curves_summary = final_table(runs)
             seeds = sorted({run.seed for run in runs})
             epochs = sorted({run.info.get("epochs") for run in runs})
-            handovers = sorted({run.info["handover"] for run in runs if run.info.get("handover")})
-            curves_note = (f"{len(runs)} finished runs in `{curves_dir}`: seeds {seeds}, epochs {epochs} of 1000 "
+            cwd = f"{Path.cwd().resolve()}/"  # runs recorded before their paths were made relative
+            handovers = sorted({run.info["handover"].replace(cwd, "") for run in runs if run.info.get("handover")})
+            curves_note = (f"{len(runs)} finished runs in `{display_path(curves_dir)}`: seeds {seeds}, epochs {epochs} of 1000 "
                            f"updates (32 learners: 320k env steps per epoch, 1 learner: 10k); lane changes hand "
-                           f"over to {'; '.join(handovers) or '-'}. Command: `hrl-highway curves --out {curves_dir} "
+                           f"over to {'; '.join(handovers) or '-'}. Command: `hrl-highway curves --out {display_path(curves_dir)} "
                            f"--seeds {len(seeds)} --epochs {epochs[-1]:g}` (the default, 3 seeds x 4 epochs, "
                            "takes about an hour).")
     lines = [
@@ -246,7 +247,7 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     if discussion.is_file():
         lines += ["## Discussion", "", discussion.read_text().strip(), ""]
     report = out / "REPORT.md"
-    from hrl_highway.pipeline import write_atomic
+    from hrl_highway.run_folder import write_atomic
 
     write_atomic(report, "\n".join(lines) + "\n")
     return report

@@ -21,6 +21,8 @@ import hrl_highway.envs  # noqa: F401
 from hrl_highway.agents import MaskableA2C
 from hrl_highway.cli import main
 from hrl_highway.config import STAGES
+from hrl_highway.pipeline import weights_digest
+from hrl_highway.run_folder import KILL_VARIABLE, RunFolderLock, is_temporary
 from hrl_highway.shipping import export_run
 
 
@@ -83,42 +85,121 @@ def test_missing_prerequisite_fails_at_once_naming_stage_and_command(tmp_path, c
     assert not (tmp_path / "lane_change_left" / "done.json").exists()
 
 
-def test_killed_stage_resumes_from_its_last_checkpoint(tmp_path):
+# ---------------------------------------------------------------------- kill and resume
+# A stage killed at chosen points (HRL_HIGHWAY_KILL_AT, never a timer) and resumed must end as if the kill
+# had not happened: its model selection holds exactly one evaluation per multiple of select_freq (and the
+# final model), each of the weights of the run that finished, never an entry of the discarded branch.
+RESUME_STAGE = "lane_keeping_left"
+RESUME_PROFILE = {"base": "smoke", "stages": {RESUME_STAGE: {
+    "total_timesteps": 1200, "checkpoint_freq": 400, "select_freq": 160}}}  # rollouts of 2 envs x 10 steps
+SELECTION_STEPS = [160, 320, 480, 640, 800, 960, 1120, 1200]
+
+
+def run_resume_stage(tmp_path, kill_at: str | None = None) -> subprocess.CompletedProcess:
+    """``hrl-highway train lane_keeping_left`` in a subprocess, SIGKILLed at ``kill_at`` if given."""
     profile = tmp_path / "resume.yaml"
-    profile.write_text(yaml.safe_dump({
-        "base": "smoke",
-        "stages": {"lane_keeping_left": {"total_timesteps": 6000, "checkpoint_freq": 400}},
-    }))
-    run_dir = tmp_path / "runs"
-    command = [sys.executable, "-m", "hrl_highway.cli", "train", "lane_keeping_left", "--profile", str(profile),
-               "--run-dir", str(run_dir), "--no-progress"]
-    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    checkpoints = run_dir / "lane_keeping_left" / "checkpoints"
-    deadline = time.time() + 120
-    while time.time() < deadline and not list(checkpoints.glob("step_*")):
-        time.sleep(0.2)
-    time.sleep(0.5)
-    os.kill(process.pid, signal.SIGKILL)
-    process.wait()
-    folder = run_dir / "lane_keeping_left"
-    assert not (folder / "done.json").exists() and not (folder / "lateral.zip").exists()
-    complete = sorted(int(p.name.split("_")[1]) for p in checkpoints.glob("step_*"))
-    assert complete and complete[-1] < 6000
-    for step in complete:  # every checkpoint that looks finished is a loadable pair
-        assert {p.name for p in (checkpoints / f"step_{step}").glob("*.zip")} == {"lateral.zip", "longitudinal.zip"}
-    result = subprocess.run(command, capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stderr
+    profile.write_text(yaml.safe_dump(RESUME_PROFILE))
+    env = {k: v for k, v in os.environ.items() if k != KILL_VARIABLE}
+    if kill_at:
+        env[KILL_VARIABLE] = kill_at
+    command = [sys.executable, "-m", "hrl_highway.cli", "train", RESUME_STAGE, "--profile", str(profile),
+               "--run-dir", str(tmp_path / "runs"), "--no-progress"]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300, env=env)
+    if kill_at:
+        assert result.returncode == -signal.SIGKILL, f"not killed at {kill_at}: {result.returncode} {result.stderr}"
+    else:
+        assert result.returncode == 0, result.stderr
+    return result
+
+
+def pair_digest(folder) -> str:
+    return weights_digest(*(A2C.load(folder / f"{role}.zip", device="cpu") for role in ("lateral", "longitudinal")))
+
+
+def selection_of(folder) -> dict:
+    return json.loads((folder / "selection.json").read_text())
+
+
+def assert_stage_consistent(run_dir) -> dict:
+    """The finished stage's selection, best model, checkpoints and record all describe one run."""
+    folder = run_dir / RESUME_STAGE
     done = json.loads((folder / "done.json").read_text())
-    assert done["resumed_from"].endswith(f"step_{complete[-1]}")
-    assert done["timesteps"] >= 6000
-    # the smoke profile selects the best model of this stage: the stage's model is the selected one, the
-    # last one is the final checkpoint, and the selection kept its history across the kill
-    assert A2C.load(folder / "lateral.zip", device="cpu").num_timesteps == done["selected_step"]
-    last = checkpoints / f"step_{done['timesteps']}"
-    assert A2C.load(last / "lateral.zip", device="cpu").num_timesteps == done["timesteps"]
-    history = json.loads((folder / "selection.json").read_text())["history"]
-    assert [entry["step"] for entry in history] == sorted({entry["step"] for entry in history})
-    assert history[0]["step"] <= complete[-1]  # evaluated before the kill, kept by the resumed run
+    selection = selection_of(folder)
+    history = selection["history"]
+    assert [entry["step"] for entry in history] == SELECTION_STEPS  # absolute cadence, nothing stale, final included
+    assert selection["best"] == max(history, key=lambda entry: entry["mean_return"])
+    assert done["selected_step"] == selection["best"]["step"] and done["timesteps"] == 1200
+    assert pair_digest(folder) == pair_digest(folder / "best") == selection["best"]["weights"] == done["weights"]
+    weights = {entry["step"]: entry["weights"] for entry in history}
+    kept = sorted((folder / "checkpoints").glob("step_*"), key=lambda p: int(p.name.split("_")[1]))
+    assert [p.name for p in kept] == ["step_800", "step_1200"]
+    for checkpoint in kept:  # one step number, one model: the checkpoint holds the weights evaluated at its step
+        record = json.loads((checkpoint / "checkpoint.json").read_text())
+        assert pair_digest(checkpoint) == record["weights"] == weights[record["step"]]
+        assert record["selection"]["history"] == [e for e in history if e["step"] <= record["step"]]
+    assert not [p for p in run_dir.rglob(".*") if is_temporary(p.name)]  # temporaries of the killed runs are gone
+    return done
+
+
+def test_kill_between_an_evaluation_and_the_next_checkpoint_drops_the_discarded_evaluation(tmp_path):
+    run_resume_stage(tmp_path, kill_at="evaluation:480")
+    folder = tmp_path / "runs" / RESUME_STAGE
+    assert not (folder / "done.json").exists() and not (folder / "lateral.zip").exists()
+    assert [p.name for p in (folder / "checkpoints").glob("step_*")] == ["step_400"]
+    stale = selection_of(folder)["history"]
+    assert [entry["step"] for entry in stale] == [160, 320, 480]  # 480 is past the checkpoint the run resumes from
+    run_resume_stage(tmp_path)
+    done = assert_stage_consistent(tmp_path / "runs")
+    assert done["resumed_from"] == "checkpoints/step_400"
+    resumed = {entry["step"]: entry["weights"] for entry in selection_of(folder)["history"]}
+    assert resumed[160] == stale[0]["weights"] and resumed[320] == stale[1]["weights"]  # kept from the checkpoint
+    assert resumed[480] != stale[2]["weights"]  # evaluated again, on the resumed run's weights
+
+
+def test_kill_during_the_best_model_swap_then_resume(tmp_path):
+    run_resume_stage(tmp_path, kill_at="folder_swap:best_160")  # the first evaluation installs the first best/
+    folder = tmp_path / "runs" / RESUME_STAGE
+    assert not (folder / "best").exists() and list(folder.glob(".tmp_best_*"))
+    run_resume_stage(tmp_path)
+    done = assert_stage_consistent(tmp_path / "runs")
+    assert done["resumed_from"] is None  # killed before the first checkpoint: the stage started again
+
+
+def test_two_kills_in_a_row_one_inside_the_restore_of_best(tmp_path):
+    run_resume_stage(tmp_path, kill_at="checkpoint:400")
+    folder = tmp_path / "runs" / RESUME_STAGE
+    assert [entry["step"] for entry in selection_of(folder)["history"]] == [160, 320]
+    # the resumed run dies while it puts the checkpoint's best/ back: the old one aside, the new one not in
+    run_resume_stage(tmp_path, kill_at="folder_swap:best")
+    assert not (folder / "best").exists() and list(folder.glob(".old_best_*"))
+    run_resume_stage(tmp_path, kill_at="evaluation:960")
+    assert [entry["step"] for entry in selection_of(folder)["history"]] == [160, 320, 480, 640, 800, 960]
+    run_resume_stage(tmp_path)
+    done = assert_stage_consistent(tmp_path / "runs")
+    assert done["resumed_from"] == "checkpoints/step_800"
+
+
+def test_a_second_writer_refuses_at_once_naming_the_holder(tmp_path):
+    run_dir = tmp_path / "runs"
+    with RunFolderLock(run_dir, "the test"):
+        started = time.time()
+        result = subprocess.run([sys.executable, "-m", "hrl_highway.cli", "train", "lane_keeping_left", "--profile",
+                                 "smoke", "--run-dir", str(run_dir), "--no-progress"],
+                                capture_output=True, text=True, timeout=120)
+        assert result.returncode == 2
+        assert f"run folder {run_dir} is locked by process {os.getpid()} (the test)" in result.stderr
+        assert "Traceback" not in result.stderr and time.time() - started < 60
+        assert not (run_dir / "lane_keeping_left").exists()
+    assert main(["train", "lane_keeping_left", "--profile", "smoke", "--run-dir", str(run_dir), "--no-progress"]) == 0
+
+
+def test_run_dir_that_is_a_file_is_one_line_error(tmp_path, capsys):
+    path = tmp_path / "runs"
+    path.write_text("not a folder")
+    assert main(["train-all", "--profile", "smoke", "--run-dir", str(path), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--run-dir {path} is a file" in err
+    assert path.read_text() == "not a folder"
 
 
 def test_model_selection_keeps_the_best_evaluated_model(smoke_run):

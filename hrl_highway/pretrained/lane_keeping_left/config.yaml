@@ -1,5 +1,5 @@
 profile: default
-source: /work/main/configs/default.yaml
+source: configs/default.yaml
 seed: 0
 stage:
   name: lane_keeping_left

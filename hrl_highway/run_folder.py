@@ -1,0 +1,203 @@
+"""Run-folder I/O: atomic files and folders, one writer per run folder, stale temporary files.
+
+Everything a stage writes goes through these functions, so that a kill at any point (``kill -9``
+included) leaves either the old or the new version of a file or folder under its final name, and
+temporary names that the next writer recognises and removes:
+
+- a temporary file or folder is named ``.tmp_*`` (or, for files written by the learners' own
+  ``save``, ``.*.tmp``); a folder moved aside before its removal is named ``.old_*``;
+- :class:`RunFolderLock` is an OS-level lock (``fcntl.flock``) on ``<run folder>/.lock``, released
+  by the kernel when its process dies; a second writer refuses at once, naming the holder. Readers
+  (``eval``, ``report``) take no lock.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import shutil
+from pathlib import Path
+from typing import Any
+
+LOCK_FILE = ".lock"
+
+
+class RunFolderError(RuntimeError):
+    """A run folder cannot be used (not a folder, locked by another writer, a record unreadable)."""
+
+
+# ---------------------------------------------------------------------- files
+def temporary_name(path: Path, suffix: str = "") -> Path:
+    """A temporary sibling of ``path``, unique to this process, that :func:`remove_stale_temporaries` knows.
+
+    :param path: the final name
+    :param suffix: appended last (for writers that add their own suffix unless given one, as ``np.savez``)
+    """
+    return path.with_name(f".tmp_{path.name}_{os.getpid()}{suffix}")
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file renamed over it (fsynced first)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temporary_name(path)
+    tmp.write_text(text)
+    with open(tmp, "rb+") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def write_json(path: Path, data: Any) -> None:
+    """Write ``data`` as indented JSON, atomically."""
+    write_atomic(path, json.dumps(data, indent=2) + "\n")
+
+
+def read_json(path: Path) -> Any:
+    """Read a JSON record of a run folder.
+
+    :raises FileNotFoundError: if ``path`` is missing
+    :raises RunFolderError: naming the file if it is not valid JSON (truncated, edited by hand)
+    """
+    try:
+        return json.loads(Path(path).read_text())
+    except json.JSONDecodeError as error:
+        raise RunFolderError(f"{path} is not valid JSON ({error}); remove or repair it") from None
+
+
+def replace_folder(new: Path, final: Path, crash_label: str | None = None) -> None:
+    """Install the complete folder ``new`` under the name ``final``.
+
+    The old ``final`` (if any) is renamed aside first and removed after ``new`` is renamed in, so a kill
+    leaves the old or the new folder under ``final``, or none of them (never a half-written one); the
+    aside copy is a ``.old_*`` name that the next writer removes.
+
+    :param new: the complete new folder (a temporary name beside ``final``)
+    :param final: the folder's name
+    :param crash_label: the label of this swap's kill point (default: ``final``'s name), see :func:`crash_point`
+    """
+    aside = final.with_name(f".old_{final.name}_{os.getpid()}")
+    if aside.exists():
+        shutil.rmtree(aside)
+    if final.exists():
+        os.replace(final, aside)
+    crash_point("folder_swap", crash_label or final.name)
+    os.replace(new, final)
+    shutil.rmtree(aside, ignore_errors=True)
+
+
+def copy_folder(source: Path, final: Path) -> None:
+    """Copy the folder ``source`` to ``final`` through a temporary copy and :func:`replace_folder`."""
+    tmp = temporary_name(final)
+    shutil.rmtree(tmp, ignore_errors=True)
+    shutil.copytree(source, tmp)
+    replace_folder(tmp, final)
+
+
+def is_temporary(name: str) -> bool:
+    """Whether ``name`` is a temporary or aside name of this module or of the learners' ``save``."""
+    return name.startswith((".tmp_", ".old_")) or (name.startswith(".") and name.endswith(".tmp"))
+
+
+def remove_stale_temporaries(run_dir: Path) -> list[Path]:
+    """Remove every temporary file or folder under ``run_dir`` (call it holding the run folder's lock:
+    then no live process owns one). Returns what was removed."""
+    removed = []
+    for root, dirs, files in os.walk(run_dir):
+        for name in list(dirs):
+            if is_temporary(name):
+                shutil.rmtree(Path(root) / name, ignore_errors=True)
+                dirs.remove(name)
+                removed.append(Path(root) / name)
+        for name in files:
+            if is_temporary(name):
+                with contextlib.suppress(FileNotFoundError):
+                    os.remove(Path(root) / name)
+                removed.append(Path(root) / name)
+    return removed
+
+
+# ---------------------------------------------------------------------- the writer's lock
+class RunFolderLock:
+    """One writer per run folder: an exclusive ``flock`` on ``<run_dir>/.lock``, held while in use.
+
+    Re-entrant within a process (``train-all`` holds it and each stage takes it again). On entry,
+    temporary files left by dead writers are removed.
+
+    :param run_dir: the run folder (created if missing)
+    :param command: what the holder is doing, written into the lock file for the refusal message
+    """
+
+    _held: dict[Path, tuple[int, int]] = {}  # resolved folder -> (file descriptor, depth)
+
+    def __init__(self, run_dir: Path, command: str = "") -> None:
+        self.run_dir = Path(run_dir)
+        self.command = command
+
+    def __enter__(self) -> RunFolderLock:
+        check_run_dir(self.run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        key = self.run_dir.resolve()
+        if key in self._held:
+            fd, depth = self._held[key]
+            self._held[key] = (fd, depth + 1)
+            return self
+        path = self.run_dir / LOCK_FILE
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 4096, 0).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise RunFolderError(
+                f"run folder {self.run_dir} is locked by {holder}; wait for it to finish or use another --run-dir"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"process {os.getpid()} ({self.command or 'hrl-highway'})\n".encode(), 0)
+        self._held[key] = (fd, 1)
+        remove_stale_temporaries(self.run_dir)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        key = self.run_dir.resolve()
+        fd, depth = self._held[key]
+        if depth > 1:
+            self._held[key] = (fd, depth - 1)
+            return
+        del self._held[key]
+        os.ftruncate(fd, 0)
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
+
+
+def check_run_dir(run_dir: Path) -> None:
+    """Fail naming ``run_dir`` if it exists and is not a folder."""
+    if Path(run_dir).exists() and not Path(run_dir).is_dir():
+        raise RunFolderError(f"--run-dir {run_dir} is a file, not a folder; give a folder (created if missing)")
+
+
+# ---------------------------------------------------------------------- kill points for tests
+KILL_VARIABLE = "HRL_HIGHWAY_KILL_AT"
+
+
+def crash_point(event: str, label: object) -> None:
+    """Test hook: ``SIGKILL`` this process when ``HRL_HIGHWAY_KILL_AT`` names ``event:label``.
+
+    The variable holds comma-separated ``event:label`` items, e.g. ``evaluation:480`` (right after the
+    selection evaluation at step 480 is recorded), ``checkpoint:400`` (right after checkpoint 400 is
+    complete) or ``folder_swap:best`` (inside the swap of ``best/``, with the old folder moved aside and
+    the new one not yet in). Kill points let the resume tests kill at chosen points, never by timing.
+    """
+    wanted = os.environ.get(KILL_VARIABLE)
+    if wanted and f"{event}:{label}" in wanted.split(","):
+        os.kill(os.getpid(), 9)
+
+
+def display_path(path: str | os.PathLike) -> str:
+    """``path`` as a record written into a file shows it: relative to the working folder (the repository, for
+    ``make``) when it lies inside it, so no record carries a path of the machine it was made on."""
+    path = Path(path)
+    if path.is_absolute():
+        with contextlib.suppress(ValueError):
+            return str(path.resolve().relative_to(Path.cwd().resolve()))
+    return str(path)
