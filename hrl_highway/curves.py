@@ -85,7 +85,7 @@ from typing import Any
 import numpy as np
 
 from hrl_highway.config import StageConfig, load_config
-from hrl_highway.run_folder import display_path, write_atomic
+from hrl_highway.run_folder import RunFolderLock, write_atomic
 from hrl_highway.stats import mean_and_interval, t_critical  # noqa: F401  (t_critical: part of this API)
 
 #: Learner roles and the paper's names of their policy networks
@@ -151,10 +151,10 @@ def resolve_handover(stage: str, handover_policy: str | os.PathLike | None) -> t
         folder = Path(handover_policy).resolve()
         if not (folder / needed).is_dir():
             raise FileNotFoundError(f"hand-over run folder {folder} has no {needed}/ (the {stage} hand-over needs it)")
-        return str(folder), f"trained networks {display_path(folder / needed)}"
+        return str(folder), f"trained networks {folder / needed}"
     shipped = pretrained_folder() / needed
     if shipped.is_dir():
-        return None, f"shipped networks {display_path(shipped)}"
+        return None, f"shipped networks {shipped}"
     return None, "stand-in LaneKeepingController (no shipped networks)"
 
 
@@ -304,18 +304,19 @@ def run_curves(
             say(f"curves: {stage} hands over to the {handover}")
     to_train = {folder: index for index, (_, folder) in enumerate(missing, start=1)}
     records = []
-    for run, folder in planned:
-        trained = folder in to_train
-        if trained:
-            index = to_train[folder]
-            say(f"[{index}/{len(missing)}] {run['stage']} n{run['n_envs']} seed{run['seed']}: {run['epochs']:g} epochs = "
-                f"{run['updates']:,} updates = {run['updates'] * run['n_envs'] * run['n_steps']:,} env steps")
-            done = train_run(run, folder, progress=progress)
-            say(f"[{index}/{len(missing)}] done in {done['train_seconds']:.0f} s ({done['updates_per_second']:.1f} "
-                f"updates/s, {done['env_steps_per_second']:,.0f} env steps/s)")
-        else:
-            done = json.loads((folder / DONE_FILE).read_text())
-        records.append({**run, "folder": str(folder), "trained": trained, **done})
+    with RunFolderLock(out, "hrl-highway curves"):  # one writer per experiment folder
+        for run, folder in planned:
+            trained = folder in to_train
+            if trained:
+                index = to_train[folder]
+                say(f"[{index}/{len(missing)}] {run['stage']} n{run['n_envs']} seed{run['seed']}: {run['epochs']:g} epochs = "
+                    f"{run['updates']:,} updates = {run['updates'] * run['n_envs'] * run['n_steps']:,} env steps")
+                done = train_run(run, folder, progress=progress)
+                say(f"[{index}/{len(missing)}] done in {done['train_seconds']:.0f} s ({done['updates_per_second']:.1f} "
+                    f"updates/s, {done['env_steps_per_second']:,.0f} env steps/s)")
+            else:
+                done = json.loads((folder / DONE_FILE).read_text())
+            records.append({**run, "folder": str(folder), "trained": trained, **done})
     return records
 
 

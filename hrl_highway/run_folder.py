@@ -101,11 +101,14 @@ def is_temporary(name: str) -> bool:
 
 def remove_stale_temporaries(run_dir: Path) -> list[Path]:
     """Remove every temporary file or folder under ``run_dir`` (call it holding the run folder's lock:
-    then no live process owns one). Returns what was removed."""
+    then no live process owns one), except inside nested run folders (with a lock file of their own, such as
+    ``runs/curves``), which another process may be writing. Returns what was removed."""
     removed = []
     for root, dirs, files in os.walk(run_dir):
         for name in list(dirs):
-            if is_temporary(name):
+            if (Path(root) / name / LOCK_FILE).exists():
+                dirs.remove(name)
+            elif is_temporary(name):
                 shutil.rmtree(Path(root) / name, ignore_errors=True)
                 dirs.remove(name)
                 removed.append(Path(root) / name)

@@ -57,10 +57,15 @@ def test_taking_the_lock_removes_temporaries_of_dead_writers_only(tmp_path):
     kept[0].mkdir()
     kept[1].mkdir()
     kept[2].write_text("{}")
+    nested = tmp_path / "curves" / ".tmp_run.json_456"  # a nested run folder, which its own writer owns
+    nested.parent.mkdir()
+    nested.write_text("{")
+    (tmp_path / "curves" / ".lock").write_text("")
     with RunFolderLock(tmp_path):
         pass
     assert sorted(p.name for p in tmp_path.rglob("*")) == sorted(
-        ["lane_keeping_left", "checkpoints", "step_200", "best", "selection.json", ".lock"])
+        ["lane_keeping_left", "checkpoints", "step_200", "best", "selection.json", ".lock", "curves", nested.name,
+         ".lock"])
     assert remove_stale_temporaries(tmp_path) == []
 
 
