@@ -271,24 +271,63 @@ class NumpyPolicy:
         :param dtype: Floating point type of the computation; default: the dtype of the stored weights, but
             float32 for weights stored in half precision
         :return: The numpy policy
+        :raises FileNotFoundError: if there is no such file
+        :raises ValueError: naming the file, if it is not a readable NumpyPolicy export (truncated, corrupt,
+            another kind of file, missing or inconsistent arrays, unsupported format version)
         """
-        with np.load(path, allow_pickle=False) as f:
-            version = int(f["format_version"])
-            if version != NPZ_FORMAT_VERSION:
-                raise ValueError(f"Unsupported NumpyPolicy npz format version {version}")
-            n_layers = int(f["n_layers"])
-            weights = [f[f"weight_{i}"] for i in range(n_layers)]
-            biases = [f[f"bias_{i}"] for i in range(n_layers)]
+
+        def unreadable(reason: str | BaseException) -> ValueError:
+            if isinstance(reason, BaseException):
+                reason = f"{type(reason).__name__}: {reason}" if str(reason) else type(reason).__name__
+            return ValueError(f"{os.fspath(path)}: not a readable NumpyPolicy export ({reason})")
+
+        # Any error while reading means a damaged or foreign file: zipfile.BadZipFile, EOFError, zlib.error,
+        # KeyError, NotImplementedError (an unknown compression), ValueError (pickled data), OSError, ...
+        try:
+            loaded = np.load(path, allow_pickle=False)
+        except FileNotFoundError:
+            raise
+        except Exception as error:
+            raise unreadable(error) from None
+        if not isinstance(loaded, np.lib.npyio.NpzFile):
+            raise unreadable("a single .npy array, not an .npz archive")
+        try:
+            with loaded as f:
+                arrays = {name: f[name] for name in f.files}  # reads (and CRC-checks) every member here
+        except Exception as error:
+            raise unreadable(error) from None
+        try:
+            version = int(arrays["format_version"])
+        except KeyError:
+            raise unreadable("no array 'format_version'") from None
+        except (TypeError, ValueError) as error:
+            raise unreadable(f"format_version: {error}") from None
+        if version != NPZ_FORMAT_VERSION:
+            raise unreadable(f"format version {version}, supported: {NPZ_FORMAT_VERSION}")
+        try:
+            n_layers = int(arrays["n_layers"])
+            weights = [arrays[f"weight_{i}"] for i in range(n_layers)]
+            biases = [arrays[f"bias_{i}"] for i in range(n_layers)]
+            fields = dict(
+                activation=str(arrays["activation"]),
+                nvec=arrays["nvec"].tolist(),
+                obs_shape=arrays["obs_shape"].tolist(),
+                discrete=bool(arrays["discrete"]),
+                elu_alpha=float(arrays["elu_alpha"]),
+            )
+        except KeyError as error:
+            raise unreadable(f"no array {error.args[0]!r}") from None
+        except (TypeError, ValueError) as error:
+            raise unreadable(error) from None
+        try:
             return cls(
                 weights,
                 biases,
-                activation=str(f["activation"]),
-                nvec=f["nvec"].tolist(),
-                obs_shape=f["obs_shape"].tolist(),
-                discrete=bool(f["discrete"]),
-                elu_alpha=float(f["elu_alpha"]),
                 dtype=np.result_type(weights[0].dtype, np.float32) if dtype is None else dtype,
+                **fields,
             )
+        except (TypeError, ValueError, IndexError) as error:  # arrays that do not form a network
+            raise unreadable(error) from None
 
     # ------------------------------------------------------------------ inference
 

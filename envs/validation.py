@@ -1,34 +1,82 @@
 """Checks of env configuration values, so that bad input fails at construction.
 
 Each rule takes the key and the value and raises ``ValueError`` naming the key, what was given
-and what is allowed.
+and what is allowed (:class:`RuleError`, whose parts a caller can reword with a longer key path).
+
+Numeric rules reject NaN always, and ``inf`` / ``-inf`` unless the rule is made with ``allow_inf=True``
+(for a value where infinity means "no limit"; none of the env keys has one today).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import math
+from collections.abc import Callable, Mapping, Sequence
 from numbers import Integral, Real
-from typing import Any
+from typing import Any, NoReturn
 
 Rule = Callable[[str, Any], None]
 
 
-def _fail(key: str, value: Any, allowed: str) -> None:
-    raise ValueError(f"config key {key!r}: got {value!r}, allowed: {allowed}")
+class RuleError(ValueError):
+    """A value that breaks a rule: ``config key '<key>': got <value>, allowed: <allowed>``.
+
+    :param key: the key (or dotted key path, e.g. ``speed_limits.left``) of the value
+    :param value: what was given
+    :param allowed: what is allowed, in words
+    """
+
+    def __init__(self, key: str, value: Any, allowed: str) -> None:
+        super().__init__(key, value, allowed)  # all three in ``args``: the error survives pickling
+        self.key, self.value, self.allowed = key, value, allowed
+
+    def __str__(self) -> str:
+        return f"config key {self.key!r}: got {self.value!r}, allowed: {self.allowed}"
+
+
+def _fail(key: str, value: Any, allowed: str) -> NoReturn:
+    raise RuleError(key, value, allowed)
 
 
 def is_number(value: Any) -> bool:
+    """A real number, not a bool (NaN and infinities included)."""
     return isinstance(value, Real) and not isinstance(value, bool)
 
 
-def number(minimum: float | None = None, maximum: float | None = None, strict_minimum: bool = False) -> Rule:
-    """A real number (not a bool) within optional bounds."""
+def is_finite_number(value: Any) -> bool:
+    """A real number, not a bool, neither NaN nor infinite."""
+    return _is_allowed_number(value, allow_inf=False)
+
+
+def _is_allowed_number(value: Any, allow_inf: bool) -> bool:
+    if not is_number(value):
+        return False
+    if isinstance(value, Integral):  # always finite (and math.isnan fails on ints too large for a float)
+        return True
+    return not math.isnan(value) and (allow_inf or math.isfinite(value))
+
+
+def number(
+    minimum: float | None = None,
+    maximum: float | None = None,
+    strict_minimum: bool = False,
+    allow_inf: bool = False,
+) -> Rule:
+    """A real number (not a bool, not NaN) within optional bounds.
+
+    :param minimum: lower bound, if any
+    :param maximum: upper bound (inclusive), if any
+    :param strict_minimum: the lower bound is exclusive
+    :param allow_inf: accept ``inf`` / ``-inf`` (within the bounds), for a value where infinity means
+        "no limit"; by default only finite numbers pass
+    """
     lo = "" if minimum is None else (f"> {minimum}" if strict_minimum else f">= {minimum}")
     hi = "" if maximum is None else f"<= {maximum}"
-    text = "a number" + (f" {lo}" if lo else "") + (f" and {hi}" if hi else "")
+    text = ("a number (inf allowed)" if allow_inf else "a finite number") + (f" {lo}" if lo else "") + (
+        f" and {hi}" if hi else ""
+    )
 
     def check(key: str, value: Any) -> None:
-        if not is_number(value):
+        if not _is_allowed_number(value, allow_inf):
             _fail(key, value, text)
         if minimum is not None and (value <= minimum if strict_minimum else value < minimum):
             _fail(key, value, text)
@@ -59,6 +107,8 @@ def choice(*options: str) -> Rule:
 
 
 def boolean() -> Rule:
+    """``True`` or ``False`` (not 0 or 1)."""
+
     def check(key: str, value: Any) -> None:
         if not isinstance(value, bool):
             _fail(key, value, "True or False")
@@ -66,10 +116,16 @@ def boolean() -> Rule:
     return check
 
 
-def interval(minimum: float | None = None, strict: bool = False) -> Rule:
-    """A pair ``[lower, upper]`` of numbers with ``lower <= upper`` (``<`` if ``strict``)."""
+def interval(minimum: float | None = None, strict: bool = False, allow_inf: bool = False) -> Rule:
+    """A pair ``[lower, upper]`` of numbers with ``lower <= upper`` (``<`` if ``strict``).
+
+    :param minimum: lower bound of ``lower``, if any
+    :param strict: ``lower < upper`` rather than ``lower <= upper``
+    :param allow_inf: accept infinite ends ("no limit"); by default both ends are finite, never NaN
+    """
     order = "<" if strict else "<="
-    text = f"a pair [lower, upper] of numbers with lower {order} upper" + (
+    kind = "numbers (inf allowed)" if allow_inf else "finite numbers"
+    text = f"a pair [lower, upper] of {kind} with lower {order} upper" + (
         f" and lower >= {minimum}" if minimum is not None else ""
     )
 
@@ -77,7 +133,7 @@ def interval(minimum: float | None = None, strict: bool = False) -> Rule:
         if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 2:
             _fail(key, value, text)
         lower, upper = value
-        if not (is_number(lower) and is_number(upper)):
+        if not (_is_allowed_number(lower, allow_inf) and _is_allowed_number(upper, allow_inf)):
             _fail(key, value, text)
         if lower > upper or (strict and lower == upper) or (minimum is not None and lower < minimum):
             _fail(key, value, text)
@@ -85,14 +141,18 @@ def interval(minimum: float | None = None, strict: bool = False) -> Rule:
     return check
 
 
-def pair(minimum: float) -> Rule:
-    """Two numbers, each at least ``minimum``."""
-    text = f"two numbers, each >= {minimum}"
+def pair(minimum: float, allow_inf: bool = False) -> Rule:
+    """Two numbers, each at least ``minimum``.
+
+    :param minimum: lower bound of both
+    :param allow_inf: accept ``inf`` ("no limit"); by default both are finite, never NaN
+    """
+    text = f"two {'numbers (inf allowed)' if allow_inf else 'finite numbers'}, each >= {minimum}"
 
     def check(key: str, value: Any) -> None:
         if not isinstance(value, Sequence) or isinstance(value, str) or len(value) != 2:
             _fail(key, value, text)
-        if not all(is_number(v) and v >= minimum for v in value):
+        if not all(_is_allowed_number(v, allow_inf) and v >= minimum for v in value):
             _fail(key, value, text)
 
     return check
@@ -119,6 +179,60 @@ def callable_or_none() -> Rule:
     return check
 
 
+def text() -> Rule:
+    """A non-empty string."""
+
+    def check(key: str, value: Any) -> None:
+        if not isinstance(value, str) or not value:
+            _fail(key, value, "a non-empty string")
+
+    return check
+
+
+def mapping(what: str = "a mapping") -> Rule:
+    """A mapping (a YAML ``{key: value}``); its entries are not checked.
+
+    :param what: what is allowed, in words (e.g. ``"a mapping of policy keyword arguments"``)
+    """
+
+    def check(key: str, value: Any) -> None:
+        if not isinstance(value, Mapping):
+            _fail(key, value, what)
+
+    return check
+
+
+def optional(rule: Rule, none_means: str) -> Rule:
+    """``None`` or a value that passes ``rule``.
+
+    :param rule: the rule of a value that is not ``None``
+    :param none_means: what ``None`` stands for, for the message (e.g. ``"no clipping"``)
+    """
+
+    def check(key: str, value: Any) -> None:
+        if value is None:
+            return
+        try:
+            rule(key, value)
+        except RuleError as error:
+            _fail(error.key, error.value, f"None ({none_means}) or {error.allowed}")
+
+    return check
+
+
+def none_only(reason: str) -> Rule:
+    """Only ``None``: for arguments that cannot be given in a configuration file (e.g. a class).
+
+    :param reason: why nothing else is allowed, for the message
+    """
+
+    def check(key: str, value: Any) -> None:
+        if value is not None:
+            _fail(key, value, f"None only ({reason})")
+
+    return check
+
+
 def anything() -> Rule:
     def check(key: str, value: Any) -> None:
         return None
@@ -133,7 +247,7 @@ def validate(config: dict, rules: dict[str, Rule], owner: str) -> None:
     :param rules: one rule per allowed key
     :param owner: name of the env, for the messages
     """
-    unknown = sorted(set(config) - set(rules))
+    unknown = sorted(set(config) - set(rules), key=str)  # key=str: a YAML key may be an int
     if unknown:
         raise ValueError(f"unknown config key(s) {unknown} for {owner}; allowed keys: {sorted(rules)}")
     for key, rule in rules.items():

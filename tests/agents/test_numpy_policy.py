@@ -1,5 +1,6 @@
 """Tests of :class:`hrl_highway.agents.numpy_policy.NumpyPolicy`: same actions as ``model.predict(deterministic=True)``."""
 
+import re
 import subprocess
 import sys
 import textwrap
@@ -183,6 +184,75 @@ def test_npz_in_half_precision_holds_the_rounded_weights_and_computes_in_float32
     full = np_policy.logits(obs)
     assert np.abs(loaded.logits(obs) - full).max() < 1e-2 * np.abs(full).max()  # about float16's 3 digits
     assert not np.array_equal(loaded.logits(obs), full)  # rounded, not copied
+
+
+def small_npz(tmp_path) -> tuple[NumpyPolicy, bytes]:
+    """A torch-free policy (17 -> 64 -> 18 logits) and the bytes of its ``.npz`` export."""
+    rng = np.random.default_rng(0)
+    policy = NumpyPolicy(
+        [rng.standard_normal((64, 17)).astype(np.float32), rng.standard_normal((18, 64)).astype(np.float32)],
+        [np.zeros(64, np.float32), np.zeros(18, np.float32)],
+        "elu",
+        nvec=[9, 9],
+        obs_shape=[17],
+        discrete=False,
+    )
+    policy.save_npz(tmp_path / "good.npz")
+    return policy, (tmp_path / "good.npz").read_bytes()
+
+
+def _flip_middle(data: bytes) -> bytes:
+    middle = len(data) // 2  # inside weight_0, the largest member: its CRC no longer matches
+    return data[:middle] + bytes([data[middle] ^ 0xFF]) + data[middle + 1 :]
+
+
+def _write_npz(path, **arrays) -> bytes:
+    np.savez(path, **arrays)
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("damage", "reason"),
+    [
+        pytest.param(lambda data, tmp: b"", "EOFError", id="empty"),
+        pytest.param(lambda data, tmp: data[: len(data) // 2], "BadZipFile", id="truncated"),
+        pytest.param(lambda data, tmp: data[:-10], "BadZipFile", id="truncated-end"),
+        pytest.param(lambda data, tmp: _flip_middle(data), "BadZipFile: Bad CRC-32", id="corrupt"),
+        pytest.param(lambda data, tmp: b"not a policy at all\n" * 10, "ValueError", id="text"),
+        pytest.param(lambda data, tmp: _write_npz(tmp / "x.npz", weights=np.ones(3)), "no array 'format_version'",
+                     id="foreign-npz"),
+        pytest.param(lambda data, tmp: _write_npz(tmp / "x.npz", format_version=np.array(1), n_layers=np.array(2)),
+                     "no array 'weight_0'", id="missing-array"),
+        pytest.param(lambda data, tmp: _write_npz(tmp / "x.npz", format_version=np.array(99)),
+                     "format version 99, supported: 1", id="future-version"),
+    ],
+)
+def test_unreadable_npz_is_a_value_error_naming_the_file(tmp_path, damage, reason) -> None:
+    _, data = small_npz(tmp_path)
+    path = tmp_path / "lateral.npz"
+    path.write_bytes(damage(data, tmp_path))
+    with pytest.raises(ValueError, match=rf"^{re.escape(str(path))}: not a readable NumpyPolicy export \(.*"
+                                         rf"{re.escape(reason)}") as error:
+        NumpyPolicy.load_npz(path)
+    assert "\n" not in str(error.value)
+
+
+def test_npz_with_arrays_that_do_not_chain_or_a_plain_npy_is_a_value_error(tmp_path) -> None:
+    policy, _ = small_npz(tmp_path)
+    with np.load(tmp_path / "good.npz", allow_pickle=False) as f:
+        arrays = dict(f)
+    arrays["weight_1"] = arrays["weight_1"][:, :10]
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(ValueError, match=r"bad\.npz: not a readable NumpyPolicy export \(ValueError: Layer 1"):
+        NumpyPolicy.load_npz(tmp_path / "bad.npz")
+    np.save(tmp_path / "array.npy", np.ones(3))
+    with pytest.raises(ValueError, match=r"array\.npy: not a readable NumpyPolicy export \(a single \.npy array"):
+        NumpyPolicy.load_npz(tmp_path / "array.npy")
+
+
+def test_missing_npz_stays_file_not_found(tmp_path) -> None:
+    with pytest.raises(FileNotFoundError, match="nowhere.npz"):
+        NumpyPolicy.load_npz(tmp_path / "nowhere.npz")
 
 
 def test_from_zip_equals_from_model(tmp_path) -> None:

@@ -2,10 +2,41 @@
 
 from __future__ import annotations
 
+import math
+import pickle
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from env_helpers import DRIVING_TASK, LANE_CHANGE_LEFT, LANE_KEEPING, SCENARIOS, make
+from gymnasium.envs.registration import load_env_creator
+
+from hrl_highway.envs import validation as check
+from hrl_highway.envs.driving_task import DrivingTaskEnv
+
+MANEUVER_SELECTION = "hrl_highway/ManeuverSelection-v0"
+NAN, INF = float("nan"), float("inf")
+
+
+def non_finite_configs():
+    """``(env_id, config, key)``: NaN or an infinity in each numeric config key of every env, including the
+    options env (render keys excepted: they are highway-env's and not checked)."""
+    for env_id in (*SCENARIOS, MANEUVER_SELECTION):
+        defaults = load_env_creator(gym.spec(env_id).entry_point).default_config()
+        for key, default in defaults.items():
+            if key in DrivingTaskEnv._RENDER_KEYS:
+                continue
+            if isinstance(default, float):
+                values = [(key, NAN), (key, INF), (key, -INF)]
+            elif isinstance(default, list) and len(default) == 2 and all(isinstance(v, float) for v in default):
+                values = [(key, [NAN, default[1]]), (key, [default[0], INF]), (key, [-INF, default[1]])]
+            elif key == "speed_limits":
+                values = [(f"{key}.left", {**default, "left": [default["left"][0], bad]}) for bad in (NAN, INF)]
+            else:
+                continue
+            for name, value in values:
+                yield pytest.param(env_id, {key: value}, name, id=f"{env_id.split('/')[1]}-{name}-{value!r}")
 
 
 @pytest.mark.parametrize(
@@ -31,6 +62,59 @@ def test_bad_config_fails_at_construction_naming_the_key(env_id, config, key):
     with pytest.raises(ValueError, match=key.replace(".", r"\.")) as error:
         gym.make(env_id, config=config)
     assert "allowed" in str(error.value)
+
+
+@pytest.mark.parametrize(("env_id", "config", "key"), list(non_finite_configs()))
+def test_nan_and_infinity_fail_at_construction_naming_the_key(env_id, config, key):
+    """No env key takes an infinity as "no limit", so every numeric key rejects NaN and +-inf (the options env's
+    ``reward_scale: .nan`` used to give NaN rewards)."""
+    with pytest.raises(ValueError, match=rf"'{re.escape(key)}': got .*(nan|inf).*, allowed: ") as error:
+        gym.make(env_id, config=config)
+    assert "unknown config key" not in str(error.value)
+
+
+@pytest.mark.parametrize(
+    ("rule", "value", "allowed"),
+    [
+        (check.number(0.0), NAN, "a finite number >= 0.0"),
+        (check.number(0.0), np.float32("nan"), "a finite number >= 0.0"),
+        (check.number(0.0), INF, "a finite number >= 0.0"),
+        (check.number(0.0, 1.0), NAN, "a finite number >= 0.0 and <= 1.0"),
+        (check.number(0.0, allow_inf=True), NAN, "a number (inf allowed) >= 0.0"),
+        (check.number(0.0, allow_inf=True), -INF, "a number (inf allowed) >= 0.0"),
+        (check.interval(), [NAN, 1.0], "a pair [lower, upper] of finite numbers with lower <= upper"),
+        (check.interval(), [0.0, INF], "a pair [lower, upper] of finite numbers with lower <= upper"),
+        (check.interval(allow_inf=True), [NAN, INF], "a pair [lower, upper] of numbers (inf allowed)"),
+        (check.pair(50.0), [INF, 60.0], "two finite numbers, each >= 50.0"),
+        (check.pair(50.0, allow_inf=True), [NAN, 60.0], "two numbers (inf allowed), each >= 50.0"),
+    ],
+)
+def test_numeric_rules_reject_nan_and_infinity_unless_made_to_allow_infinity(rule, value, allowed):
+    with pytest.raises(ValueError, match=rf"^config key 'k': got .*, allowed: {re.escape(allowed)}"):
+        rule("k", value)
+
+
+def test_rules_made_with_allow_inf_accept_infinity():
+    check.number(0.0, allow_inf=True)("k", INF)
+    check.interval(allow_inf=True)("k", [-INF, INF])
+    check.pair(50.0, allow_inf=True)("k", [INF, 60.0])
+    with pytest.raises(ValueError, match=r"got -inf, allowed: a number \(inf allowed\) >= 0"):
+        check.number(0.0, allow_inf=True)("k", -INF)  # the bounds still hold
+
+
+def test_integers_too_large_for_a_float_are_finite_numbers():
+    check.number(0.0)("k", 10**400)  # math.isnan would raise OverflowError
+    assert check.is_finite_number(10**400) and not check.is_finite_number(NAN) and not check.is_finite_number(True)
+
+
+def test_rule_error_reads_as_before_and_survives_pickling():
+    """Env workers send their exceptions to the parent process pickled."""
+    with pytest.raises(check.RuleError) as error:
+        check.number(0.0)("noise_scale", NAN)
+    assert str(error.value) == "config key 'noise_scale': got nan, allowed: a finite number >= 0.0"
+    copy = pickle.loads(pickle.dumps(error.value))
+    assert isinstance(copy, ValueError) and str(copy) == str(error.value)
+    assert (copy.key, math.isnan(copy.value), copy.allowed) == ("noise_scale", True, "a finite number >= 0.0")
 
 
 def test_lane_other_than_left_or_right_is_rejected():
