@@ -176,6 +176,10 @@ class PrefixedLogger(Logger):
         """Does nothing: the target owns the output files."""
 
 
+#: the world's collision classes (``info["collision_kind"]``), logged per kind
+COLLISION_KINDS = ("rear_end", "hit_from_behind", "side")
+
+
 class ManeuverEpisodeStatistics:
     """
     Driving statistics of the training episodes, from the env's ``info`` dicts, logged under ``rollout/``:
@@ -185,7 +189,13 @@ class ManeuverEpisodeStatistics:
     * ``rollout/lane_departure_rate``: the same for ``info["lane_departure"]``;
     * ``rollout/lane_change_success_rate``: mean of ``info["success"]`` at the last step, over the last
       ``window`` episodes that report ``success`` (lane-change envs);
-    * ``rollout/mean_speed_kmh``: ``3.6 * info["speed"]`` averaged over all env steps since the last dump.
+    * ``rollout/mean_speed_kmh``: ``3.6 * info["speed"]`` averaged over all env steps since the last dump;
+    * ``rollout/collision_<kind>_rate`` for the world's collision classes ``rear_end``, ``hit_from_behind`` and
+      ``side`` (``info["collision_kind"]``, the failure taxonomy of the evaluations): the share of the last
+      ``window`` episodes whose first collision was of that kind;
+    * ``rollout/courteous_lane_change_success_rate``: the share of the last ``window`` lane-change episodes that
+      succeeded without forcing the new follower to brake harder than 2 m/s^2 or leaving a time gap under
+      0.5 s (``info["courteous"]``).
 
     A statistic is only logged once some episode (or step) reported its key.
 
@@ -198,6 +208,8 @@ class ManeuverEpisodeStatistics:
         self.crashes: deque[bool] = deque(maxlen=window)
         self.lane_departures: deque[bool] = deque(maxlen=window)
         self.successes: deque[bool] = deque(maxlen=window)
+        self.courteous_successes: deque[bool] = deque(maxlen=window)
+        self.collision_kinds: deque[str | None] = deque(maxlen=window)
         self.speed_sum = 0.0
         self.speed_count = 0
         self.reset_envs(n_envs)
@@ -211,6 +223,7 @@ class ManeuverEpisodeStatistics:
         # Per env: None while the episode reported no such key, else whether it happened at some step
         self._crashed: list[bool | None] = [None] * n_envs
         self._departed: list[bool | None] = [None] * n_envs
+        self._collision_kind: list[str | None] = [None] * n_envs
 
     def update(self, infos: list[dict[str, Any]], dones: np.ndarray) -> None:
         """
@@ -221,6 +234,8 @@ class ManeuverEpisodeStatistics:
             crashed = info.get("crashed")
             if crashed is not None:
                 self._crashed[idx] = bool(crashed) or bool(self._crashed[idx])
+            if self._collision_kind[idx] is None:
+                self._collision_kind[idx] = info.get("collision_kind")
             departed = info.get("lane_departure")
             if departed is not None:
                 self._departed[idx] = bool(departed) or bool(self._departed[idx])
@@ -231,12 +246,15 @@ class ManeuverEpisodeStatistics:
             if dones[idx]:
                 if self._crashed[idx] is not None:
                     self.crashes.append(self._crashed[idx])
+                    self.collision_kinds.append(self._collision_kind[idx])
                 if self._departed[idx] is not None:
                     self.lane_departures.append(self._departed[idx])
                 success = info.get("success")
                 if success is not None:
                     self.successes.append(bool(success))
-                self._crashed[idx] = self._departed[idx] = None
+                    if "courteous" in info:
+                        self.courteous_successes.append(bool(success) and bool(info["courteous"]))
+                self._crashed[idx] = self._departed[idx] = self._collision_kind[idx] = None
 
     def record(self, logger: Logger) -> None:
         """
@@ -250,6 +268,12 @@ class ManeuverEpisodeStatistics:
             logger.record("rollout/lane_departure_rate", float(np.mean(self.lane_departures)))
         if len(self.successes) > 0:
             logger.record("rollout/lane_change_success_rate", float(np.mean(self.successes)))
+        if len(self.courteous_successes) > 0:
+            logger.record("rollout/courteous_lane_change_success_rate", float(np.mean(self.courteous_successes)))
+        if len(self.collision_kinds) > 0:
+            for kind in COLLISION_KINDS:
+                logger.record(f"rollout/collision_{kind}_rate",
+                              sum(k == kind for k in self.collision_kinds) / len(self.collision_kinds))
         if self.speed_count > 0:
             logger.record("rollout/mean_speed_kmh", 3.6 * self.speed_sum / self.speed_count)
         self.speed_sum = 0.0

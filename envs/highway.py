@@ -277,6 +277,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
         self.noise = IndicatorNoise(c["noise_scale"], self.np_random)
         self._indicator_step = -1
         self._outcome_step = -1
+        self.collision_kind: str | None = None
         self._scan()
 
     # ------------------------------------------------------------------ dynamics
@@ -301,8 +302,18 @@ class TwoLaneHighwayEnv(AbstractEnv):
             y = self.road.lane_center(lane)
             for k in (front, back):
                 if k >= 0 and ego.overlaps(float(traffic.x[k]), y, CAR_LENGTH, CAR_WIDTH):
+                    if not (crashed or ego.crashed):
+                        self.collision_kind = self._collision_kind(lane, ahead=k == front)
                     crashed = True
         ego.crashed = ego.crashed or crashed
+
+    def _collision_kind(self, lane: int, ahead: bool) -> str:
+        """What the ego car's first collision was, with a car of ``lane`` ahead of or behind its centre:
+        ``rear_end`` (it ran into the car ahead in its own lane), ``hit_from_behind`` (the car behind in its
+        own lane ran into it) or ``side`` (a car of the other lane, which the ego car's body reached)."""
+        if lane != self.current_lane():
+            return "side"
+        return "rear_end" if ahead else "hit_from_behind"
 
     def refresh(self) -> None:
         """Recompute neighbours, collision state and indicators after editing the scene by hand."""
@@ -390,6 +401,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
         info = super()._info(obs, action)
         info["lane_departure"] = self.lane_departure()
         info["lane"] = self.current_lane()
+        info["collision_kind"] = self.collision_kind  # None unless crashed (see _collision_kind)
         return info
 
     def lane_departure(self) -> bool:

@@ -23,6 +23,7 @@ from pathlib import Path
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.controllers import LaneKeepingController
 from hrl_highway.envs.highway import IndicatorObservation, TwoLaneHighwayEnv
+from hrl_highway.envs.lane_change_safety import LaneChangeCourtesy
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 RUNNING, SUCCESS, FAILURE = "running", "success", "failure"
@@ -80,6 +81,7 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         self.completed = False
         self.handover_steps_driven = 0
         self.far_side_crossing = False
+        self.courtesy = LaneChangeCourtesy(self.TARGET_LANE)
 
     def _resolve_handover(self, value):
         """The handover policy for a config value (networks are loaded once and cached)."""
@@ -108,6 +110,10 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
     def _crossed_far_side(self) -> bool:
         y_left, _, y_right = self.road.line_y
         return self.vehicle.y > y_right if self.TARGET_LANE == LEFT else self.vehicle.y < y_left
+
+    def _advance(self) -> None:
+        super()._advance()
+        self.courtesy.update(self)  # every step of the change and of its hand-over
 
     def _simulate(self, action=None) -> None:
         super()._simulate(action)
@@ -150,6 +156,7 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         info["completed"] = self.completed
         if self.status != RUNNING or self._is_truncated():
             info["success"] = self.status == SUCCESS
+            info.update(self.courtesy.as_info())  # what the change did to its new neighbours
         return info
 
 

@@ -46,6 +46,13 @@ learner, an env checker) is driven as driving in lane, as highway-env's meta-act
 change towards a missing lane, and reported as ``info["maneuver_available"] = False``. It is not
 punished.
 
+Safety mask (beyond the paper, config ``mask: safe``): a lane change is also masked while the target
+lane's gaps fail MOBIL's safety criterion (:mod:`~hrl_highway.envs.lane_change_safety`), the way safe
+RL for lane changing masks actions (Mirchevska et al. 2018; Krasowski et al. 2020); ``mask: lanes`` (the
+default of the env and of ``configs/paper.yaml``) is the paper's. Every lane-change option reports what
+it did to its new neighbours: ``info["follower_max_braking"]``, ``min_time_gap_behind_s``,
+``min_time_gap_ahead_s`` and ``courteous``.
+
 Composition: the env owns a :class:`~hrl_highway.envs.driving_task.DrivingTaskEnv` (``env.task``)
 built from the driving task's config keys, which this env accepts flat beside its own; it shares the
 env's random generator, so ``reset(seed=...)`` fixes traffic, start, destination and sensing noise.
@@ -81,6 +88,7 @@ from hrl_highway.envs.driving_task import DrivingTaskEnv
 from hrl_highway.envs.highway import N_ACCELERATION, N_STEERING
 from hrl_highway.envs.indicators import NAMES, SUBSETS, box, from_network_input, network_input
 from hrl_highway.envs.lane_change import LaneChangeEnv
+from hrl_highway.envs.lane_change_safety import LaneChangeCourtesy, gap_acceptable
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 #: master actions, the paper's maneuvers
@@ -325,7 +333,9 @@ class ManeuverSelectionEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 40}
     #: this env's own config keys; all others belong to the driving task
     OWN_KEYS = ("maneuver_policies", "lane_keeping_duration", "lane_change_timeout", "lane_change_handover_steps",
-                "gamma", "reward_scale")
+                "gamma", "reward_scale", "mask")
+    #: values of config ``mask``: the paper's lane availability, or that and the gap-acceptance test
+    MASKS = ("lanes", "safe")
 
     def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
         super().__init__()
@@ -357,6 +367,9 @@ class ManeuverSelectionEnv(gym.Env):
                 "lane_change_handover_steps": LaneChangeEnv.default_config()["handover_steps"],
                 "gamma": 0.99,  # [-] per 40 Hz step, discount of the option's return (the master learner's)
                 "reward_scale": 1.0,  # [-] factor on the option's return (the learner's reward); infos stay unscaled
+                # which lane changes action_masks() allows: "lanes" (the paper: the one towards the other lane)
+                # or "safe" (that one only if it passes MOBIL's safety criterion, lane_change_safety.gap_acceptable)
+                "mask": "lanes",
             }
         )
         return config
@@ -372,6 +385,7 @@ class ManeuverSelectionEnv(gym.Env):
                 "lane_change_handover_steps": check.integer(0),
                 "gamma": _gamma_rule,
                 "reward_scale": check.number(0.0, strict_minimum=True),
+                "mask": check.choice(*cls.MASKS),
             }
         )
         return rules
@@ -427,9 +441,16 @@ class ManeuverSelectionEnv(gym.Env):
 
     # ------------------------------------------------------------------ masks, observations
     def action_masks(self) -> np.ndarray:
-        """Available maneuvers: driving in lane always, a left change in the right lane, a right change in the left lane."""
+        """Available maneuvers: driving in lane always, a left change in the right lane, a right change in the
+        left lane; with config ``mask: safe``, a lane change only while the target lane's gaps pass MOBIL's
+        safety criterion (:func:`~hrl_highway.envs.lane_change_safety.gap_acceptable`, on the noise-free state:
+        a safety layer beside the master, as the lane availability itself is exact)."""
         lane = self.task.current_lane()
-        return np.array([True, lane == RIGHT, lane == LEFT], dtype=bool)
+        masks = np.array([True, lane == RIGHT, lane == LEFT], dtype=bool)
+        if self.config["mask"] == "safe":
+            other = LEFT if lane == RIGHT else RIGHT
+            masks[LEFT_LANE_CHANGE if other == LEFT else RIGHT_LANE_CHANGE] &= gap_acceptable(self.task, other)
+        return masks
 
     def indicators(self) -> dict[str, float]:
         """The 26 noise-free indicators of the driving task, keyed by the state table's names."""
@@ -491,12 +512,15 @@ class ManeuverSelectionEnv(gym.Env):
         inner_action = None
         completed_at: int | None = None  # steps driven when a lane change completed; its hand-over follows
         handover = self.config["lane_change_handover_steps"]
+        courtesy = LaneChangeCourtesy(target) if maneuver != DRIVING_IN_LANE else None
         while end is None:
             inner_action = policy(
                 {"lateral": network_input(noisy, lateral_index), "longitudinal": network_input(noisy, longitudinal_index)}
             )
             task.time += dt
             task._simulate(inner_action)
+            if courtesy is not None:
+                courtesy.update(task)
             rewards.append(task.task_reward())
             if self.step_observer is not None:
                 self.step_observer(task, stage, rewards[-1])
@@ -541,6 +565,8 @@ class ManeuverSelectionEnv(gym.Env):
                 "maneuver_available": available,
             }
         )
+        if courtesy is not None:  # what the lane change (and its hand-over) did to its new neighbours
+            info.update(courtesy.as_info())
         if self.render_mode == "human":
             self.render()
         return self._observation(), discounted, terminated, truncated, info

@@ -55,6 +55,7 @@ import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.road import LANE_NAMES, LEFT
+from hrl_highway.failures import COURTESY_KEYS, FAILURES, classify_failure, failure_counts, failure_table_rows
 from hrl_highway.run_folder import display_path, write_atomic
 from hrl_highway.stats import mean_ci95
 
@@ -85,10 +86,10 @@ MANEUVERS: dict[str, tuple[str, dict[str, Any], tuple[str, ...]]] = {
 }
 #: columns of ``tasks.csv``, one row per driving task
 TASK_COLUMNS = (
-    "policy", "protocol", "task", "seed", "noise_scale", "reached_destination", "collision", "outcome",
-    "driving_time_s", "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "steps",
-    "decisions", "lane_change_attempts", "lane_change_timeouts", "lane_change_failures", "start_lane", "destination_lane",
-    "destination_distance_m",
+    "policy", "mask", "protocol", "task", "seed", "noise_scale", "reached_destination", "collision", "outcome",
+    "failure", "driving_time_s", "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "steps",
+    "decisions", "lane_change_attempts", "lane_change_timeouts", "lane_change_failures", "discourteous_lane_changes",
+    *COURTESY_KEYS, "start_lane", "destination_lane", "destination_distance_m",
 )
 #: 40 Hz steps after a lane change's completion within which a collision or a line crossing fails it: the
 #: lane-change scenarios' hand-over (SPEC section 4)
@@ -96,7 +97,7 @@ HANDOVER_STEPS: int = LaneChangeEnv.default_config()["handover_steps"]
 #: columns of ``maneuvers.csv``, one row per maneuver episode
 MANEUVER_COLUMNS = (
     "stage", "episode", "seed", "noise_scale", "steps", "collision", "lane_departure", "clean", "success",
-    "lane_change_duration_s", "mean_speed_kmh", "return",
+    "courteous_success", "failure", *COURTESY_KEYS, "lane_change_duration_s", "mean_speed_kmh", "return",
 )
 #: indicators (noise-free) kept per 40 Hz step in ``traces.csv``: the ego car and its four neighbours
 TRACE_INDICATORS = ("delta", "V", "A", "D_M", "D_LF", "V_LF", "D_LB", "V_LB", "D_RF", "V_RF", "D_RB", "V_RB", "D_D")
@@ -304,6 +305,8 @@ class TaskSetting:
     :param seed: the env's seed
     :param noise_scale: M
     :param trace: keep every 40 Hz step
+    :param mask: the options env's ``mask`` (``"lanes"`` or ``"safe"``) for ``hrl`` and ``rule``; ``None``: the
+        master stage's own (its ``config.yaml``), else the env's default
     """
 
     policy: str
@@ -312,6 +315,7 @@ class TaskSetting:
     seed: int
     noise_scale: float
     trace: bool = False
+    mask: str | None = None
 
 
 class _Tracer:
@@ -323,8 +327,10 @@ class _Tracer:
         self.speeds: list[float] = []
         self.rewards: list[float] = []
         self.rows: list[dict[str, Any]] = []
+        self.maneuver = ""  # the stage that drove the last step
 
     def __call__(self, sim, maneuver: str, reward: float) -> None:
+        self.maneuver = maneuver
         lane = sim.current_lane()
         self.lanes.append(lane)
         self.speeds.append(sim.vehicle.u * 3.6)
@@ -366,6 +372,7 @@ def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSe
     sim = simulation_env(env)
     start_lane, start_x, decisions = sim.current_lane(), float(sim.vehicle.x), 0
     attempts, timeouts, failures, completed_at = 0, 0, 0, None  # master-chosen lane changes; last completion step
+    courtesies: list[dict[str, Any]] = []  # of the changes that did not time out
     try:
         while True:
             obs, reward, terminated, truncated, info = env.step(act(obs, env))
@@ -378,6 +385,8 @@ def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSe
                 unsafe = info["option_end"] == "left_lane" or (
                     info["option_end"] == "terminated" and bool(info.get("crashed") or info.get("lane_departure")))
                 failures += unsafe
+                if info["option_end"] != "timeout":
+                    courtesies.append({k: info[k] for k in (*COURTESY_KEYS, "courteous")})
                 handed_over = not unsafe and (info["handover_steps"] > 0 or info["option_end"] == "completed")
                 completed_at = sim.steps - info["handover_steps"] if handed_over else None
             if terminated or truncated:
@@ -390,12 +399,15 @@ def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSe
             unwrapped.step_observer = None
     lanes = np.asarray(tracer.lanes)
     frequency = sim.config["simulation_frequency"]
+    reached = bool(info.get("reached_destination", False))
     row = {
-        "policy": setting.policy, "protocol": setting.protocol, "task": setting.task, "seed": setting.seed,
+        "policy": setting.policy, "mask": unwrapped.config["mask"] if options_env else "-",
+        "protocol": setting.protocol, "task": setting.task, "seed": setting.seed,
         "noise_scale": setting.noise_scale,
-        "reached_destination": bool(info.get("reached_destination", False)),
+        "reached_destination": reached,
         "collision": bool(info.get("crashed", False)),
         "outcome": _outcome(info, truncated),
+        "failure": classify_failure(info, tracer.maneuver, reached, truncated),
         "driving_time_s": sim.steps / frequency,
         "mean_speed_kmh": float(np.mean(tracer.speeds)),
         "total_reward": float(np.sum(tracer.rewards)),
@@ -406,12 +418,23 @@ def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSe
         "lane_change_attempts": attempts,
         "lane_change_timeouts": timeouts,
         "lane_change_failures": failures,
+        "discourteous_lane_changes": sum(not c["courteous"] for c in courtesies),
+        **_courtesy_extremes(courtesies),
         "start_lane": LANE_NAMES[start_lane],
         "destination_lane": LANE_NAMES[sim.destination_lane],
         "destination_distance_m": float(sim.destination_x - start_x),
     }
     trace = [{"policy": setting.policy, "protocol": setting.protocol, "task": setting.task, **r} for r in tracer.rows]
     return row, trace
+
+
+def _courtesy_extremes(courtesies: list[dict[str, Any]]) -> dict[str, Any]:
+    """The strongest follower braking and the smallest time gaps over a task's lane changes ("" without any)."""
+    if not courtesies:
+        return dict.fromkeys(COURTESY_KEYS, "")
+    return {"follower_max_braking": max(c["follower_max_braking"] for c in courtesies),
+            "min_time_gap_behind_s": min(c["min_time_gap_behind_s"] for c in courtesies),
+            "min_time_gap_ahead_s": min(c["min_time_gap_ahead_s"] for c in courtesies)}
 
 
 def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, episode: int, seed: int,
@@ -436,10 +459,15 @@ def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, epi
             break
     collision, departure = bool(info.get("crashed", False)), bool(info.get("lane_departure", False))
     frequency = sim.config["policy_frequency"]
+    lane_change = "success" in info
+    succeeded = bool(info["success"]) if lane_change else not (collision or departure)
     return {
         "stage": stage, "episode": episode, "seed": seed, "noise_scale": noise_scale, "steps": int(sim.steps),
         "collision": collision, "lane_departure": departure, "clean": not (collision or departure),
-        "success": bool(info["success"]) if "success" in info else "",
+        "success": succeeded if lane_change else "",
+        "courteous_success": succeeded and bool(info["courteous"]) if lane_change else "",
+        "failure": classify_failure(info, stage, succeeded, truncated),
+        **{k: info[k] if lane_change else "" for k in COURTESY_KEYS},
         "lane_change_duration_s": "" if completed_at is None else completed_at / frequency,
         "mean_speed_kmh": float(np.mean(speeds)), "return": total,
     }
@@ -450,8 +478,8 @@ _CACHE: dict[tuple, Any] = {}
 
 
 def _task_env_and_actor(run_dir: str, policy: str, protocol: str, noise_scale: float,
-                        overrides: dict[str, Any]) -> tuple[gym.Env, Callable]:
-    key = ("task", run_dir, policy, protocol, noise_scale, json.dumps(overrides, sort_keys=True))
+                        overrides: dict[str, Any], mask: str | None = None) -> tuple[gym.Env, Callable]:
+    key = ("task", run_dir, policy, protocol, noise_scale, json.dumps(overrides, sort_keys=True), mask)
     if key not in _CACHE:
         folder = Path(run_dir)
         env_id = TASK_POLICIES[policy][0]
@@ -466,6 +494,8 @@ def _task_env_and_actor(run_dir: str, policy: str, protocol: str, noise_scale: f
             from hrl_highway.envs.maneuver_selection import RuleBasedMaster
 
             config["maneuver_policies"] = str(folder)
+            if mask is not None:
+                config["mask"] = mask
             actor = masked_model_actor(load_master(folder)) if policy == "hrl" else RuleBasedMaster(**RULE_MASTER)
         _CACHE[key] = (gym.make(env_id, config=config), actor)
     return _CACHE[key]
@@ -492,7 +522,8 @@ def _run_job(job: tuple) -> tuple[str, Any]:
     ``("maneuver", run_dir, stage, episode, seed, noise_scale, overrides)``."""
     if job[0] == "task":
         _, run_dir, setting, overrides = job
-        env, actor = _task_env_and_actor(run_dir, setting.policy, setting.protocol, setting.noise_scale, overrides)
+        env, actor = _task_env_and_actor(run_dir, setting.policy, setting.protocol, setting.noise_scale, overrides,
+                                         setting.mask)
         return "task", drive_task(env, actor, setting)
     _, run_dir, stage, episode, seed, noise_scale, overrides = job
     env, policy = _maneuver_env_and_policy(run_dir, stage, noise_scale, overrides)
@@ -521,16 +552,18 @@ def _mean(values: Sequence[float]) -> float:
 
 def summarize_tasks(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per policy and protocol: tasks, rates and means (driving time over the tasks that reached the destination)."""
-    groups: dict[tuple[str, str], list[dict]] = {}
+    groups: dict[tuple[str, str, str], list[dict]] = {}
     for row in rows:
-        groups.setdefault((row["policy"], row["protocol"]), []).append(row)
+        groups.setdefault((row["policy"], row.get("mask", "-"), row["protocol"]), []).append(row)
     summary = []
-    for (policy, protocol), group in groups.items():
+    for (policy, mask, protocol), group in groups.items():
         reached = [r for r in group if r["reached_destination"]]
         attempts, timeouts, failures = (int(sum(r[f"lane_change_{k}"] for r in group))
                                         for k in ("attempts", "timeouts", "failures"))
+        judged = attempts - timeouts  # the changes whose courtesy was measured
+        discourteous = int(sum(r.get("discourteous_lane_changes", 0) for r in group))
         summary.append({
-            "policy": policy, "protocol": protocol, "tasks": len(group),
+            "policy": policy, "mask": mask, "protocol": protocol, "tasks": len(group),
             "reached_rate": _mean([r["reached_destination"] for r in group]),
             "collision_rate": _mean([r["collision"] for r in group]),
             "driving_time_s_reached": _mean([r["driving_time_s"] for r in reached]),
@@ -541,19 +574,25 @@ def summarize_tasks(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "lane_change_attempts": attempts,
             "lane_change_success_rate": 1.0 - (timeouts + failures) / attempts if attempts else float("nan"),
             "lane_change_failure_rate": failures / attempts if attempts else float("nan"),
+            "courteous_lane_change_rate": 1.0 - discourteous / judged if judged else float("nan"),
+            "failures": failure_counts(group),
         })
     return summary
 
 
-def paired_time_ratio(rows: list[dict[str, Any]], protocol: str) -> dict[str, float]:
+def paired_time_ratio(rows: list[dict[str, Any]], protocol: str, mask: str | None = None) -> dict[str, float]:
     """H-RL's driving time relative to the flat baseline's on the tasks of ``protocol`` that both reached.
+
+    :param mask: H-RL's rows of this ``mask`` only (``None``: the first mask of H-RL's rows)
 
     :return: ``pairs`` (tasks both reached), ``hrl_time_s``, ``flat_time_s`` (means over those) and
         ``time_saving`` = 1 - hrl / flat (the paper reports about 0.25)
     """
+    if mask is None:
+        mask = next((row.get("mask") for row in rows if row["policy"] == "hrl"), None)
     by_task: dict[int, dict[str, dict]] = {}
     for row in rows:
-        if row["protocol"] == protocol:
+        if row["protocol"] == protocol and (row["policy"] != "hrl" or row.get("mask") == mask):
             by_task.setdefault(row["task"], {})[row["policy"]] = row
     pairs = [(t["hrl"]["driving_time_s"], t["flat"]["driving_time_s"]) for t in by_task.values()
              if "hrl" in t and "flat" in t and t["hrl"]["reached_destination"] and t["flat"]["reached_destination"]]
@@ -580,6 +619,9 @@ def summarize_maneuvers(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "success_rate": _mean(successes) if successes else float("nan"),
             "lane_change_duration_s": _mean(durations),
             "mean_speed_kmh": _mean([r["mean_speed_kmh"] for r in group]),
+            "courteous_success_rate": _mean([r["courteous_success"] for r in group if r["courteous_success"] != ""])
+            if successes else float("nan"),
+            "failures": failure_counts(group),
         })
     return summary
 
@@ -614,7 +656,8 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
              protocols: Sequence[str] = ("paper", "random"), policies: Sequence[str] = tuple(TASK_POLICIES),
              maneuver_episodes: int = 20, maneuvers: Sequence[str] = tuple(MANEUVERS), noise_scale: float = 1.0,
              seed: int = 0, workers: int | None = None, traces: bool = True,
-             overrides: dict[str, Any] | None = None, command: str | None = None) -> dict[str, Any]:
+             overrides: dict[str, Any] | None = None, command: str | None = None,
+             masks: Sequence[str | None] = (None,)) -> dict[str, Any]:
     """Evaluate driving tasks and maneuvers; write ``tasks.csv``, ``maneuvers.csv``, ``traces.csv`` and
     ``evaluation.json`` into ``out`` and return the JSON's content.
 
@@ -634,13 +677,16 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     :param traces: keep every step of the first task of each policy and protocol in ``traces.csv``
     :param overrides: env config keys set on top of the stages' (e.g. a shorter ``duration`` for tests)
     :param command: the command line to record
+    :param masks: the options env's ``mask`` values to drive ``hrl`` and ``rule`` with (each a set of tasks on
+        the same seeds); ``None``: the master stage's own
     :raises EvaluationError: a needed stage is missing, ``out`` is not writable, an unknown name
     """
-    from hrl_highway.envs.maneuver_selection import pretrained_folder
+    from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, pretrained_folder
     from hrl_highway.pipeline import git_revision
 
     for name, values, allowed in (("protocol", protocols, PROTOCOLS), ("policy", policies, TASK_POLICIES),
-                                  ("maneuver", maneuvers, MANEUVERS)):
+                                  ("maneuver", maneuvers, MANEUVERS),
+                                  ("mask", [m for m in masks if m is not None], ManeuverSelectionEnv.MASKS)):
         unknown = [v for v in values if v not in allowed]
         if unknown:
             raise EvaluationError(f"unknown {name} {unknown}; allowed: {list(allowed)}")
@@ -658,11 +704,14 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     workers = workers or len(os.sched_getaffinity(0))
     overrides = dict(overrides or {})
     jobs: list[tuple] = []
+    masks = list(dict.fromkeys(masks)) or [None]
     for protocol in protocols:
         for policy in policies:
-            for task in range(tasks):
-                setting = TaskSetting(policy, protocol, task, seed + task, noise_scale, trace=traces and task == 0)
-                jobs.append(("task", str(folder), setting, overrides))
+            for mask in masks if policy != "flat" else [None]:
+                for task in range(tasks):
+                    setting = TaskSetting(policy, protocol, task, seed + task, noise_scale,
+                                          trace=traces and task == 0 and mask == masks[0], mask=mask)
+                    jobs.append(("task", str(folder), setting, overrides))
     for stage in maneuvers:
         for episode in range(maneuver_episodes):
             jobs.append(("maneuver", str(folder), stage, episode, seed + 100_000 + episode, noise_scale, overrides))
@@ -682,14 +731,14 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
         "git_revision": git_revision(),
         "settings": {"tasks": tasks, "protocols": list(protocols), "policies": list(policies),
                      "maneuver_episodes": maneuver_episodes, "maneuvers": list(maneuvers),
-                     "noise_scale": noise_scale, "seed": seed, "overrides": overrides,
+                     "noise_scale": noise_scale, "seed": seed, "overrides": overrides, "masks": masks,
                      "task_seeds": [seed, seed + tasks - 1] if tasks else [],
                      "maneuver_seeds": [seed + 100_000, seed + 100_000 + maneuver_episodes - 1]
                      if maneuver_episodes else []},
         "workers": workers,
         "seconds": round(elapsed, 1),
         "tasks": summarize_tasks(task_rows),
-        "hrl_vs_flat": {p: paired_time_ratio(task_rows, p) for p in protocols}
+        "hrl_vs_flat": {p: paired_time_ratio(task_rows, p, masks[0]) for p in protocols}
         if {"hrl", "flat"} <= set(policies) else {},
         "maneuvers": summarize_maneuvers(maneuver_rows),
     }
@@ -772,11 +821,14 @@ def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), sca
     return rows
 
 
-TASK_TABLE = ("policy", "protocol", "tasks", "reached_rate", "collision_rate", "driving_time_s_reached",
+TASK_TABLE = ("policy", "mask", "protocol", "tasks", "reached_rate", "collision_rate", "driving_time_s_reached",
               "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "lane_change_attempts",
-              "lane_change_success_rate", "lane_change_failure_rate")
+              "lane_change_success_rate", "lane_change_failure_rate", "courteous_lane_change_rate")
 MANEUVER_TABLE = ("stage", "episodes", "steps", "clean_rate", "collision_rate", "lane_departure_rate",
-                  "success_rate", "lane_change_duration_s", "mean_speed_kmh")
+                  "success_rate", "courteous_success_rate", "lane_change_duration_s", "mean_speed_kmh")
+#: the failure tables: the group's columns, then one count per class of :data:`~hrl_highway.failures.FAILURES`
+TASK_FAILURE_TABLE = ("policy", "mask", "protocol", "tasks", *FAILURES)
+MANEUVER_FAILURE_TABLE = ("stage", "episodes", *FAILURES)
 
 
 def report_tables(result: dict[str, Any]) -> str:
@@ -784,6 +836,8 @@ def report_tables(result: dict[str, Any]) -> str:
     parts = []
     if result["tasks"]:
         parts.append(format_table(result["tasks"], TASK_TABLE))
+        parts.append("failures per class (tasks):\n" + format_table(
+            failure_table_rows(result["tasks"], TASK_FAILURE_TABLE[:4]), TASK_FAILURE_TABLE))
     for protocol, pair in result.get("hrl_vs_flat", {}).items():
         if pair["pairs"]:
             parts.append(f"{protocol}: H-RL {pair['hrl_time_s']:.1f} s vs flat {pair['flat_time_s']:.1f} s on the "
@@ -792,13 +846,16 @@ def report_tables(result: dict[str, Any]) -> str:
             parts.append(f"{protocol}: no task reached by both H-RL and flat: no driving-time comparison")
     if result["maneuvers"]:
         parts.append(format_table(result["maneuvers"], MANEUVER_TABLE))
+        parts.append("failures per class (maneuver episodes):\n" + format_table(
+            failure_table_rows(result["maneuvers"], MANEUVER_FAILURE_TABLE[:2]), MANEUVER_FAILURE_TABLE))
     return "\n\n".join(parts)
 
 
 # ---------------------------------------------------------------------- command line
 def _eval_command(args: argparse.Namespace) -> int:
     result = evaluate(args.run_dir, args.out, args.tasks, args.protocols, args.policies, args.maneuver_episodes,
-                      args.maneuvers, args.noise_scale, args.seed, args.workers, command=args.command_line)
+                      args.maneuvers, args.noise_scale, args.seed, args.workers, command=args.command_line,
+                      masks=args.masks or (None,))
     print(report_tables(result))
     print(f"\n{', '.join(str(args.out / n) for n in ('tasks.csv', 'maneuvers.csv', 'traces.csv', 'evaluation.json'))}"
           f"  ({result['seconds']:.0f} s on {result['workers']} workers)")
@@ -849,6 +906,9 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.Argument
     parser.add_argument("--maneuvers", type=_names(MANEUVERS), default=list(MANEUVERS),
                         help=f"comma-separated, default all: {','.join(MANEUVERS)}")
     parser.add_argument("--noise-scale", type=float, default=1.0, help="M, sensing noise relative to training (default 1)")
+    parser.add_argument("--masks", type=_names(("lanes", "safe")), default=None,
+                        help="comma-separated master masks to drive hrl and rule with: lanes (the paper's), safe (also "
+                             "MOBIL's gap acceptance); default: the master stage's own")
     add_common_arguments(parser, Path("eval"))
     parser.set_defaults(func=_eval_command)
     return parser

@@ -21,7 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from hrl_highway.evaluation import (
+    MANEUVER_FAILURE_TABLE,
     MANEUVER_TABLE,
+    TASK_FAILURE_TABLE,
     TASK_TABLE,
     add_common_arguments,
     check_writable,
@@ -29,7 +31,19 @@ from hrl_highway.evaluation import (
     format_table,
     noise_sensitivity,
 )
+from hrl_highway.failures import failure_table_rows
 from hrl_highway.run_folder import display_path, read_json
+
+
+def _failure_lines(summary: list[dict[str, Any]], columns: tuple[str, ...], keys: int) -> list[str]:
+    """The failure taxonomy's table of a summary (nothing for an evaluation made before it existed)."""
+    if not summary or "failures" not in summary[0]:
+        return []
+    table = format_table(failure_table_rows(summary, columns[:keys]), columns)
+    return ["Failures per class (hrl_highway/failures.py: rear_end = the ego car ran into its leader, "
+            "side_lane_change = a side collision during a lane change or its hand-over, line_crossing = a lane "
+            "departure, timeout = time ran out, wrong_lane = the destination passed in the other lane):", "",
+            _markdown_table(table), ""]
 
 
 def _pct(value: float) -> str:
@@ -226,11 +240,13 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
               "Driving time over the tasks that reached the destination. "
               f"Command: `{evaluation['command']}` ({evaluation['seconds']:.0f} s on {evaluation['workers']} workers).",
               "", _markdown_table(format_table(evaluation["tasks"], TASK_TABLE)), "",
+              *_failure_lines(evaluation["tasks"], TASK_FAILURE_TABLE, 4),
               "## Maneuvers on their own", "",
               f"{evaluation['settings']['maneuver_episodes']} episodes each (seeds "
               f"{evaluation['settings']['maneuver_seeds']}); driving in lane runs up to 5000 steps (t_max), a "
               "lane change to its success or failure after the 200-step hand-over.", "",
               _markdown_table(format_table(evaluation["maneuvers"], MANEUVER_TABLE)), "",
+              *_failure_lines(evaluation["maneuvers"], MANEUVER_FAILURE_TABLE, 2),
               "## Noise sensitivity", "",
               f"Normalised reward = mean return at M / mean return at M = 0, {noise_info['settings']['episodes']} "
               f"episodes per network and M, 95 % interval over episodes of the one trained policy (the paper's is over "

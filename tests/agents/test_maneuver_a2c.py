@@ -212,6 +212,9 @@ def test_logged_keys_and_driving_statistics(tmp_path):
     assert float(last["rollout/crash_rate"]) == 0.25
     assert float(last["rollout/lane_departure_rate"]) == 0.5
     assert float(last["rollout/lane_change_success_rate"]) == 0.75
+    assert float(last["rollout/collision_rear_end_rate"]) == 0.25  # every crash of the toy env is a rear-end one
+    assert float(last["rollout/collision_side_rate"]) == 0.0
+    assert float(last["rollout/courteous_lane_change_success_rate"]) == 0.25  # successes (3 in 4) and courteous (1 in 2)
     assert float(last["rollout/mean_speed_kmh"]) == pytest.approx(25.0 * 3.6)
     assert float(last["rollout/ep_len_mean"]) == 5
     assert float(last["time/fps"]) > 0

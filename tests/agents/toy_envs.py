@@ -115,6 +115,7 @@ class ToyManeuverEnv(gym.Env):
         info: dict[str, Any] = {
             "rewards": {"lateral": r_lat, "longitudinal": r_lon},
             "crashed": crashed,
+            "collision_kind": "rear_end" if crashed else None,
             "lane_departure": self._t == 1 and self._is_every(self.lane_departure_period),
             "speed": self.speed,
         }
@@ -122,6 +123,7 @@ class ToyManeuverEnv(gym.Env):
             info["completed"] = last_step and not crashed
             if last_step:
                 info["success"] = not crashed
+                info["courteous"] = self._is_every(2)  # every other change imposes on its new follower
         self._targets = self.np_random.integers(N_ACTIONS, size=2)
         return self._observation(), r_lat + r_lon, crashed, last_step and not crashed, info
 

@@ -25,6 +25,7 @@ from hrl_highway.evaluation import (
     paired_time_ratio,
     summarize_tasks,
 )
+from hrl_highway.failures import FAILURES
 
 SHORT = {"duration": 120}  # 3 s tasks and episodes: the plumbing, not the driving
 
@@ -59,6 +60,15 @@ def test_csv_files_have_the_columns_and_one_row_per_task_and_episode(evaluated):
         for i in range(2))
     assert all(r["success"] in ("True", "False") for r in episodes if r["stage"].startswith("lane_change_"))
     assert all(r["success"] == "" for r in episodes if r["stage"].startswith("lane_keeping_"))
+    for row in tasks:  # one failure class for every task that did not reach its destination
+        assert (row["failure"] == "") == (row["reached_destination"] == "True")
+        assert row["failure"] == "" or row["failure"] in FAILURES
+        if row["collision"] == "True":
+            assert row["failure"] in ("rear_end", "hit_from_behind", "side_lane_change", "side_in_lane")
+    for row in episodes:
+        assert (row["failure"] == "") == (row["success" if row["stage"].startswith("lane_change_") else "clean"] == "True")
+        if row["stage"].startswith("lane_change_"):
+            assert float(row["follower_max_braking"]) >= 0.0 and row["courteous_success"] in ("True", "False")
     data = json.loads((out / "evaluation.json").read_text())
     assert data == json.loads(json.dumps(result))
     assert data["settings"]["task_seeds"] == [5, 7] and data["settings"]["maneuver_seeds"] == [100_005, 100_006]

@@ -1,0 +1,98 @@
+"""The world's collision classes, the safety mask's gap acceptance and the courtesy of lane changes."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from env_helpers import DRIVING_TASK, LANE_CHANGE_LEFT, make, scene
+
+from hrl_highway.envs.lane_change_safety import (
+    MAX_BRAKING_IMPOSED,
+    LaneChangeCourtesy,
+    gap_acceptable,
+    imposed_decelerations,
+)
+from hrl_highway.envs.maneuver_selection import stand_in_policies
+from hrl_highway.envs.road import LEFT, RIGHT
+
+CAR = 5.0  # [m] highway-env's car length: centres CAR apart touch
+
+
+@pytest.mark.parametrize(("cars", "ego_y_offset", "kind"), [
+    ([(RIGHT, 4.0, 25.0)], 0.0, "rear_end"),  # the car ahead in the ego car's lane
+    ([(RIGHT, -4.0, 25.0)], 0.0, "hit_from_behind"),  # the car behind in its lane
+    ([(LEFT, 1.0, 25.0)], -1.84, "side"),  # a car of the other lane, which the ego car's body reaches
+])
+def test_the_first_collision_is_classified_by_where_the_other_car_is(cars, ego_y_offset, kind):
+    env = make(DRIVING_TASK)
+    scene(env, cars, ego_y=env.road.lane_center(RIGHT) + ego_y_offset)
+    assert env.vehicle.crashed and env.collision_kind == kind
+    assert env._info(None)["collision_kind"] == kind
+    scene(env, [(RIGHT, 60.0, 25.0)], ego_lane=RIGHT)
+    env.collision_kind = None
+    env.refresh()
+    assert not env.vehicle.crashed and env._info(None)["collision_kind"] is None
+
+
+def test_gap_acceptance_is_mobils_safety_criterion_for_the_follower_and_the_ego_car():
+    env = make(DRIVING_TASK)
+    # free left lane within sensing: acceptable
+    scene(env, [(LEFT, 150.0, 30.0), (LEFT, -150.0, 30.0)], ego_lane=RIGHT, ego_speed=25.0)
+    assert gap_acceptable(env, LEFT)
+    # a fast car 10 m behind in the left lane would have to brake hard behind the ego car
+    scene(env, [(LEFT, 150.0, 30.0), (LEFT, -10.0 - CAR, 33.0)], ego_lane=RIGHT, ego_speed=25.0)
+    follower, _ = imposed_decelerations(env, LEFT)
+    assert follower > MAX_BRAKING_IMPOSED and not gap_acceptable(env, LEFT)
+    # a slow car 8 m ahead in the left lane: the ego car would have to brake hard behind it
+    scene(env, [(LEFT, 8.0 + CAR, 15.0), (LEFT, -150.0, 25.0)], ego_lane=RIGHT, ego_speed=30.0)
+    assert imposed_decelerations(env, LEFT)[1] > MAX_BRAKING_IMPOSED and not gap_acceptable(env, LEFT)
+    # a car beside the ego car: no gap at all
+    scene(env, [(LEFT, 1.0, 25.0)], ego_lane=RIGHT)
+    assert not gap_acceptable(env, LEFT)
+
+
+def test_the_safe_mask_masks_a_lane_change_into_an_unsafe_gap_and_the_lanes_mask_does_not():
+    masks = {}
+    for mask in ("lanes", "safe"):
+        env = gym.make("hrl_highway/ManeuverSelection-v0", config={"maneuver_policies": stand_in_policies(),
+                                                                  "start_lane": "right", "mask": mask})
+        env.reset(seed=0)
+        task = env.unwrapped.task
+        scene(task, [(LEFT, 150.0, 30.0), (LEFT, -10.0 - CAR, 33.0)], ego_lane=RIGHT, ego_speed=25.0)
+        masks[mask] = env.unwrapped.action_masks().tolist()
+        scene(task, [(LEFT, 150.0, 30.0), (LEFT, -150.0, 30.0)], ego_lane=RIGHT, ego_speed=25.0)
+        assert env.unwrapped.action_masks().tolist() == [True, True, False]  # a safe gap: allowed by both
+    assert masks == {"lanes": [True, True, False], "safe": [True, False, False]}
+    with pytest.raises(ValueError, match="'mask'.*'lanes' \\| 'safe'"):
+        gym.make("hrl_highway/ManeuverSelection-v0", config={"maneuver_policies": stand_in_policies(), "mask": "ttc"})
+
+
+def test_courtesy_records_the_new_followers_braking_and_the_time_gaps_while_in_the_target_lane():
+    env = make(DRIVING_TASK)
+    courtesy = LaneChangeCourtesy(LEFT)
+    scene(env, [(LEFT, 40.0 + CAR, 25.0), (LEFT, -20.0 - CAR, 30.0, -3.0)], ego_lane=RIGHT, ego_speed=25.0)
+    courtesy.update(env)  # still in its own lane: nothing to judge
+    assert courtesy.steps == 0 and courtesy.courteous
+    scene(env, [(LEFT, 40.0 + CAR, 25.0), (LEFT, -20.0 - CAR, 30.0, -3.0)], ego_y=1.0, ego_speed=25.0)
+    courtesy.update(env)
+    assert courtesy.steps == 1
+    assert courtesy.follower_max_braking == pytest.approx(3.0)
+    assert courtesy.min_time_gap_behind == pytest.approx(20.0 / 30.0)
+    assert courtesy.min_time_gap_ahead == pytest.approx(40.0 / 25.0)
+    assert not courtesy.courteous  # 3 m/s^2 of braking imposed
+    info = courtesy.as_info()
+    assert info["follower_max_braking"] == pytest.approx(3.0) and info["courteous"] is False
+
+
+def test_a_lane_change_episode_reports_its_courtesy_at_its_end():
+    env = gym.make(LANE_CHANGE_LEFT, config={"handover_policy": stand_in_policies()["lane_keeping_left"]})
+    env.reset(seed=3)
+    policy = stand_in_policies()["lane_change_left"]
+    obs, _ = env.reset(seed=3)
+    while True:
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        if terminated or truncated:
+            break
+    assert {"follower_max_braking", "min_time_gap_behind_s", "min_time_gap_ahead_s", "courteous"} <= set(info)
+    assert env.unwrapped.courtesy.steps > 0 and np.isfinite(info["follower_max_braking"])
