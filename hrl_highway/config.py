@@ -10,15 +10,18 @@ A profile (``configs/<name>.yaml``) holds a ``seed``, optionally a ``base`` prof
         env_config: {lane: left, noise_scale: 1.0}
         hyperparams: {learning_rate: 1.0e-4, n_steps: 10}
 
-Everything is checked when the file is loaded: unknown keys, wrong types and out-of-range values
-raise ``ValueError`` naming the file, the key path and what is allowed; env configs are checked
-against the env's own rules; hyperparameters against the learner's constructor.
+Everything is checked when the file is loaded, before anything is trained or written: unknown keys,
+keys given twice, wrong types and out-of-range values (NaN and infinities included) raise ``ValueError``
+naming the file, the key path and what is allowed; env configs are checked against the env's own rules;
+hyperparameters against the learner's constructor and :data:`HYPERPARAM_RULES`.
 """
 
 from __future__ import annotations
 
 import copy
 import inspect
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -27,6 +30,7 @@ from typing import Any
 import yaml
 
 from hrl_highway.envs import validation as check
+from hrl_highway.run_folder import display_path
 
 #: The stages of ``train-all``, in training order, with what each needs first.
 STAGES: dict[str, tuple[str, ...]] = {
@@ -59,10 +63,52 @@ STAGE_RULES: dict[str, check.Rule] = {
     "select_freq": check.integer(0),
     "select_episodes": check.integer(1),
     "log_interval": check.integer(1),
-    "env_config": check.anything(),
-    "hyperparams": check.anything(),
+    "env_config": check.optional(check.mapping("a mapping of the env's config keys"), "the env's defaults"),
+    "hyperparams": check.optional(check.mapping("a mapping of the learner's arguments"), "the learner's defaults"),
 }
 TOP_RULES: dict[str, check.Rule] = {"seed": check.integer(0), "base": check.anything(), "stages": check.anything()}
+
+_POSITIVE = check.number(0, strict_minimum=True)
+#: Rules of the learners' constructor arguments, by name: one table for every stage and learner
+#: (``ManeuverA2C``, ``SemiMDPMaskableA2C``, ``MaskablePPO``, and the ``A2C`` arguments of ``lateral_kwargs`` /
+#: ``longitudinal_kwargs``). Schedules and classes cannot be written in YAML, so only plain values are allowed.
+#: A constructor argument missing here is checked against the type of its default (see :func:`_like_default`).
+HYPERPARAM_RULES: dict[str, check.Rule] = {
+    "learning_rate": _POSITIVE,
+    "n_steps": check.integer(1),
+    "batch_size": check.integer(1),  # MaskablePPO's minibatch
+    "n_epochs": check.integer(1),
+    "gamma": check.number(0, 1),
+    "gae_lambda": check.number(0, 1),
+    "ent_coef": check.number(0),
+    "vf_coef": check.number(0),
+    "max_grad_norm": check.number(0, strict_minimum=True, allow_inf=True),  # .inf: no gradient clipping (torch)
+    "rms_prop_eps": _POSITIVE,
+    "clip_range": _POSITIVE,
+    "clip_range_vf": check.optional(_POSITIVE, "no value clipping"),
+    "target_kl": check.optional(_POSITIVE, "no early stopping"),
+    "use_rms_prop": check.boolean(),
+    "normalize_advantage": check.boolean(),
+    "monitor_wrapper": check.boolean(),
+    "stats_window_size": check.integer(1),
+    "n_workers": check.optional(check.integer(1), "one worker per usable core"),
+    "torch_threads": check.optional(check.integer(1), "torch's default"),
+    "option_steps_key": check.text(),
+    "policy_kwargs": check.optional(check.mapping("a mapping of policy arguments"), "the default policy"),
+    "rollout_buffer_class": check.none_only("a class cannot be written in a profile"),
+    "rollout_buffer_kwargs": check.optional(check.mapping("a mapping of rollout buffer arguments"), "none"),
+    # ManeuverA2C: one learner's A2C arguments, each checked with this table (see PER_LEARNER_KWARGS)
+    "lateral_kwargs": check.optional(check.mapping("a mapping of A2C arguments"), "no overrides"),
+    "longitudinal_kwargs": check.optional(check.mapping("a mapping of A2C arguments"), "no overrides"),
+}
+#: ``ManeuverA2C`` arguments that hold ``A2C`` arguments of one learner.
+PER_LEARNER_KWARGS = ("lateral_kwargs", "longitudinal_kwargs")
+#: Constructor arguments a profile cannot set: the pipeline passes them (or they are not settings).
+_NOT_HYPERPARAMS = frozenset({"self", "env", "policy", "n_envs", "vec_env", "env_kwargs", "seed", "tensorboard_log",
+                              "verbose", "_init_setup_model", "device"})
+#: ``A2C`` arguments not allowed in ``lateral_kwargs`` / ``longitudinal_kwargs`` besides those: gSDE is for
+#: continuous actions (the maneuvers' are discrete); the shared ones are ``ManeuverA2C.common_learner_args``.
+_NOT_PER_LEARNER = frozenset({"use_sde", "sde_sample_freq"})
 
 
 @dataclass(frozen=True)
@@ -127,14 +173,22 @@ class PipelineConfig:
 
 
 def profiles_dir() -> Path:
-    """The folder of the shipped profiles (``configs/`` of the repository)."""
-    repo = Path(__file__).resolve().parent.parent / "configs"
-    if repo.is_dir():
-        return repo
-    return Path(str(resources.files("hrl_highway") / "configs"))
+    """The folder of the shipped profiles: ``configs/`` of the repository, which a wheel installs inside the
+    package as ``hrl_highway/configs`` (``pyproject.toml``). An installed wheel reads that copy; a checkout (an
+    editable install, ``pip install -e .``, or the tests run in it) reads the repository's ``configs/``, next to
+    the ``hrl_highway/`` folder, so an edited profile counts without reinstalling.
+
+    The package's copy is looked for first: next to an installed package is ``site-packages``, where another
+    distribution may have put a ``configs/`` folder of its own.
+    """
+    installed = Path(str(resources.files("hrl_highway") / "configs"))
+    if installed.is_dir():
+        return installed
+    return Path(__file__).resolve().parent.parent / "configs"
 
 
 def available_profiles() -> list[str]:
+    """The names of the shipped profiles (the ``*.yaml`` files of :func:`profiles_dir`), sorted."""
     return sorted(p.stem for p in profiles_dir().glob("*.yaml"))
 
 
@@ -160,74 +214,219 @@ def _deep_merge(base: dict, override: dict) -> dict:
     return out
 
 
+class DuplicateKeyError(yaml.YAMLError):
+    """A mapping of a YAML document holds the same key twice.
+
+    :param key_path: dotted path of the repeated key (``stages.flat.hyperparams.n_steps``)
+    :param line: line of the repetition (1-based)
+    :param first_line: line of the first occurrence (1-based)
+    """
+
+    def __init__(self, key_path: str, line: int, first_line: int) -> None:
+        super().__init__(key_path, line, first_line)
+        self.key_path, self.line, self.first_line = key_path, line, first_line
+
+    def __str__(self) -> str:
+        return f"duplicate key {self.key_path!r} at line {self.line} (first at line {self.first_line})"
+
+
+class UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that raises :class:`DuplicateKeyError` for a key given twice in one mapping, at any
+    depth (plain YAML keeps the last value silently). Keys brought in by a merge (``<<: *anchor``) may be
+    overridden, as YAML intends. Use ``yaml.load(text, Loader=UniqueKeyLoader)``; ``yaml.safe_load`` is unchanged.
+    """
+
+    def construct_document(self, node: yaml.Node) -> Any:
+        self._check_unique_keys(node, "", set())
+        return super().construct_document(node)
+
+    def _check_unique_keys(self, node: yaml.Node, path: str, visited: set[int]) -> None:
+        if id(node) in visited:  # an alias: checked where it is anchored (and aliases may be recursive)
+            return
+        visited.add(id(node))
+        if isinstance(node, yaml.SequenceNode):
+            for index, item in enumerate(node.value):
+                self._check_unique_keys(item, f"{path}[{index}]", visited)
+        elif isinstance(node, yaml.MappingNode):
+            first_lines: dict[Any, int] = {}
+            for key_node, value_node in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    self._check_unique_keys(value_node, path, visited)
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                key_path = f"{path}.{key}" if path else str(key)
+                try:
+                    known = key in first_lines
+                except TypeError:  # an unhashable key: the constructor reports it
+                    continue
+                if known:
+                    raise DuplicateKeyError(key_path, key_node.start_mark.line + 1, first_lines[key])
+                first_lines[key] = key_node.start_mark.line + 1
+                self._check_unique_keys(value_node, key_path, visited)
+
+
 def _read(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     if path in seen:
         raise ValueError(f"config {path}: 'base' profiles form a cycle: {[str(p) for p in seen + (path,)]}")
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        with path.open("rb") as stream:  # binary: YAML reports bad encodings; its marks name the file
+            data = yaml.load(stream, Loader=UniqueKeyLoader) or {}
+    except DuplicateKeyError as error:
+        raise ValueError(
+            f"config {path}: {error.key_path}: given again at line {error.line} (first at line {error.first_line}), "
+            "allowed: each key once per mapping"
+        ) from None
     except yaml.YAMLError as error:
-        raise ValueError(f"config {path}: not valid YAML: {error}") from None
+        one_line = " ".join(line.strip() for line in str(error).splitlines() if line.strip())
+        raise ValueError(f"config {path}: not valid YAML: {one_line}") from None
+    except OSError as error:
+        raise ValueError(f"config {path}: cannot be read: {error}") from None
     if not isinstance(data, dict):
-        raise ValueError(f"config {path}: the top level must be a mapping")
+        raise ValueError(f"config {path}: got {_short(data)}, allowed: a mapping at the top level")
     base = data.pop("base", None)
     if base is None:
         return data
     if not isinstance(base, str):
         raise ValueError(f"config {path}: key 'base': got {base!r}, allowed: the name of a profile")
-    return _deep_merge(_read(_resolve_path(base), seen + (path,)), data)
+    try:
+        base_path = _resolve_path(base)
+    except FileNotFoundError as error:
+        raise FileNotFoundError(f"config {path}: key 'base': {error}") from None
+    except ValueError as error:
+        raise ValueError(f"config {path}: key 'base': {error}") from None
+    return _deep_merge(_read(base_path, seen + (path,)), data)
 
 
-def _learner_parameters(learner: str) -> dict[str, inspect.Parameter]:
+def _short(value: Any, limit: int = 80) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a message stays one short line)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _learner_class(learner: str) -> type:
     from hrl_highway.agents import ManeuverA2C
     from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
 
     if learner == "maneuver_a2c":
-        cls = ManeuverA2C
-    elif learner == "maskable_a2c":
-        cls = SemiMDPMaskableA2C
-    else:
-        from sb3_contrib import MaskablePPO
+        return ManeuverA2C
+    if learner == "maskable_a2c":
+        return SemiMDPMaskableA2C
+    from sb3_contrib import MaskablePPO
 
-        cls = MaskablePPO
-    excluded = {"self", "env", "policy", "n_envs", "vec_env", "env_kwargs", "seed", "tensorboard_log",
-                "verbose", "_init_setup_model", "device"}
+    return MaskablePPO
+
+
+def _constructor_parameters(cls: type, excluded: frozenset[str] = _NOT_HYPERPARAMS) -> dict[str, inspect.Parameter]:
     return {k: p for k, p in inspect.signature(cls.__init__).parameters.items() if k not in excluded}
 
 
-def _check_hyperparams(where: str, learner: str, hyperparams: Any) -> None:
-    if not isinstance(hyperparams, dict):
-        raise ValueError(f"{where}.hyperparams: got {hyperparams!r}, allowed: a mapping of {learner} arguments")
-    allowed = _learner_parameters(learner)
-    for key, value in hyperparams.items():
+def _learner_parameters(learner: str) -> dict[str, inspect.Parameter]:
+    """The constructor arguments a profile may set for ``learner`` (a key of :data:`STAGE_ENVS` or
+    :data:`MASTER_LEARNERS`)."""
+    return _constructor_parameters(_learner_class(learner))
+
+
+def _per_learner_parameters() -> dict[str, inspect.Parameter]:
+    """The ``A2C`` arguments allowed in ``lateral_kwargs`` / ``longitudinal_kwargs`` of ``ManeuverA2C``."""
+    from stable_baselines3 import A2C
+
+    from hrl_highway.agents import ManeuverA2C
+
+    return _constructor_parameters(A2C, _NOT_HYPERPARAMS | _NOT_PER_LEARNER | set(ManeuverA2C.common_learner_args))
+
+
+def _like_default(default: Any) -> check.Rule:
+    """The rule of an argument without an entry in :data:`HYPERPARAM_RULES`: a value of the default's type."""
+    if isinstance(default, bool):
+        return check.boolean()
+    if check.is_number(default):
+        allowed = f"a finite number like the default {default!r}"
+
+        def rule(key: str, value: Any) -> None:
+            if not check.is_finite_number(value):
+                raise check.RuleError(key, value, allowed)
+
+        return rule
+    return check.anything()
+
+
+def _yaml_hint(value: Any) -> str:
+    """A hint for numbers YAML 1.1 reads as strings (``1e-4`` needs a dot: ``1.0e-4``)."""
+    if not isinstance(value, str) or not any(c.isdigit() for c in value):
+        return ""
+    try:
+        float(value)
+    except ValueError:
+        return ""
+    return f" (YAML reads {value} as a string: write a number with a dot, e.g. 1.0e-4)"
+
+
+@contextmanager
+def _reworded(label: str, keys: str, note: str = "") -> Iterator[None]:
+    """Re-raise the ``ValueError`` of the checks in the block with the file and the key path in front:
+    ``config <file>: <keys>.<key>: got ..., allowed: ...`` for a rule's (:class:`~hrl_highway.envs.validation.RuleError`).
+
+    :param label: ``config <file>``
+    :param keys: dotted key path of the checked mapping (``stages.flat.hyperparams``), or ``""`` at the top
+    :param note: appended to the message
+    """
+    try:
+        yield
+    except check.RuleError as error:
+        key_path = f"{keys}.{error.key}" if keys else error.key
+        raise ValueError(
+            f"{label}: {key_path}: got {_short(error.value)}, allowed: {error.allowed}{_yaml_hint(error.value)}{note}"
+        ) from None
+    except ValueError as error:
+        raise ValueError((f"{label}: {keys}: {error}" if keys else f"{label}: {error}") + note) from None
+
+
+def _check_arguments(label: str, keys: str, owner: str, allowed: dict[str, inspect.Parameter],
+                     arguments: Mapping[str, Any]) -> None:
+    """Check constructor arguments against ``allowed`` and :data:`HYPERPARAM_RULES` (nested per-learner ones too).
+
+    :param label: ``config <file>``
+    :param keys: key path of ``arguments`` (``stages.flat.hyperparams``)
+    :param owner: the learner, for the messages
+    :param allowed: the parameters of the constructor
+    :param arguments: the arguments to check
+    """
+    for key, value in arguments.items():
         if key not in allowed:
-            raise ValueError(f"{where}.hyperparams: unknown key {key!r} for {learner}; allowed: {sorted(allowed)}")
-        default = allowed[key].default
-        if isinstance(default, bool):
-            ok = isinstance(value, bool)
-        elif isinstance(default, (int, float)) and default is not None:
-            ok = check.is_number(value)
-        else:
-            ok = True
-        if not ok:
-            raise ValueError(f"{where}.hyperparams.{key}: got {value!r}, allowed: a value like the default {default!r}")
+            raise ValueError(f"{label}: {keys}: unknown key {key!r} for {owner}; allowed: {sorted(allowed)}")
+        rule = HYPERPARAM_RULES.get(key) or _like_default(allowed[key].default)
+        with _reworded(label, keys):
+            rule(key, value)
+        if key in PER_LEARNER_KWARGS and value is not None:
+            _check_arguments(label, f"{keys}.{key}", f"the {key.removesuffix('_kwargs')} A2C of {owner}",
+                             _per_learner_parameters(), value)
 
 
-def _check_env_config(where: str, env_id: str, env_config: Any) -> None:
+def _check_hyperparams(label: str, keys: str, learner: str, hyperparams: Mapping[str, Any]) -> None:
+    _check_arguments(label, f"{keys}.hyperparams", learner, _learner_parameters(learner), hyperparams)
+
+
+def _env_class(env_id: str) -> type:
     import gymnasium as gym
 
     import hrl_highway.envs  # noqa: F401  (registration)
 
-    if not isinstance(env_config, dict):
-        raise ValueError(f"{where}.env_config: got {env_config!r}, allowed: a mapping of {env_id} config keys")
-    entry_point = gym.spec(env_id).entry_point
-    module, name = entry_point.split(":")
-    env_class = getattr(__import__(module, fromlist=[name]), name)
+    module, name = gym.spec(env_id).entry_point.split(":")
+    return getattr(__import__(module, fromlist=[name]), name)
+
+
+def _check_env_config(label: str, keys: str, env_id: str, env_config: Mapping[str, Any]) -> None:
+    env_class = _env_class(env_id)
     merged = env_class.default_config()
     merged.update(env_config)
-    try:
+    with _reworded(label, f"{keys}.env_config"):
         check.validate(merged, env_class.config_rules(), env_class.__name__)
-    except ValueError as error:
-        raise ValueError(f"{where}.env_config: {error}") from None
+
+
+def _mapping_or_empty(section: dict, key: str) -> dict[str, Any]:
+    """A stage's ``env_config`` / ``hyperparams`` (already checked to be ``None`` or a mapping), as a dict."""
+    value = section.get(key)
+    return {} if value is None else dict(value)
 
 
 def load_config(profile: str | Path) -> PipelineConfig:
@@ -235,34 +434,34 @@ def load_config(profile: str | Path) -> PipelineConfig:
 
     :param profile: profile name (``"default"``, ``"paper"``, ``"smoke"``) or path
     :return: the resolved configuration
-    :raises ValueError: naming the file and key of any unknown key, wrong type or bad value
+    :raises ValueError: naming the file and key path of any unknown or repeated key, wrong type or bad value
+        (NaN and infinities included), and for a file that is not readable YAML
+    :raises FileNotFoundError: for a missing profile file or ``base`` file, naming it
     """
     path = _resolve_path(profile)
     data = _read(path)
     where = str(path)
-    try:
-        check.validate(data, TOP_RULES, f"config {where}")
-    except ValueError as error:
-        raise ValueError(f"config {where}: {error}") from None
+    label = f"config {where}"
+    with _reworded(label, ""):
+        check.validate(data, TOP_RULES, "a profile")
     stages_data = data.get("stages") or {}
     if not isinstance(stages_data, dict):
-        raise ValueError(f"config {where}: key 'stages': allowed: a mapping keyed by stage")
-    unknown = sorted(set(stages_data) - set(STAGES))
+        raise ValueError(f"{label}: stages: got {_short(stages_data)}, allowed: a mapping keyed by stage")
+    unknown = sorted(set(stages_data) - set(STAGES), key=str)
     if unknown:
-        raise ValueError(f"config {where}: unknown stage(s) {unknown}; allowed: {list(STAGES)}")
+        raise ValueError(f"{label}: unknown stage(s) {unknown}; allowed: {list(STAGES)}")
     missing = [name for name in STAGES if name not in stages_data]
     if missing:
-        raise ValueError(f"config {where}: stage(s) {missing} missing; every stage needs at least total_timesteps")
+        raise ValueError(f"{label}: stage(s) {missing} missing; every stage needs at least total_timesteps")
     stages = {}
     for name in STAGES:
         section = stages_data[name]
-        key_path = f"config {where}: stages.{name}"
+        keys = f"stages.{name}"
+        key_path = f"{label}: {keys}"
         if not isinstance(section, dict):
-            raise ValueError(f"{key_path}: got {section!r}, allowed: a mapping")
-        try:
-            check.validate(section, STAGE_RULES, key_path)
-        except ValueError as error:
-            raise ValueError(f"{key_path}: {error}") from None
+            raise ValueError(f"{key_path}: got {_short(section)}, allowed: a mapping")
+        with _reworded(label, keys):
+            check.validate(section, STAGE_RULES, "a stage")
         if "total_timesteps" not in section:
             raise ValueError(f"{key_path}: key 'total_timesteps' is required")
         env_id, learner = STAGE_ENVS[name]
@@ -270,14 +469,18 @@ def load_config(profile: str | Path) -> PipelineConfig:
             if name != "master":
                 raise ValueError(f"{key_path}.learner: only the master's learner is selectable")
             learner = section["learner"]
-        env_config = dict(section.get("env_config") or {})
+        env_config = _mapping_or_empty(section, "env_config")
         if name.startswith("lane_keeping_"):
             lane = name.removeprefix("lane_keeping_")
             if env_config.setdefault("lane", lane) != lane:
                 raise ValueError(f"{key_path}.env_config.lane: got {env_config['lane']!r}, allowed: {lane!r}")
-        _check_env_config(key_path, env_id, env_config)
-        hyperparams = dict(section.get("hyperparams") or {})
-        _check_hyperparams(key_path, learner, hyperparams)
+        hyperparams = _mapping_or_empty(section, "hyperparams")
+        _check_hyperparams(label, keys, learner, hyperparams)
+        _check_env_config(label, keys, env_id, env_config)
+        if name == "master" and "gamma" not in env_config and "gamma" in hyperparams:
+            # the pipeline gives the options env the learner's gamma (pipeline.stage_env_config)
+            with _reworded(label, f"{keys}.hyperparams.gamma", " (the pipeline gives the options env this gamma)"):
+                _env_class(env_id).config_rules()["gamma"]("gamma", hyperparams["gamma"])
         stages[name] = StageConfig(
             name=name,
             env_id=env_id,
@@ -288,4 +491,12 @@ def load_config(profile: str | Path) -> PipelineConfig:
                                   "select_freq", "select_episodes", "log_interval")
                if k in section},
         )
-    return PipelineConfig(profile=path.stem, source=str(path), seed=data.get("seed", 0), stages=stages)
+    return PipelineConfig(profile=path.stem, source=_source(path), seed=data.get("seed", 0), stages=stages)
+
+
+def _source(path: Path) -> str:
+    """How run folders record a profile's file: ``configs/<name>.yaml`` for a shipped profile, otherwise the path
+    relative to the working folder when inside it (no record carries a path of the machine it was made on)."""
+    if path.resolve().parent == profiles_dir().resolve():
+        return f"configs/{path.name}"
+    return display_path(path)

@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
 import yaml
 
-from hrl_highway.config import STAGES, available_profiles, load_config
+from hrl_highway.config import (
+    HYPERPARAM_RULES,
+    STAGES,
+    UniqueKeyLoader,
+    _learner_parameters,
+    _per_learner_parameters,
+    available_profiles,
+    load_config,
+)
 
 
 def write(tmp_path: Path, data: dict, name: str = "profile.yaml") -> Path:
@@ -74,3 +83,159 @@ def test_missing_stage_unknown_top_key_and_bad_yaml(tmp_path):
         load_config("fastest")
     with pytest.raises(FileNotFoundError, match="nowhere.yaml"):
         load_config(tmp_path / "nowhere.yaml")
+
+
+# ---------------------------------------------------------------------- hyperparameters
+def stage_with(name: str, hyperparams, **section) -> dict:
+    return {"base": "paper", "stages": {name: {"total_timesteps": 10, "hyperparams": hyperparams, **section}}}
+
+
+PPO = {"learner": "maskable_ppo"}
+
+
+@pytest.mark.parametrize(
+    ("stage", "hyperparams", "section", "key", "given"),
+    [
+        ("flat", {"learning_rate": float("nan")}, {}, "learning_rate", "nan"),
+        ("flat", {"learning_rate": -1.0e-4}, {}, "learning_rate", "-0.0001"),
+        ("flat", {"learning_rate": 0.0}, {}, "learning_rate", "0.0"),
+        ("flat", {"learning_rate": float("inf")}, {}, "learning_rate", "inf"),
+        ("flat", {"n_steps": -5}, {}, "n_steps", "-5"),
+        ("flat", {"n_steps": 10.0}, {}, "n_steps", "10.0"),
+        ("flat", {"n_steps": True}, {}, "n_steps", "True"),
+        ("flat", {"gamma": 1.5}, {}, "gamma", "1.5"),
+        ("flat", {"gamma": float("nan")}, {}, "gamma", "nan"),
+        ("flat", {"gae_lambda": -0.1}, {}, "gae_lambda", "-0.1"),
+        ("flat", {"ent_coef": -0.01}, {}, "ent_coef", "-0.01"),
+        ("flat", {"vf_coef": float("inf")}, {}, "vf_coef", "inf"),
+        ("flat", {"max_grad_norm": 0.0}, {}, "max_grad_norm", "0.0"),
+        ("flat", {"max_grad_norm": float("nan")}, {}, "max_grad_norm", "nan"),
+        ("flat", {"rms_prop_eps": 0.0}, {}, "rms_prop_eps", "0.0"),
+        ("flat", {"use_rms_prop": 1}, {}, "use_rms_prop", "1"),
+        ("flat", {"normalize_advantage": "yes"}, {}, "normalize_advantage", "'yes'"),
+        ("flat", {"policy_kwargs": 12}, {}, "policy_kwargs", "12"),
+        ("flat", {"torch_threads": 0}, {}, "torch_threads", "0"),
+        ("flat", {"n_workers": 1.5}, {}, "n_workers", "1.5"),
+        ("flat", {"stats_window_size": 0}, {}, "stats_window_size", "0"),
+        ("flat", {"monitor_wrapper": "no"}, {}, "monitor_wrapper", "'no'"),
+        ("flat", {"lateral_kwargs": [1]}, {}, "lateral_kwargs", r"\[1\]"),
+        ("flat", {"longitudinal_kwargs": {"ent_coef": float("nan")}}, {}, "longitudinal_kwargs.ent_coef", "nan"),
+        ("flat", {"lateral_kwargs": {"policy_kwargs": [256]}}, {}, "lateral_kwargs.policy_kwargs", r"\[256\]"),
+        ("master", {"rms_prop_eps": -1.0}, {}, "rms_prop_eps", "-1.0"),
+        ("master", {"option_steps_key": ""}, {}, "option_steps_key", "''"),
+        ("master", {"rollout_buffer_class": "RolloutBuffer"}, {}, "rollout_buffer_class", "'RolloutBuffer'"),
+        ("master", {"rollout_buffer_kwargs": 3}, {}, "rollout_buffer_kwargs", "3"),
+        ("master", {"n_steps": 0}, PPO, "n_steps", "0"),
+        ("master", {"batch_size": 0}, PPO, "batch_size", "0"),
+        ("master", {"batch_size": 64.0}, PPO, "batch_size", "64.0"),
+        ("master", {"n_epochs": -1}, PPO, "n_epochs", "-1"),
+        ("master", {"clip_range": 0.0}, PPO, "clip_range", "0.0"),
+        ("master", {"clip_range_vf": float("nan")}, PPO, "clip_range_vf", "nan"),
+        ("master", {"target_kl": -0.01}, PPO, "target_kl", "-0.01"),
+        ("master", {"gamma": 0.0}, {}, "gamma", "0.0"),  # the options env's gamma too: (0, 1]
+    ],
+)
+def test_bad_hyperparameters_fail_at_load_naming_file_key_value_and_what_is_allowed(
+    tmp_path, stage, hyperparams, section, key, given
+):
+    path = write(tmp_path, stage_with(stage, hyperparams, **section))
+    with pytest.raises(ValueError, match=rf"stages\.{stage}\.hyperparams\.{re.escape(key)}: .*got {given}, allowed: "):
+        load_config(path)
+
+
+def test_learning_rate_written_as_yaml_string_gets_a_hint(tmp_path):
+    path = tmp_path / "profile.yaml"
+    path.write_text("base: paper\nstages:\n  flat: {total_timesteps: 10, hyperparams: {learning_rate: 1e-4}}\n")
+    with pytest.raises(ValueError, match=r"learning_rate: got '1e-4', allowed: a finite number > 0 .*1\.0e-4"):
+        load_config(path)
+
+
+@pytest.mark.parametrize(
+    ("stage", "hyperparams", "section"),
+    [
+        ("flat", {"max_grad_norm": float("inf")}, {}),  # no gradient clipping
+        ("flat", {"gamma": 0.0, "gae_lambda": 1.0, "ent_coef": 0.0, "vf_coef": 0.0}, {}),
+        ("flat", {"policy_kwargs": None, "torch_threads": None, "n_workers": 2, "monitor_wrapper": False}, {}),
+        ("flat", {"lateral_kwargs": {"learning_rate": 3.0e-4, "policy_kwargs": {"net_arch": [64]}}}, {}),
+        ("flat", None, {}),
+        ("master", {"option_steps_key": "steps", "rollout_buffer_class": None}, {}),
+        ("master", {"clip_range_vf": None, "target_kl": 0.02, "batch_size": 1, "n_epochs": 1}, PPO),
+    ],
+)
+def test_good_hyperparameters_load(tmp_path, stage, hyperparams, section):
+    config = load_config(write(tmp_path, stage_with(stage, hyperparams, **section)))
+    assert dict(hyperparams or {}).items() <= config.stages[stage].hyperparams.items()
+
+
+@pytest.mark.parametrize("learner", ["maneuver_a2c", "maskable_a2c", "maskable_ppo"])
+def test_every_learner_argument_has_a_rule(learner):
+    """A new constructor argument (an SB3 update) must get its rule in the table, not just a type check."""
+    assert sorted(set(_learner_parameters(learner)) - set(HYPERPARAM_RULES)) == []
+    assert sorted(set(_per_learner_parameters()) - set(HYPERPARAM_RULES)) == []
+
+
+@pytest.mark.parametrize("key", ["env_config", "hyperparams"])
+@pytest.mark.parametrize("value", [[1, 2], "fast", 3, False])
+def test_env_config_and_hyperparams_must_be_mappings(tmp_path, key, value):
+    path = write(tmp_path, {"base": "paper", "stages": {"flat": {"total_timesteps": 10, key: value}}})
+    with pytest.raises(ValueError, match=rf"stages\.flat\.{key}: got {re.escape(repr(value))}, allowed: .*a mapping"):
+        load_config(path)
+
+
+# ---------------------------------------------------------------------- duplicate keys
+@pytest.mark.parametrize(
+    ("text", "key_path", "line", "first_line"),
+    [
+        ("base: paper\nseed: 1\nseed: 2\n", "seed", 3, 2),
+        ("base: paper\nstages:\n  flat: {total_timesteps: 10}\n  flat: {total_timesteps: 20}\n", "stages.flat", 4, 3),
+        (
+            "base: paper\nstages:\n  flat:\n    total_timesteps: 10\n    hyperparams:\n      n_steps: 5\n"
+            "      gamma: 0.9\n      n_steps: 6\n",
+            "stages.flat.hyperparams.n_steps",
+            8,
+            6,
+        ),
+        ("base: paper\nstages:\n  flat: {total_timesteps: 10, env_config: {duration: 5, duration: 6}}\n",
+         "stages.flat.env_config.duration", 3, 3),
+    ],
+)
+def test_duplicate_keys_fail_at_load_naming_file_key_and_line(tmp_path, text, key_path, line, first_line):
+    path = tmp_path / "profile.yaml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=rf"{re.escape(key_path)}: given again at line {line} \(first at line "
+                                         rf"{first_line}\)") as error:
+        load_config(path)
+    assert str(path) in str(error.value)
+
+
+def test_unique_key_loader_keeps_merge_overrides_and_leaves_safe_load_alone():
+    text = "a: &x {b: 1, c: 2}\nd:\n  <<: *x\n  b: 3\n"
+    assert yaml.load(text, Loader=UniqueKeyLoader) == {"a": {"b": 1, "c": 2}, "d": {"b": 3, "c": 2}}
+    assert yaml.safe_load("a: 1\na: 2\n") == {"a": 2}  # the global loader is unchanged
+
+
+# ---------------------------------------------------------------------- every error names the file
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"stages: {flat: \xff\xfe", r"not valid YAML: .*profile\.yaml"),  # undecodable bytes (a damaged file)
+        (b"base: paper\nstages:\n  flat: {total_timesteps: 10", r"not valid YAML"),  # truncated
+        (b"- 1\n- 2\n", r"got \[1, 2\], allowed: a mapping at the top level"),
+        (b"base: paper\n1: 2\nx: 3\n", r"unknown config key\(s\) \[1, 'x'\]"),  # used to be a TypeError
+        (b"base: paper\nstages: {flat: {total_timesteps: 10}, 7: {}, extra: {}}\n", r"unknown stage\(s\) \[7, 'extra'\]"),
+        (b"base: fastest\n", r"key 'base': unknown profile 'fastest'"),
+        (b"base: paper\nstages: [1]\n", r"stages: got \[1\], allowed: a mapping keyed by stage"),
+    ],
+)
+def test_every_load_error_is_a_value_error_naming_the_file(tmp_path, content, message):
+    path = tmp_path / "profile.yaml"
+    path.write_bytes(content)
+    with pytest.raises(ValueError, match=message) as error:
+        load_config(path)
+    assert str(error.value).startswith(f"config {path}: ") and "\n" not in str(error.value)
+
+
+def test_missing_base_file_is_file_not_found_naming_the_profile(tmp_path):
+    path = write(tmp_path, {"base": str(tmp_path / "gone.yaml")})
+    with pytest.raises(FileNotFoundError, match=rf"config {re.escape(str(path))}: key 'base': .*gone\.yaml"):
+        load_config(path)

@@ -34,6 +34,7 @@ def test_every_stage_folder_has_its_record(smoke_run, capsys):
         assert done["evaluation"]["episodes"] == 2.0
         resolved = yaml.safe_load((folder / "config.yaml").read_text())
         assert resolved["profile"] == "smoke" and resolved["stage"]["name"] == stage
+        assert resolved["source"] == "configs/smoke.yaml"  # no path of the machine that trained it
         assert "train-all" in (folder / "command.txt").read_text()
         assert (folder / "git_revision.txt").read_text().strip()
         assert any((folder / "tensorboard").rglob("events.out.tfevents.*"))
