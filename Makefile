@@ -12,9 +12,12 @@ $(BIN)/python:
 
 # torch is pinned to the CPU build that this machine's pip has on disk; without the pin
 # a later step would download a multi-GB CUDA build.
+# setuptools notes every editable install of a package whose folders are mapped (envs/ is installed
+# as hrl_highway/envs) with an "Editable installation." warning that asks nothing of us: it is
+# filtered by its message, and any other warning of the build still shows.
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet "torch==2.13.0"
-	$(BIN)/pip install --quiet -e ".[dev]"
+	PYTHONWARNINGS="ignore:Editable installation" $(BIN)/pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
 install: $(STAMP)

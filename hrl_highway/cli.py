@@ -61,9 +61,16 @@ def _bench_env(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from hrl_highway.config import STAGES
+    from hrl_highway import __version__
+    from hrl_highway.config import STAGES, available_profiles, profiles_dir
+    from hrl_highway.run_folder import display_path
 
-    parser = argparse.ArgumentParser(prog="hrl-highway", description="Hierarchical RL for highway driving decisions.")
+    profiles = ", ".join(available_profiles()) or "none found"
+    parser = argparse.ArgumentParser(
+        prog="hrl-highway", description="Hierarchical RL for highway driving decisions.",
+        epilog=f"profiles of train-all and train (--profile NAME): {profiles}, in {display_path(profiles_dir())}; "
+               "--profile also takes a path to a YAML file. Each command's options: hrl-highway COMMAND --help.")
+    parser.add_argument("--version", action="version", version=f"hrl-highway {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
     train_all = commands.add_parser("train-all", help="train every stage in order, evaluate, print a summary")
     _pipeline_args(train_all)
