@@ -1,7 +1,10 @@
 """Driving in lane: the ego car keeps its lane (left or right) in traffic for t_max steps.
 
 Rewards (SPEC section 4): lateral 1 per step in the lane, 0 and terminal when the car's centre
-crosses one of the lane's lines; longitudinal by speed against the lane's limits (see
+crosses one of the lane's lines (beyond the paper, config ``centring``: the in-lane reward is
+``1 - centring * (offset / half lane width)^2``, so that keeping the centre pays; the paper's reward pays
+the same anywhere in the lane, and its networks drove up to 0.8 m off the centre, see the default
+profile); longitudinal by speed against the lane's limits (see
 :meth:`~hrl_highway.envs.highway.TwoLaneHighwayEnv.longitudinal_speed_reward`), 0 and terminal
 on a collision. The lateral network observes ``lk_<lane>_sp``, the longitudinal ``lk_<lane>_ap``.
 """
@@ -19,13 +22,17 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
     @classmethod
     def default_config(cls) -> dict:
         config = super().default_config()
-        config.update({"lane": "right"})  # "left" | "right": the lane to keep, and to start in
+        config.update({
+            "lane": "right",  # "left" | "right": the lane to keep, and to start in
+            "centring": 0.0,  # [-] weight of the lateral reward's centring term (0: the paper's reward)
+        })
         return config
 
     @classmethod
     def config_rules(cls) -> dict[str, check.Rule]:
         rules = super().config_rules()
         rules["lane"] = check.choice(*LANE_NAMES)
+        rules["centring"] = check.number(0.0, 1.0)
         return rules
 
     @property
@@ -44,7 +51,11 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
         return self.crossed_lane_lines(self.lane_index)
 
     def _rewards(self, action) -> dict[str, float]:
-        lateral = 0.0 if self.lane_departure() else 1.0
+        if self.lane_departure():
+            lateral = 0.0
+        else:
+            offset = (self.vehicle.y - self.road.lane_center(self.lane_index)) / (0.5 * self.road.lane_width)
+            lateral = 1.0 - self.config["centring"] * offset * offset
         longitudinal = 0.0 if self.vehicle.crashed else self.longitudinal_speed_reward(self.lane_index)
         return {"lateral": lateral, "longitudinal": longitudinal}
 

@@ -97,7 +97,8 @@ HANDOVER_STEPS: int = LaneChangeEnv.default_config()["handover_steps"]
 #: columns of ``maneuvers.csv``, one row per maneuver episode
 MANEUVER_COLUMNS = (
     "stage", "episode", "seed", "noise_scale", "steps", "collision", "lane_departure", "clean", "success",
-    "courteous_success", "failure", *COURTESY_KEYS, "lane_change_duration_s", "mean_speed_kmh", "return",
+    "courteous_success", "failure", *COURTESY_KEYS, "lane_change_duration_s", "mean_speed_kmh", "mean_abs_offset_m",
+    "return",
 )
 #: indicators (noise-free) kept per 40 Hz step in ``traces.csv``: the ego car and its four neighbours
 TRACE_INDICATORS = ("delta", "V", "A", "D_M", "D_LF", "V_LF", "D_LB", "V_LB", "D_RF", "V_RF", "D_RB", "V_RB", "D_D")
@@ -447,12 +448,15 @@ def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, epi
     """
     obs, _ = env.reset(seed=seed)
     sim = env.unwrapped
-    total, speeds, steps, completed_at = 0.0, [], 0, None
+    total, speeds, offsets, steps, completed_at = 0.0, [], [], 0, None
+    keeping = getattr(sim, "lane_index", None)  # driving in lane: the lane whose centre it should keep
     while True:
         obs, reward, terminated, truncated, info = env.step(policy(obs))
         total += float(reward)
         steps += 1
         speeds.append(float(info["speed"]) * 3.6)
+        if keeping is not None:
+            offsets.append(abs(sim.vehicle.y - sim.road.lane_center(keeping)))
         if completed_at is None and info.get("completed"):
             completed_at = steps
         if terminated or truncated:
@@ -469,7 +473,8 @@ def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, epi
         "failure": classify_failure(info, stage, succeeded, truncated),
         **{k: info[k] if lane_change else "" for k in COURTESY_KEYS},
         "lane_change_duration_s": "" if completed_at is None else completed_at / frequency,
-        "mean_speed_kmh": float(np.mean(speeds)), "return": total,
+        "mean_speed_kmh": float(np.mean(speeds)), "mean_abs_offset_m": float(np.mean(offsets)) if offsets else "",
+        "return": total,
     }
 
 
@@ -619,6 +624,7 @@ def summarize_maneuvers(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "success_rate": _mean(successes) if successes else float("nan"),
             "lane_change_duration_s": _mean(durations),
             "mean_speed_kmh": _mean([r["mean_speed_kmh"] for r in group]),
+            "mean_abs_offset_m": _mean([r["mean_abs_offset_m"] for r in group if r.get("mean_abs_offset_m", "") != ""]),
             "courteous_success_rate": _mean([r["courteous_success"] for r in group if r["courteous_success"] != ""])
             if successes else float("nan"),
             "failures": failure_counts(group),
@@ -635,6 +641,8 @@ def format_table(rows: list[dict[str, Any]], columns: Sequence[str]) -> str:
             return "-"
         if column.endswith("_rate") or column.endswith("_share") or column == "time_saving":
             return f"{100 * value:.0f}%"
+        if column.endswith("offset_m"):
+            return f"{value:.2f}"
         return f"{value:.1f}"
 
     table = [list(columns)] + [[cell(c, row[c]) for c in columns] for row in rows]
@@ -825,7 +833,8 @@ TASK_TABLE = ("policy", "mask", "protocol", "tasks", "reached_rate", "collision_
               "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "lane_change_attempts",
               "lane_change_success_rate", "lane_change_failure_rate", "courteous_lane_change_rate")
 MANEUVER_TABLE = ("stage", "episodes", "steps", "clean_rate", "collision_rate", "lane_departure_rate",
-                  "success_rate", "courteous_success_rate", "lane_change_duration_s", "mean_speed_kmh")
+                  "success_rate", "courteous_success_rate", "lane_change_duration_s", "mean_speed_kmh",
+                  "mean_abs_offset_m")
 #: the failure tables: the group's columns, then one count per class of :data:`~hrl_highway.failures.FAILURES`
 TASK_FAILURE_TABLE = ("policy", "mask", "protocol", "tasks", *FAILURES)
 MANEUVER_FAILURE_TABLE = ("stage", "episodes", *FAILURES)

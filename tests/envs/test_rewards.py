@@ -176,3 +176,14 @@ def test_driving_task_collision_and_leaving_the_road_give_zero_and_end():
     place_ego(env, x=0.0, y=-0.5 * W + 0.02, speed=25.0, heading=math.radians(-5.0))
     _, reward, terminated, _, info = env.step(KEEP)
     assert terminated and reward == 0.0 and info["lane_departure"]
+
+
+@pytest.mark.parametrize(("offset", "expected"), [(0.0, 1.0), (0.5 * W * 0.5, 1.0 - 0.5 * 0.25), (-0.5 * W * 0.8, 1.0 - 0.5 * 0.64)])
+def test_lane_keeping_centring_pays_for_keeping_the_lane_centre(offset, expected):
+    env = make(LANE_KEEPING, lane="right", noise_scale=0.0, centring=0.5)
+    scene(env, FAR, ego_y=W + offset, ego_speed=25.0)
+    _, _, _, _, info = env.step(KEEP)
+    assert info["rewards"]["lateral"] == pytest.approx(expected, abs=0.02)  # one step of drift at most
+    paper = make(LANE_KEEPING, lane="right", noise_scale=0.0)
+    scene(paper, FAR, ego_y=W + offset, ego_speed=25.0)
+    assert paper.step(KEEP)[4]["rewards"]["lateral"] == 1.0  # the paper's reward: 1 anywhere in the lane

@@ -69,6 +69,8 @@ def test_csv_files_have_the_columns_and_one_row_per_task_and_episode(evaluated):
         assert (row["failure"] == "") == (row["success" if row["stage"].startswith("lane_change_") else "clean"] == "True")
         if row["stage"].startswith("lane_change_"):
             assert float(row["follower_max_braking"]) >= 0.0 and row["courteous_success"] in ("True", "False")
+        else:  # driving in lane: how far from its lane's centre it drove
+            assert 0.0 <= float(row["mean_abs_offset_m"]) < 3.75 / 2 + 0.5 or row["lane_departure"] == "True"
     data = json.loads((out / "evaluation.json").read_text())
     assert data == json.loads(json.dumps(result))
     assert data["settings"]["task_seeds"] == [5, 7] and data["settings"]["maneuver_seeds"] == [100_005, 100_006]
