@@ -53,6 +53,9 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
                 # lane_keeping_<lane>/, or None: the shipped networks if installed, else the stand-in controller
                 "handover_policy": None,
                 "handover_steps": 200,  # [steps] 5 s judged after completion
+                # beyond the paper: a success must also be courteous (lane_change_safety: the new follower never
+                # brakes harder than 2 m/s^2, no time gap under 0.5 s, from the start to the hand-over's end)
+                "courteous_success": False,
             }
         )
         return config
@@ -62,6 +65,7 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         rules = super().config_rules()
         rules["handover_policy"] = _handover_rule
         rules["handover_steps"] = check.integer(1)
+        rules["courteous_success"] = check.boolean()
         return rules
 
     @property
@@ -126,7 +130,9 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
             self.status = FAILURE
         elif self._crossed_middle():
             self.completed = True
-            self.status = SUCCESS if self._hand_over() else FAILURE
+            safe = self._hand_over()
+            courteous = self.courtesy.courteous or not self.config["courteous_success"]
+            self.status = SUCCESS if safe and courteous else FAILURE
 
     def _hand_over(self) -> bool:
         """Let the driving-in-lane policy of the new lane drive; True if it stays safe."""

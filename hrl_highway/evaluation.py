@@ -518,6 +518,8 @@ def _maneuver_env_and_policy(run_dir: str, stage: str, noise_scale: float,
         config["noise_scale"] = noise_scale
         if stage.startswith("lane_change_"):
             config["handover_policy"] = str(folder)
+            # success by the paper's rule, whatever the stage trained with; courtesy is judged beside it
+            config["courteous_success"] = False
         _CACHE[key] = (gym.make(env_id, config=config), load_pair(folder, stage))
     return _CACHE[key]
 

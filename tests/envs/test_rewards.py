@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from env_helpers import (
     DRIVING_TASK,
@@ -187,3 +188,20 @@ def test_lane_keeping_centring_pays_for_keeping_the_lane_centre(offset, expected
     paper = make(LANE_KEEPING, lane="right", noise_scale=0.0)
     scene(paper, FAR, ego_y=W + offset, ego_speed=25.0)
     assert paper.step(KEEP)[4]["rewards"]["lateral"] == 1.0  # the paper's reward: 1 anywhere in the lane
+
+
+def test_a_courteous_success_is_required_only_when_configured():
+    """A change that makes its new follower brake hard succeeds under the paper's rule and fails under
+    courteous_success (the hand-over otherwise safe)."""
+    outcomes = {}
+    for courteous in (False, True):
+        env = make(LANE_CHANGE_LEFT, noise_scale=0.0, courteous_success=courteous,
+                   handover_policy=LaneKeepingController("left"))
+        scene(env, [(0, 400.0, 28.0), (0, -25.0, 30.0), (1, 400.0, 22.0), (1, -400.0, 22.0)],
+              ego_y=0.5 * W + 0.01, ego_speed=25.0)
+        env.vehicle.psi = math.radians(-3.0)
+        # every driver brakes at 3 m/s^2 whenever it revises its acceleration: the new follower too
+        env.traffic.acceleration_model = lambda v, *rest: np.full_like(v, -3.0)
+        _, _, terminated, _, info = env.step(KEEP)
+        outcomes[courteous] = (terminated, info["success"], info["courteous"])
+    assert outcomes == {False: (True, True, False), True: (True, False, False)}
