@@ -12,20 +12,30 @@ stages:
     # model is kept.
     select_freq: 150000
     select_episodes: 5
+    # the lateral reward pays for the lane centre (1 - 0.5 (offset / half lane width)^2 in the lane, not the
+    # paper's 1 anywhere in it): with the paper's reward the shipped networks drove 0.35 m (left) and 0.78 m
+    # (right) off the centre on average (100 episodes, seeds 105000-105099); with it and the AP-Net discount
+    # below, the right lane's network drove 0.05 m off (same seeds; 1.46 m with the discount alone).
+    env_config: {centring: 0.5}
     hyperparams:
       # AP-Net entropy weight 0.05 instead of 0.01: measured with unscaled inputs, at 0.01 its
       # entropy collapsed within 150k steps and it never learned to brake for a slower leader (95 %
       # of deterministic 5000-step episodes ended in a rear-end collision after 2M steps); at 0.05
       # 0 of 10 after 1M. With the network inputs of hrl_highway.envs.indicators at 0.05: 7 of 7
       # clean 5000-step episodes at 105-108 km/h after 1.2M steps.
-      longitudinal_kwargs: {ent_coef: 0.05}
+      # AP-Net discount 0.995 per 40 Hz step instead of 0.99 (a horizon of 5 s instead of 2.5 s): braking from
+      # 100 to 60 km/h, the right lane's limits, takes longer than 2.5 s with the jerk-limited increments, and
+      # at 0.99 the right lane's network rear-ended its leader in 10 of 100 5000-step episodes (seeds
+      # 105000-105099, every failure a rear_end); trained at 0.995 (with centring) 0 of 100, at 0.998 4 of 100.
+      longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}
   lane_keeping_right:
     total_timesteps: 1200000   # as the left lane
     checkpoint_freq: 200000
     select_freq: 150000        # as the left lane
     select_episodes: 5
+    env_config: {centring: 0.5}                               # as the left lane
     hyperparams:
-      longitudinal_kwargs: {ent_coef: 0.05}   # as the left lane
+      longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}   # as the left lane
   lane_change_right:
     total_timesteps: 1500000   # below the paper's 60 epochs (1.92M): to fit the budget
     checkpoint_freq: 250000
@@ -61,6 +71,12 @@ stages:
     select_freq: 25000         # model selection as the maneuvers
     select_episodes: 20        # a master episode is cheap (about 35 decisions); one episode is 20 % of 5
     env_config:
+      # beyond the paper: a lane change only when MOBIL's safety criterion holds for the new follower and the
+      # ego car (hrl_highway/envs/lane_change_safety.py; configs/paper.yaml keeps the paper's lanes mask).
+      # Measured on the shipped maneuvers and master (trained with the lanes mask), 100 paper-protocol tasks,
+      # seeds 5000-5099: lanes 96 % reached, 4 % collisions (3 rear_end, 1 side_lane_change), 67 % of its
+      # lane changes courteous; safe 94 %, 2 % (both rear_end, in the right lane's driving), 100 % courteous.
+      mask: safe
       # the lane rewards per second (the master's driving-in-lane decision period) instead of per 40 Hz step:
       # per step a task's lane rewards (about 1200) dwarf the +200, and the reward-optimal master gives up the
       # destination. Measured with rule-based masters on 30 paper-protocol tasks (go left when a gap opens,
@@ -85,4 +101,8 @@ stages:
     env_config:
       lane_reward_interval: 40 # the master's task reward (see the master), so the comparison is fair
     hyperparams:
+      # discount 0.999 per 40 Hz step (a 25 s horizon) instead of 0.99 (2.5 s): the task's +200 lies 30-60 s
+      # ahead, and with the lane rewards per second a slow car earns as much per second as a fast one; at 0.99
+      # the shipped flat policy drove at 30 km/h and reached 0 of 100 paper-protocol tasks (79 timeouts)
+      gamma: 0.999
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane

@@ -29,6 +29,7 @@ stages:
     total_timesteps: 320000    # 10 epochs of master decisions
     n_envs: 32
     learner: maskable_a2c
+    env_config: {mask: lanes}  # the paper masks only unavailable maneuvers (no gap acceptance)
     hyperparams: {learning_rate: 1.0e-4, n_steps: 10, gamma: 0.99, ent_coef: 0.01}
   flat:
     total_timesteps: 1920000   # as long as a lane change: the paper does not say
