@@ -720,7 +720,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
             for mask in masks if policy != "flat" else [None]:
                 for task in range(tasks):
                     setting = TaskSetting(policy, protocol, task, seed + task, noise_scale,
-                                          trace=traces and task == 0 and mask == masks[0], mask=mask)
+                                          trace=traces and task == 0 and mask in (None, masks[0]), mask=mask)
                     jobs.append(("task", str(folder), setting, overrides))
     for stage in maneuvers:
         for episode in range(maneuver_episodes):

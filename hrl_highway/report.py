@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, pretrained_folder
 from hrl_highway.evaluation import (
     MANEUVER_FAILURE_TABLE,
     MANEUVER_TABLE,
@@ -30,6 +31,7 @@ from hrl_highway.evaluation import (
     evaluate,
     format_table,
     noise_sensitivity,
+    stage_env_config,
 )
 from hrl_highway.failures import failure_table_rows
 from hrl_highway.run_folder import display_path, read_json
@@ -80,7 +82,9 @@ def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summ
         claims.append((f"H-RL drives the task faster than the non-hierarchical policy ({protocol} protocol)",
                        "about 25 % less driving time" if protocol == "paper" else "(the paper's protocol only)",
                        measured, f"hrl-highway eval --protocols {protocol}"))
-    summary = {(s["policy"], s["protocol"]): s for s in evaluation.get("tasks", [])}
+    first_mask = (evaluation["settings"].get("masks") or [None])[0]
+    summary = {(s["policy"], s["protocol"]): s for s in evaluation.get("tasks", [])
+               if first_mask is None or s.get("mask") in (first_mask, "-")}
     for policy, name, paper in (("hrl", "H-RL", "safe and smooth (no rate given)"),
                                 ("flat", "flat", "safe and smooth (no rate given)"),
                                 ("rule", "the rule-based master over the trained maneuvers", "not in the paper: a reference")):
@@ -175,16 +179,23 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     data = out / "data"
     source = "--run-dir " + display_path(run_dir) if run_dir else ""
     if refresh or not (data / "evaluation.json").is_file():
+        # the master's own mask first (its tasks are the ones compared with the flat baseline), then the other
+        own = stage_env_config(pretrained_folder() if run_dir is None else Path(run_dir), "master").get("mask", "lanes")
+        masks = [own] + [m for m in ManeuverSelectionEnv.MASKS if m != own]
         evaluate(run_dir, data, tasks=tasks, maneuver_episodes=maneuver_episodes, seed=seed, workers=workers,
-                 command=f"hrl-highway eval {source} --tasks {tasks} --maneuver-episodes {maneuver_episodes} "
-                         f"--seed {seed} --out {data}".replace("  ", " "))
+                 masks=masks, command=f"hrl-highway eval {source} --tasks {tasks} --maneuver-episodes "
+                                      f"{maneuver_episodes} --masks {','.join(masks)} --seed {seed} "
+                                      f"--out {data}".replace("  ", " "))
     if refresh or not (data / "noise.csv").is_file():
         noise_sensitivity(run_dir, data, episodes=noise_episodes, seed=seed, workers=workers,
                           command=f"hrl-highway noise {source} --episodes {noise_episodes} --seed {seed} "
                                   f"--out {data}".replace("  ", " "))
     evaluation = read_json(data / "evaluation.json")
     noise_info = read_json(data / "noise.json")
-    task_rows = figures.read_csv(data / "tasks.csv")
+    masks = evaluation["settings"].get("masks") or [None]
+    all_task_rows = figures.read_csv(data / "tasks.csv")
+    # the figures and claims: the flat baseline and the masters under the first (the master's own) mask
+    task_rows = [r for r in all_task_rows if masks[0] is None or r.get("mask") in (masks[0], "-")]
     traces = figures.read_csv(data / "traces.csv")
     noise = figures.read_csv(data / "noise.csv")
     images = []

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -105,6 +106,9 @@ def test_timeline_figure_has_the_papers_panels(report):
 
 def test_hrl_vs_flat_box_plots_count_the_tasks(report):
     tasks = figures.read_csv(report.parent / "data" / "tasks.csv")
+    masks = json.loads((report.parent / "data" / "evaluation.json").read_text())["settings"]["masks"]
+    assert sorted(masks) == ["lanes", "safe"] and {r["mask"] for r in tasks} == {"lanes", "safe", "-"}
+    tasks = [r for r in tasks if r["mask"] in (masks[0], "-")]  # as the report: the master's own mask
     traces = figures.read_csv(report.parent / "data" / "traces.csv")
     figure = figures.plot_hrl_vs_flat(tasks, traces, report.parent / "b.png", "random")
     labels = [t.get_text() for t in figure.axes[0].get_xticklabels()]
