@@ -260,3 +260,24 @@ def test_lane_change_env_hands_over_to_the_runs_driving_in_lane_networks(smoke_r
     policy = env.unwrapped.handover_policy
     assert isinstance(policy, ManeuverNetworks)
     assert all("lane_keeping_right" in str(path) for path in policy.files.values())
+
+
+def test_ctrl_c_inside_a_rollout_checkpoints_the_weights_of_the_rollouts_start(tmp_path, monkeypatch):
+    from hrl_highway import pipeline
+
+    def interrupt(self):
+        if self.model.num_timesteps >= 250:  # rollouts of 2 envs x 10 steps: this one started at 240
+            raise KeyboardInterrupt
+        return True
+
+    monkeypatch.setattr(pipeline.StageProgress, "_on_step", interrupt)
+    profile = tmp_path / "resume.yaml"
+    profile.write_text(yaml.safe_dump(RESUME_PROFILE))
+    run_dir = tmp_path / "runs"
+    assert main(["train", RESUME_STAGE, "--profile", str(profile), "--run-dir", str(run_dir)]) == 130
+    checkpoint = run_dir / RESUME_STAGE / "checkpoints" / "step_240"
+    record = json.loads((checkpoint / "checkpoint.json").read_text())
+    assert record["step"] == 240 and pair_digest(checkpoint) == record["weights"]
+    assert A2C.load(checkpoint / "lateral.zip", device="cpu").num_timesteps == 240
+    assert [e["step"] for e in record["selection"]["history"]] == [160]
+    assert not (run_dir / ".lock").read_text()  # released on the way out
