@@ -101,8 +101,8 @@ stages:
     env_config:
       lane_reward_interval: 40 # the master's task reward (see the master), so the comparison is fair
     hyperparams:
-      # discount 0.999 per 40 Hz step (a 25 s horizon) instead of 0.99 (2.5 s): the task's +200 lies 30-60 s
-      # ahead, and with the lane rewards per second a slow car earns as much per second as a fast one; at 0.99
-      # the shipped flat policy drove at 30 km/h and reached 0 of 100 paper-protocol tasks (79 timeouts)
-      gamma: 0.999
+      # the paper's discount 0.99. Tried 0.999 (a 25 s horizon instead of 2.5 s, since the task's +200 lies 30-60 s
+      # ahead and the per-second lane rewards pay a slow car as much per second as a fast one): 0 of 100
+      # paper-protocol and 0 of 100 random tasks reached (seeds 5000-5099), 17 km/h, 25 % collisions, against
+      # 0 and 42 of 100, 30 km/h, 18 % collisions for the flat policy at 0.99 (the previous shipped one).
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
