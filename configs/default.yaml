@@ -72,18 +72,21 @@ stages:
     select_episodes: 20        # a master episode is cheap (about 35 decisions); one episode is 20 % of 5
     env_config:
       # beyond the paper: a lane change only when MOBIL's safety criterion holds for the new follower and the
-      # ego car (hrl_highway/envs/lane_change_safety.py; configs/paper.yaml keeps the paper's lanes mask).
-      # Measured on the shipped maneuvers and master (trained with the lanes mask), 100 paper-protocol tasks,
-      # seeds 5000-5099: lanes 96 % reached, 4 % collisions (3 rear_end, 1 side_lane_change), 67 % of its
-      # lane changes courteous; safe 94 %, 2 % (both rear_end, in the right lane's driving), 100 % courteous.
+      # ego car, with time gaps of at least 1 s (hrl_highway/envs/lane_change_safety.py, where the gap rule is
+      # measured; configs/paper.yaml keeps the paper's lanes mask). The shipped maneuvers and master of the
+      # previous release (trained under the lanes mask), 100 paper-protocol tasks, seeds 5000-5099: 96 %
+      # reached with 4 % collisions (3 rear_end, 1 side_lane_change) and 67 % of the lane changes courteous.
       mask: safe
-      # the lane rewards per second (the master's driving-in-lane decision period) instead of per 40 Hz step:
-      # per step a task's lane rewards (about 1200) dwarf the +200, and the reward-optimal master gives up the
-      # destination. Measured with rule-based masters on 30 paper-protocol tasks (go left when a gap opens,
+      # the lane rewards per 10 steps (4 per second in the left lane, 2 in the right) instead of the paper's per
+      # step: per step a task's lane rewards (about 1200) dwarf the +200, and the reward-optimal master gives up
+      # the destination. Measured with rule-based masters on 30 paper-protocol tasks (go left when a gap opens,
       # return right within X m of the destination): X = 150 m reaches 70 % for a mean task reward of 1239,
-      # X = 450 m reaches 100 % for 1171, staying left 10 % for 1159; per second, X = 450 m earns 225 and
-      # staying left 39 (20 tasks). See hrl_highway.envs.driving_task.
-      lane_reward_interval: 40
+      # X = 450 m reaches 100 % for 1171, staying left 10 % for 1159 (see hrl_highway.envs.driving_task).
+      # Per second (the previous default) the master spent 5 % of its driving in the fast lane: the fast lane
+      # earns about 9 more per task than the slow one (computed for 900 m at 110 against 80 km/h), against the
+      # +200. Per 10 steps that is about 36, and staying left to the end (about 120) still earns less than
+      # reaching the destination.
+      lane_reward_interval: 10
       reward_scale: 0.01       # option returns of order 1 for PPO's value and entropy weights
     hyperparams:
       gamma: 1.0               # undiscounted: tasks end (at the destination, at t_max at the latest)
@@ -99,7 +102,7 @@ stages:
     select_freq: 250000        # model selection as H-RL's stages, so the comparison is fair
     select_episodes: 5
     env_config:
-      lane_reward_interval: 40 # the master's task reward (see the master), so the comparison is fair
+      lane_reward_interval: 10 # the master's task reward (see the master), so the comparison is fair
     hyperparams:
       # the paper's discount 0.99. Tried 0.999 (a 25 s horizon instead of 2.5 s, since the task's +200 lies 30-60 s
       # ahead and the per-second lane rewards pay a slow car as much per second as a fast one): 0 of 100

@@ -4,13 +4,20 @@ Two things, both read off the world (:class:`~hrl_highway.envs.highway.TwoLaneHi
 
 - :func:`gap_acceptable`, the safety test of the master's ``mask: safe`` (beyond the paper, which masks
   only unavailable maneuvers). It is MOBIL's safety criterion (Kesting, Treiber & Helbing 2007, as
-  highway-env's ``IDMVehicle.mobil`` applies it): after the change, the new follower, driving highway-env's
-  IDM with the ego car as its leader, must not have to brake harder than
-  ``LANE_CHANGE_MAX_BRAKING_IMPOSED`` (2 m/s^2). We apply the same bound to the ego car behind its new
-  leader (IDM at the ego car's speed, wanting the target lane's upper limit), so that a change never cuts
-  in behind a much slower car either, and require both bumper-to-bumper gaps to be positive. MOBIL rather
-  than a time-to-collision rule: it judges a change by the deceleration it imposes, which is what a
-  courteous driver (and our courtesy measure below) looks at, and highway-env users know its constants.
+  highway-env's ``IDMVehicle.mobil`` applies it): after the change, the new follower, with the ego car as
+  its leader, must not have to brake harder than ``LANE_CHANGE_MAX_BRAKING_IMPOSED`` (2 m/s^2). The
+  prediction uses the traffic's own car-following model (so it predicts what the follower will do; highway-env
+  predicts with its IDM, which is what its traffic drives). We apply the same bound to the ego car behind
+  its new leader (at the ego car's speed, wanting the target lane's upper limit), so that a change never
+  cuts in behind a much slower car either, and require time gaps of at least :data:`MASK_TIME_GAP` (1 s)
+  behind and ahead, since the gaps shrink while the car moves over. MOBIL rather than a time-to-collision
+  rule: it judges a change by the deceleration it imposes, which is what a courteous driver (and our
+  courtesy measure below) looks at, and highway-env users know its constants. Measured with the rule-based
+  master without gap acceptance of its own over the same maneuver networks (50 paper-protocol tasks, seeds
+  5000-5049): with the traffic's model and no time gaps, 29 of its lane changes were discourteous; with
+  0.75 s, 4; with 1 s, 2 of 43 (0 collisions, 90 % reached, 31 % of the time in the fast lane). Predicting
+  with highway-env's IDM (no time gaps) let few changes through: the same master made 5 lane changes in 20
+  tasks (shipped networks, seeds 500-519), and a master trained under it never changed to the fast lane.
 - :class:`LaneChangeCourtesy`, what a lane change actually did to the cars around it, measured at every
   40 Hz step from its start to the end of its hand-over while the ego car touches the target lane: the
   new follower's strongest deceleration and the smallest time gaps behind (gap / follower's speed) and
@@ -27,13 +34,16 @@ import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
 
 from hrl_highway.envs.road import KMH
-from hrl_highway.envs.traffic import CAR_LENGTH, idm_acceleration
+from hrl_highway.envs.traffic import CAR_LENGTH
 
 #: [m/s^2] the strongest braking a lane change may impose (highway-env's MOBIL constant)
 MAX_BRAKING_IMPOSED = IDMVehicle.LANE_CHANGE_MAX_BRAKING_IMPOSED
 #: [s] the smallest time gap a courteous lane change leaves behind and ahead of the ego car
 MIN_TIME_GAP = 0.5
 FREE = float("inf")
+#: [s] the smallest time gaps behind and ahead that the safety mask accepts at the decision: twice the courteous
+#: bound, since the gaps shrink while the car changes lanes
+MASK_TIME_GAP = 2 * MIN_TIME_GAP
 
 
 def _neighbour_gaps(world, lane: int) -> tuple[int, int, float, float]:
@@ -46,29 +56,39 @@ def _neighbour_gaps(world, lane: int) -> tuple[int, int, float, float]:
     return front, back, gap_ahead, gap_behind
 
 
-def imposed_decelerations(world, lane: int) -> tuple[float, float]:
-    """IDM's predicted decelerations [m/s^2, positive = braking] if the ego car were in ``lane`` now: of the
-    new follower behind the ego car, and of the ego car behind the new leader (0 without that car)."""
+def imposed_decelerations(world, lane: int, model=None) -> tuple[float, float]:
+    """Predicted decelerations [m/s^2, positive = braking] if the ego car were in ``lane`` now: of the new
+    follower behind the ego car, and of the ego car behind the new leader (0 without that car).
+
+    :param model: the car-following model that predicts them, ``model(v, v_des, gap, dv, a_lead)``; default:
+        the traffic's own (:attr:`~hrl_highway.envs.traffic.TrafficFlow.acceleration_model`), so the prediction
+        is what the new follower will do; :func:`~hrl_highway.envs.traffic.idm_acceleration` for highway-env's
+    """
     ego, traffic = world.vehicle, world.traffic
+    model = model or traffic.acceleration_model
     front, back, gap_ahead, gap_behind = _neighbour_gaps(world, lane)
     follower = ego_braking = 0.0
     if back >= 0:
-        a = idm_acceleration(np.array([traffic.v[back]]), np.array([traffic.v_des[back]]),
-                             np.array([max(gap_behind, 0.0)]), np.array([ego.u - traffic.v[back]]), np.zeros(1))
+        a = model(np.array([traffic.v[back]]), np.array([traffic.v_des[back]]), np.array([max(gap_behind, 0.0)]),
+                  np.array([ego.u - traffic.v[back]]), np.array([ego.acceleration]))
         follower = max(0.0, -float(a[0]))
     if front >= 0:
         upper = world.lane_limits_kmh[lane][1] * KMH
-        a = idm_acceleration(np.array([ego.u]), np.array([upper]), np.array([max(gap_ahead, 0.0)]),
-                             np.array([traffic.v[front] - ego.u]), np.zeros(1))
+        a = model(np.array([ego.u]), np.array([upper]), np.array([max(gap_ahead, 0.0)]),
+                  np.array([traffic.v[front] - ego.u]), np.array([traffic.a[front]]))
         ego_braking = max(0.0, -float(a[0]))
     return follower, ego_braking
 
 
-def gap_acceptable(world, lane: int) -> bool:
+def gap_acceptable(world, lane: int, min_time_gap: float | None = None) -> bool:
     """MOBIL's safety criterion for a change into ``lane`` (module docstring), for the new follower and the
-    ego car; both gaps must also be positive."""
-    _, _, gap_ahead, gap_behind = _neighbour_gaps(world, lane)
-    if gap_ahead <= 0.0 or gap_behind <= 0.0:
+    ego car; both time gaps must also be at least ``min_time_gap`` (default :data:`MASK_TIME_GAP`)."""
+    ego, traffic = world.vehicle, world.traffic
+    front, back, gap_ahead, gap_behind = _neighbour_gaps(world, lane)
+    min_time_gap = MASK_TIME_GAP if min_time_gap is None else min_time_gap
+    if back >= 0 and gap_behind < min_time_gap * max(float(traffic.v[back]), 0.1):
+        return False
+    if front >= 0 and gap_ahead < min_time_gap * max(ego.u, 0.1):
         return False
     follower, ego_braking = imposed_decelerations(world, lane)
     return follower <= MAX_BRAKING_IMPOSED and ego_braking <= MAX_BRAKING_IMPOSED

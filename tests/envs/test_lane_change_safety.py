@@ -15,6 +15,7 @@ from hrl_highway.envs.lane_change_safety import (
 )
 from hrl_highway.envs.maneuver_selection import stand_in_policies
 from hrl_highway.envs.road import LEFT, RIGHT
+from hrl_highway.envs.traffic import idm_acceleration
 
 CAR = 5.0  # [m] highway-env's car length: centres CAR apart touch
 
@@ -50,6 +51,18 @@ def test_gap_acceptance_is_mobils_safety_criterion_for_the_follower_and_the_ego_
     # a car beside the ego car: no gap at all
     scene(env, [(LEFT, 1.0, 25.0)], ego_lane=RIGHT)
     assert not gap_acceptable(env, LEFT)
+
+
+def test_the_prediction_is_the_traffic_models_and_short_time_gaps_are_refused():
+    env = make(DRIVING_TASK)
+    # 40 m behind at 30 m/s with the ego car at 25 m/s: highway-env's IDM would brake hard, our traffic does not
+    scene(env, [(LEFT, 150.0, 30.0), (LEFT, -40.0 - CAR, 30.0)], ego_lane=RIGHT, ego_speed=25.0)
+    assert imposed_decelerations(env, LEFT, idm_acceleration)[0] > MAX_BRAKING_IMPOSED
+    assert imposed_decelerations(env, LEFT)[0] <= MAX_BRAKING_IMPOSED and gap_acceptable(env, LEFT)
+    # a follower 20 m behind at the ego car's speed brakes for nothing, but leaves a time gap of 0.8 s
+    scene(env, [(LEFT, 150.0, 25.0), (LEFT, -20.0 - CAR, 25.0)], ego_lane=RIGHT, ego_speed=25.0)
+    assert imposed_decelerations(env, LEFT)[0] <= MAX_BRAKING_IMPOSED
+    assert not gap_acceptable(env, LEFT) and gap_acceptable(env, LEFT, min_time_gap=0.5)
 
 
 def test_the_safe_mask_masks_a_lane_change_into_an_unsafe_gap_and_the_lanes_mask_does_not():
