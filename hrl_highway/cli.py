@@ -37,12 +37,13 @@ def _train_all(args: argparse.Namespace) -> int:
 
 def _train(args: argparse.Namespace) -> int:
     from hrl_highway.config import load_config
+    from hrl_highway.evaluation import terminal_width
     from hrl_highway.pipeline import summary_table, train_stage
 
     config = load_config(args.profile)
     record = train_stage(config.stages[args.stage], config, args.run_dir, force=args.force,
                          progress=not args.no_progress, command=args.command_line)
-    print(summary_table({args.stage: record}))
+    print(summary_table({args.stage: record}, terminal_width()))
     return 0
 
 

@@ -39,6 +39,7 @@ import io
 import json
 import os
 import shlex
+import shutil
 import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -634,8 +635,36 @@ def summarize_maneuvers(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return summary
 
 
-def format_table(rows: list[dict[str, Any]], columns: Sequence[str]) -> str:
-    """A fixed-width text table of ``rows`` (floats with 3 significant decimals, rates as percentages)."""
+def layout_table(table: list[list[str]], width: int | None = None, keys: int = 1) -> str:
+    """Lay out a table of cells (the header first) in fixed-width columns, the first left-aligned.
+
+    :param table: rows of cells, the header first
+    :param width: the widest line allowed: a wider table is split into several, one under the other, each
+        repeating the first ``keys`` columns; ``None``: one table however wide
+    :param keys: the columns that name a row
+    """
+    widths = [max(len(line[i]) for line in table) for i in range(len(table[0]))]
+
+    def lay(indices: list[int]) -> str:
+        return "\n".join("  ".join(line[i].ljust(widths[i]) if i == 0 else line[i].rjust(widths[i]) for i in indices)
+                         for line in table)
+
+    if width is None or sum(widths) + 2 * (len(widths) - 1) <= width:
+        return lay(list(range(len(widths))))
+    parts, chunk = [], list(range(keys))
+    for i in range(keys, len(widths)):
+        if len(chunk) > keys and sum(widths[j] + 2 for j in chunk) + widths[i] > width:
+            parts.append(lay(chunk))
+            chunk = list(range(keys))
+        chunk.append(i)
+    parts.append(lay(chunk))
+    return "\n\n".join(parts)
+
+
+def format_table(rows: list[dict[str, Any]], columns: Sequence[str], width: int | None = None, keys: int = 1) -> str:
+    """A fixed-width text table of ``rows`` (floats with 3 significant decimals, rates as percentages), split
+    into tables of at most ``width`` characters per line that repeat the first ``keys`` columns (see
+    :func:`layout_table`)."""
     def cell(column: str, value: Any) -> str:
         if isinstance(value, bool) or not isinstance(value, float):
             return str(value)
@@ -648,9 +677,7 @@ def format_table(rows: list[dict[str, Any]], columns: Sequence[str]) -> str:
         return f"{value:.1f}"
 
     table = [list(columns)] + [[cell(c, row[c]) for c in columns] for row in rows]
-    widths = [max(len(line[i]) for line in table) for i in range(len(columns))]
-    return "\n".join("  ".join(v.ljust(w) if i == 0 else v.rjust(w) for i, (v, w) in enumerate(zip(line, widths, strict=True)))
-                     for line in table)
+    return layout_table(table, width, keys)
 
 
 def _write_csv(path: Path, rows: list[dict[str, Any]], columns: Sequence[str]) -> None:
@@ -842,13 +869,16 @@ TASK_FAILURE_TABLE = ("policy", "mask", "protocol", "tasks", *FAILURES)
 MANEUVER_FAILURE_TABLE = ("stage", "episodes", *FAILURES)
 
 
-def report_tables(result: dict[str, Any]) -> str:
-    """The printed tables of an :func:`evaluate` result."""
+def report_tables(result: dict[str, Any], width: int | None = None) -> str:
+    """The printed tables of an :func:`evaluate` result.
+
+    :param width: the widest line (wider tables are split, see :func:`layout_table`); ``None``: no limit
+    """
     parts = []
     if result["tasks"]:
-        parts.append(format_table(result["tasks"], TASK_TABLE))
+        parts.append(format_table(result["tasks"], TASK_TABLE, width, keys=3))
         parts.append("failures per class (tasks):\n" + format_table(
-            failure_table_rows(result["tasks"], TASK_FAILURE_TABLE[:4]), TASK_FAILURE_TABLE))
+            failure_table_rows(result["tasks"], TASK_FAILURE_TABLE[:4]), TASK_FAILURE_TABLE, width, keys=3))
     for protocol, pair in result.get("hrl_vs_flat", {}).items():
         if pair["pairs"]:
             parts.append(f"{protocol}: H-RL {pair['hrl_time_s']:.1f} s vs flat {pair['flat_time_s']:.1f} s on the "
@@ -856,9 +886,9 @@ def report_tables(result: dict[str, Any]) -> str:
         else:
             parts.append(f"{protocol}: no task reached by both H-RL and flat: no driving-time comparison")
     if result["maneuvers"]:
-        parts.append(format_table(result["maneuvers"], MANEUVER_TABLE))
+        parts.append(format_table(result["maneuvers"], MANEUVER_TABLE, width))
         parts.append("failures per class (maneuver episodes):\n" + format_table(
-            failure_table_rows(result["maneuvers"], MANEUVER_FAILURE_TABLE[:2]), MANEUVER_FAILURE_TABLE))
+            failure_table_rows(result["maneuvers"], MANEUVER_FAILURE_TABLE[:2]), MANEUVER_FAILURE_TABLE, width))
     return "\n\n".join(parts)
 
 
@@ -867,10 +897,15 @@ def _eval_command(args: argparse.Namespace) -> int:
     result = evaluate(args.run_dir, args.out, args.tasks, args.protocols, args.policies, args.maneuver_episodes,
                       args.maneuvers, args.noise_scale, args.seed, args.workers, command=args.command_line,
                       masks=args.masks or (None,))
-    print(report_tables(result))
+    print(report_tables(result, terminal_width()))
     print(f"\n{', '.join(str(args.out / n) for n in ('tasks.csv', 'maneuvers.csv', 'traces.csv', 'evaluation.json'))}"
           f"  ({result['seconds']:.0f} s on {result['workers']} workers)")
     return 0
+
+
+def terminal_width() -> int:
+    """The width printed tables fit: the terminal's, 100 columns when not printing to a terminal."""
+    return shutil.get_terminal_size((100, 24)).columns
 
 
 def _names(allowed: Iterable[str]) -> Callable[[str], list[str]]:

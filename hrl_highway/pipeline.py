@@ -42,7 +42,14 @@ from tqdm.auto import tqdm
 from hrl_highway.agents import ManeuverA2C, NumpyPolicy
 from hrl_highway.config import STAGES, PipelineConfig, StageConfig
 from hrl_highway.envs.maneuver_selection import ManeuverNetworks
-from hrl_highway.evaluation import masked_model_actor, policy_actor, run_episodes, summarize
+from hrl_highway.evaluation import (
+    layout_table,
+    masked_model_actor,
+    policy_actor,
+    run_episodes,
+    summarize,
+    terminal_width,
+)
 from hrl_highway.run_folder import (
     RunFolderLock,
     check_run_dir,
@@ -512,7 +519,7 @@ def train_all(pipeline: PipelineConfig, run_dir: Path, force: bool = False, prog
         for name in stages or list(STAGES):
             results[name] = train_stage(pipeline.stages[name], pipeline, run_dir, force=force, progress=progress,
                                         command=command)
-    print(summary_table(results))
+    print(summary_table(results, terminal_width()))
     return results
 
 
@@ -535,11 +542,8 @@ def _rate(record: dict[str, Any], key: str) -> str:
     return "-" if value is None else f"{100 * value:.0f}%"
 
 
-def summary_table(results: dict[str, dict[str, Any]]) -> str:
-    """A fixed-width table of every stage's training and evaluation figures."""
+def summary_table(results: dict[str, dict[str, Any]], width: int | None = None) -> str:
+    """A fixed-width table of every stage's training and evaluation figures (split to ``width`` columns)."""
     header = ["stage"] + [name for name, _ in SUMMARY_COLUMNS]
     rows = [[stage] + [fmt(record) for _, fmt in SUMMARY_COLUMNS] for stage, record in results.items()]
-    widths = [max(len(str(row[i])) for row in [header] + rows) for i in range(len(header))]
-    lines = ["  ".join(str(cell).rjust(w) if i else str(cell).ljust(w) for i, (cell, w) in enumerate(zip(row, widths, strict=True)))
-             for row in [header] + rows]
-    return "\n".join(lines)
+    return layout_table([header] + rows, width)

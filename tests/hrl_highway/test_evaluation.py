@@ -17,12 +17,15 @@ from hrl_highway.evaluation import (
     MANEUVER_COLUMNS,
     PROTOCOLS,
     TASK_COLUMNS,
+    TASK_TABLE,
     TRACE_COLUMNS,
     EvaluationError,
     TaskSetting,
     drive_task,
     evaluate,
+    layout_table,
     paired_time_ratio,
+    report_tables,
     summarize_tasks,
 )
 from hrl_highway.failures import FAILURES
@@ -231,3 +234,16 @@ def test_an_unwritable_output_is_refused_before_anything_runs_and_nothing_is_los
     with pytest.raises(EvaluationError, match="is a file"):
         evaluate(smoke_run, target / "eval", tasks=1, maneuver_episodes=0)
     assert target.read_text() == "earlier results\n"
+
+
+def test_printed_tables_fit_the_width_repeating_the_key_columns(evaluated):
+    _, result = evaluated
+    text = report_tables(result, width=100)
+    assert max(len(line) for line in text.splitlines()) <= 100
+    headers = [line for line in text.splitlines() if line.startswith("policy ")]
+    assert len(headers) >= 3 and all(h.split()[:3] == ["policy", "mask", "protocol"] for h in headers)
+    for column in TASK_TABLE:  # every column is printed somewhere
+        assert any(column in h.split() for h in headers)
+    assert len(report_tables(result).splitlines()[0]) > 100  # without a width: one line per row
+    table = layout_table([["a", "bb", "c"], ["x", "1", "22"]], width=7, keys=1)
+    assert table == "a  bb\nx   1\n\na   c\nx  22"
