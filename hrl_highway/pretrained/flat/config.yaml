@@ -15,7 +15,7 @@ stage:
   log_interval: 10
   env_config:
     noise_scale: 1.0
-    lane_reward_interval: 40
+    lane_reward_interval: 10
   hyperparams:
     learning_rate: 0.0001
     n_steps: 10

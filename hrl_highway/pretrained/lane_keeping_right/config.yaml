@@ -15,6 +15,7 @@ stage:
   log_interval: 10
   env_config:
     noise_scale: 1.0
+    centring: 0.5
     lane: right
   hyperparams:
     learning_rate: 0.0001
@@ -23,3 +24,4 @@ stage:
     ent_coef: 0.01
     longitudinal_kwargs:
       ent_coef: 0.05
+      gamma: 0.995

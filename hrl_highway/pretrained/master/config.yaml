@@ -14,7 +14,8 @@ stage:
   select_episodes: 20
   log_interval: 10
   env_config:
-    lane_reward_interval: 40
+    mask: safe
+    lane_reward_interval: 10
     reward_scale: 0.01
   hyperparams:
     learning_rate: 0.0003
