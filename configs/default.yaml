@@ -85,7 +85,10 @@ stages:
       # Per second (the previous default) the master spent 5 % of its driving in the fast lane: the fast lane
       # earns about 9 more per task than the slow one (computed for 900 m at 110 against 80 km/h), against the
       # +200. Per 10 steps that is about 36, and staying left to the end (about 120) still earns less than
-      # reaching the destination.
+      # reaching the destination. Measured over the same maneuver networks on 100 tasks per protocol (seeds
+      # 7000-7099, used for nothing else): per 10 steps (shipped) 86 % of the paper-protocol tasks reached, 37 % of
+      # the time in the fast lane, random protocol 89 %; per 20 steps 99 %, 13 %, random 98 %; no collision in
+      # either. The misses per 10 steps are the master still in the left lane at the destination (wrong_lane).
       lane_reward_interval: 10
       reward_scale: 0.01       # option returns of order 1 for PPO's value and entropy weights
     hyperparams:
