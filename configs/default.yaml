@@ -41,6 +41,11 @@ stages:
     checkpoint_freq: 250000
     select_freq: 150000        # model selection as driving in lane; lane changes are short episodes
     select_episodes: 10
+    # beyond the paper: the scenario starts only where the master's safety mask (mask: safe below) would allow
+    # the change (envs/lane_change.py), the situations the hierarchy starts a lane change in. The previous
+    # shipped networks (trained from any start), 100 episodes each, seeds 9000-9099: from any start 90 % (left)
+    # and 81 % (right) successes, 53 % and 62 % courteous; from acceptable gaps 100 % and 100 %, 97 % and 100 %.
+    env_config: {start_in_acceptable_gap: true}
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
   lane_change_left:
@@ -48,6 +53,7 @@ stages:
     checkpoint_freq: 250000
     select_freq: 150000        # as the right lane change
     select_episodes: 10
+    env_config: {start_in_acceptable_gap: true}   # as the right lane change
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
   master:

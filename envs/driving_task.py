@@ -14,6 +14,13 @@ leave the high-speed lane early enough (measured with rule-based masters, see th
 contradicts the paper's results; per second (``lane_reward_interval = 40``, the master's driving-in-lane
 decision period) the +200 decides and the high-speed lane is still worth twice the low-speed one.
 
+With ``lane_reward_distance`` > 0 (config, metres; 0 by default) the lane rewards are per that many metres
+driven along the road instead (each 40 Hz step earns its progress over ``lane_reward_distance``, or half that):
+per unit of time, a policy that sets its own speed (the flat baseline's) earns most by dawdling in the
+high-speed lane until ``duration`` truncates the task (at 10 km/h the left lane's 125 s earn 500 per 10 steps,
+reaching a destination 900 m ahead at 110 km/h 30 s of lane rewards and the +200); per metre, the lane rewards
+of a task are bounded by its distance and speed only brings them sooner.
+
 Both networks observe all 26 indicators and both learn from the task reward, so
 ``info["rewards"] = {"lateral": r, "longitudinal": r}``; the scalar reward is the task reward
 ``r`` itself (the one exception to "the scalar is the sum of the parts", which would count
@@ -37,13 +44,24 @@ class DrivingTaskEnv(TwoLaneHighwayEnv):
     def default_config(cls) -> dict:
         config = super().default_config()
         config["lane_reward_interval"] = 1  # [steps] the lane rewards +1 / +0.5 are per this many 40 Hz steps
+        config["lane_reward_distance"] = 0.0  # [m] if > 0, per this many metres driven instead (the interval unused)
         return config
 
     @classmethod
     def config_rules(cls) -> dict[str, check.Rule]:
         rules = super().config_rules()
         rules["lane_reward_interval"] = check.integer(1)
+        rules["lane_reward_distance"] = check.number(0.0)
         return rules
+
+    def _reset(self) -> None:
+        super()._reset()
+        self.progress = 0.0  # [m] along the road in the last step
+
+    def _advance(self) -> None:
+        x = self.vehicle.x
+        super()._advance()
+        self.progress = float(self.vehicle.x - x)
 
     def _outcome(self) -> tuple[bool, bool]:
         """``(passed, reached)``: whether the destination was passed, and in the right lane."""
@@ -56,7 +74,11 @@ class DrivingTaskEnv(TwoLaneHighwayEnv):
             return 200.0
         if passed or self.vehicle.crashed or self.off_road():
             return 0.0
-        return (1.0 if self.current_lane() == LEFT else 0.5) / self.config["lane_reward_interval"]
+        lane_reward = 1.0 if self.current_lane() == LEFT else 0.5
+        distance = self.config["lane_reward_distance"]
+        if distance > 0.0:
+            return lane_reward * max(self.progress, 0.0) / distance
+        return lane_reward / self.config["lane_reward_interval"]
 
     def _rewards(self, action) -> dict[str, float]:
         r = self.task_reward()

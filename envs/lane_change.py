@@ -23,7 +23,7 @@ from pathlib import Path
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.controllers import LaneKeepingController
 from hrl_highway.envs.highway import IndicatorObservation, TwoLaneHighwayEnv
-from hrl_highway.envs.lane_change_safety import LaneChangeCourtesy
+from hrl_highway.envs.lane_change_safety import LaneChangeCourtesy, gap_acceptable
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 RUNNING, SUCCESS, FAILURE = "running", "success", "failure"
@@ -56,6 +56,9 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
                 # beyond the paper: a success must also be courteous (lane_change_safety: the new follower never
                 # brakes harder than 2 m/s^2, no time gap under 0.5 s, from the start to the hand-over's end)
                 "courteous_success": False,
+                # beyond the paper: the episode starts only where the master's safety mask would allow this change
+                # (lane_change_safety.gap_acceptable on the target lane); traffic is redrawn until it does
+                "start_in_acceptable_gap": False,
             }
         )
         return config
@@ -66,6 +69,7 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         rules["handover_policy"] = _handover_rule
         rules["handover_steps"] = check.integer(1)
         rules["courteous_success"] = check.boolean()
+        rules["start_in_acceptable_gap"] = check.boolean()
         return rules
 
     @property
@@ -76,8 +80,17 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
     def _start_lane(self) -> int:
         return self.SOURCE_LANE
 
+    #: redraws of the scene at most when ``start_in_acceptable_gap`` (then the last draw is kept)
+    MAX_START_DRAWS = 100
+
     def _reset(self) -> None:
         super()._reset()
+        draws = 1
+        while (self.config["start_in_acceptable_gap"] and draws < self.MAX_START_DRAWS
+               and not gap_acceptable(self, self.TARGET_LANE)):
+            super()._reset()
+            draws += 1
+        self.start_draws = draws
         target = LANE_NAMES[self.TARGET_LANE]
         self.handover_policy = self._resolve_handover(self.config["handover_policy"])
         self._handover_observation = IndicatorObservation(self, f"lk_{target}_sp", f"lk_{target}_ap")

@@ -49,7 +49,10 @@ punished.
 Safety mask (beyond the paper, config ``mask: safe``): a lane change is also masked while the target
 lane's gaps fail MOBIL's safety criterion (:mod:`~hrl_highway.envs.lane_change_safety`), the way safe
 RL for lane changing masks actions (Mirchevska et al. 2018; Krasowski et al. 2020); ``mask: lanes`` (the
-default of the env and of ``configs/paper.yaml``) is the paper's. Every lane-change option reports what
+default of the env and of ``configs/paper.yaml``) is the paper's. Destination approach (beyond the paper,
+config ``destination_approach``, 0 = off): within that many metres of the destination the master may only
+head for the destination's lane, as a route planner constrains the lanes before an exit; the safety mask still
+decides when the change back may start. Every lane-change option reports what
 it did to its new neighbours: ``info["follower_max_braking"]``, ``min_time_gap_behind_s``,
 ``min_time_gap_ahead_s`` and ``courteous``.
 
@@ -333,7 +336,7 @@ class ManeuverSelectionEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 40}
     #: this env's own config keys; all others belong to the driving task
     OWN_KEYS = ("maneuver_policies", "lane_keeping_duration", "lane_change_timeout", "lane_change_handover_steps",
-                "gamma", "reward_scale", "mask")
+                "gamma", "reward_scale", "mask", "destination_approach")
     #: values of config ``mask``: the paper's lane availability, or that and the gap-acceptance test
     MASKS = ("lanes", "safe")
 
@@ -370,6 +373,10 @@ class ManeuverSelectionEnv(gym.Env):
                 # which lane changes action_masks() allows: "lanes" (the paper: the one towards the other lane)
                 # or "safe" (that one only if it passes MOBIL's safety criterion, lane_change_safety.gap_acceptable)
                 "mask": "lanes",
+                # [m] within this distance of the destination the master may only head for the destination's
+                # lane: a change away from it is masked, and so is driving in lane while the change towards it is
+                # allowed (a route planner's lane constraint, beyond the paper); 0 = off (the paper)
+                "destination_approach": 0.0,
             }
         )
         return config
@@ -386,6 +393,7 @@ class ManeuverSelectionEnv(gym.Env):
                 "gamma": _gamma_rule,
                 "reward_scale": check.number(0.0, strict_minimum=True),
                 "mask": check.choice(*cls.MASKS),
+                "destination_approach": check.number(0.0),
             }
         )
         return rules
@@ -444,12 +452,22 @@ class ManeuverSelectionEnv(gym.Env):
         """Available maneuvers: driving in lane always, a left change in the right lane, a right change in the
         left lane; with config ``mask: safe``, a lane change only while the target lane's gaps pass MOBIL's
         safety criterion (:func:`~hrl_highway.envs.lane_change_safety.gap_acceptable`, on the noise-free state:
-        a safety layer beside the master, as the lane availability itself is exact)."""
-        lane = self.task.current_lane()
+        a safety layer beside the master, as the lane availability itself is exact). Within config
+        ``destination_approach`` metres of the destination, a change away from the destination's lane is
+        masked, and driving in lane is masked whenever the change towards it is allowed: the master takes the
+        first gap back (at least one maneuver stays allowed)."""
+        task = self.task
+        lane = task.current_lane()
         masks = np.array([True, lane == RIGHT, lane == LEFT], dtype=bool)
+        towards_other = LEFT_LANE_CHANGE if lane == RIGHT else RIGHT_LANE_CHANGE
         if self.config["mask"] == "safe":
-            other = LEFT if lane == RIGHT else RIGHT
-            masks[LEFT_LANE_CHANGE if other == LEFT else RIGHT_LANE_CHANGE] &= gap_acceptable(self.task, other)
+            masks[towards_other] &= gap_acceptable(task, LEFT if lane == RIGHT else RIGHT)
+        approach = self.config["destination_approach"]
+        if approach > 0.0 and task.destination_x - task.vehicle.x <= approach:
+            if lane == task.destination_lane:
+                masks[towards_other] = False
+            elif masks[towards_other]:
+                masks[DRIVING_IN_LANE] = False
         return masks
 
     def indicators(self) -> dict[str, float]:

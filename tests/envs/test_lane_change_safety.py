@@ -109,3 +109,56 @@ def test_a_lane_change_episode_reports_its_courtesy_at_its_end():
             break
     assert {"follower_max_braking", "min_time_gap_behind_s", "min_time_gap_ahead_s", "courteous"} <= set(info)
     assert env.unwrapped.courtesy.steps > 0 and np.isfinite(info["follower_max_braking"])
+
+
+def _approach_masks(destination_lane: int, ego_lane: int, distance: float, gap_behind: float, mask: str = "safe",
+                    approach: float = 450.0) -> list[bool]:
+    env = gym.make("hrl_highway/ManeuverSelection-v0", config={"maneuver_policies": stand_in_policies(),
+                                                              "mask": mask, "destination_approach": approach})
+    env.reset(seed=0)
+    task = env.unwrapped.task
+    task.destination_lane = destination_lane
+    other = LEFT if ego_lane == RIGHT else RIGHT
+    x = task.destination_x - distance
+    scene(task, [(other, x + 150.0, 30.0), (other, x - gap_behind - CAR, 33.0)], ego_x=x, ego_lane=ego_lane,
+          ego_speed=30.0)
+    return env.unwrapped.action_masks().tolist()
+
+
+@pytest.mark.parametrize("mask", ["lanes", "safe"])
+def test_within_the_destination_approach_the_master_heads_for_the_destination_lane(mask):
+    # in the destination's lane: no change away from it inside the approach, the usual masks outside it
+    assert _approach_masks(RIGHT, RIGHT, 400.0, 150.0, mask) == [True, False, False]
+    assert _approach_masks(RIGHT, RIGHT, 500.0, 150.0, mask) == [True, True, False]
+    # in the other lane with a safe gap: only the change back inside the approach
+    assert _approach_masks(RIGHT, LEFT, 400.0, 150.0, mask) == [False, False, True]
+    assert _approach_masks(RIGHT, LEFT, 500.0, 150.0, mask) == [True, False, True]
+    assert _approach_masks(LEFT, RIGHT, 400.0, 150.0, mask) == [False, True, False]
+    # off (the paper): nothing changes
+    assert _approach_masks(RIGHT, RIGHT, 400.0, 150.0, mask, approach=0.0) == [True, True, False]
+
+
+def test_within_the_destination_approach_driving_in_lane_stays_allowed_while_the_gap_back_is_unsafe():
+    assert _approach_masks(RIGHT, LEFT, 400.0, 10.0, "safe") == [True, False, False]
+    assert _approach_masks(RIGHT, LEFT, 400.0, 10.0, "lanes") == [False, False, True]
+    with pytest.raises(ValueError, match="destination_approach"):
+        gym.make("hrl_highway/ManeuverSelection-v0", config={"maneuver_policies": stand_in_policies(),
+                                                            "destination_approach": -1.0})
+
+
+@pytest.mark.parametrize("env_id", ["hrl_highway/LaneChangeLeft-v0", "hrl_highway/LaneChangeRight-v0"])
+def test_a_lane_change_started_in_an_acceptable_gap_starts_where_the_safety_mask_allows_it(env_id):
+    gated = gym.make(env_id, config={"start_in_acceptable_gap": True, "traffic_density": 20.0})
+    plain = gym.make(env_id, config={"traffic_density": 20.0})
+    redrawn = 0
+    for seed in range(20):
+        gated.reset(seed=seed)
+        plain.reset(seed=seed)
+        world = gated.unwrapped
+        assert gap_acceptable(world, world.TARGET_LANE)
+        redrawn += world.start_draws > 1
+        if world.start_draws == 1:  # the first draw was acceptable: the same scene as without the rule
+            assert world.traffic.x.tolist() == plain.unwrapped.traffic.x.tolist()
+    assert redrawn > 0  # dense traffic: some first draws were redrawn
+    with pytest.raises(ValueError, match="start_in_acceptable_gap"):
+        gym.make(env_id, config={"start_in_acceptable_gap": "yes"})

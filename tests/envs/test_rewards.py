@@ -155,6 +155,18 @@ def test_driving_task_lane_reward_per_second(lane, expected):
     assert reward == pytest.approx(expected, rel=1e-12)
 
 
+@pytest.mark.parametrize(("lane", "expected"), [(0, 1.0), (1, 0.5)])
+@pytest.mark.parametrize("speed", [10.0, 30.0])
+def test_driving_task_lane_reward_per_distance_pays_the_progress_not_the_time(lane, expected, speed):
+    env = make(DRIVING_TASK, noise_scale=0.0, lane_reward_distance=10.0)
+    scene(env, FAR, ego_lane=lane, ego_speed=speed)
+    x = env.unwrapped.vehicle.x
+    _, reward, _, _, _ = env.step(KEEP)
+    progress = env.unwrapped.vehicle.x - x
+    assert progress == pytest.approx(speed / 40.0, rel=0.05)
+    assert reward == pytest.approx(expected * progress / 10.0, rel=1e-9)
+
+
 @pytest.mark.parametrize("interval", [1, 40])
 @pytest.mark.parametrize("right_lane", [True, False])
 def test_driving_task_destination_reached_or_missed(right_lane, interval):
