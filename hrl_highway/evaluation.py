@@ -55,7 +55,7 @@ import numpy as np
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.envs.lane_change import LaneChangeEnv
-from hrl_highway.envs.road import LANE_NAMES, LEFT
+from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 from hrl_highway.failures import COURTESY_KEYS, FAILURES, classify_failure, failure_counts, failure_table_rows
 from hrl_highway.run_folder import display_path, write_atomic
 from hrl_highway.stats import mean_ci95
@@ -88,7 +88,8 @@ MANEUVERS: dict[str, tuple[str, dict[str, Any], tuple[str, ...]]] = {
 #: columns of ``tasks.csv``, one row per driving task
 TASK_COLUMNS = (
     "policy", "mask", "protocol", "task", "seed", "noise_scale", "reached_destination", "collision", "outcome",
-    "failure", "driving_time_s", "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "steps",
+    "failure", "driving_time_s", "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "overtook",
+    "steps",
     "decisions", "lane_change_attempts", "lane_change_timeouts", "lane_change_failures", "discourteous_lane_changes",
     *COURTESY_KEYS, "start_lane", "destination_lane", "destination_distance_m",
 )
@@ -400,6 +401,8 @@ def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSe
         if options_env:
             unwrapped.step_observer = None
     lanes = np.asarray(tracer.lanes)
+    visited = np.concatenate([[start_lane], lanes])
+    visited = visited[np.concatenate([[True], np.diff(visited) != 0])].tolist()  # the lanes in the order driven
     frequency = sim.config["simulation_frequency"]
     reached = bool(info.get("reached_destination", False))
     row = {
@@ -415,6 +418,8 @@ def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSe
         "total_reward": float(np.sum(tracer.rewards)),
         "lane_changes": int(np.count_nonzero(np.diff(np.concatenate([[start_lane], lanes])))),
         "high_speed_lane_share": float(np.mean(lanes == LEFT)),
+        # driven as in the paper: from the low-speed lane to the high-speed lane and back, then reached
+        "overtook": reached and visited == [RIGHT, LEFT, RIGHT],
         "steps": int(sim.steps),
         "decisions": decisions if options_env else 0,
         "lane_change_attempts": attempts,
@@ -579,6 +584,7 @@ def summarize_tasks(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "total_reward": _mean([r["total_reward"] for r in group]),
             "lane_changes": _mean([r["lane_changes"] for r in group]),
             "high_speed_lane_share": _mean([r["high_speed_lane_share"] for r in group]),
+            "overtook_rate": _mean([r.get("overtook", False) for r in group]),
             "lane_change_attempts": attempts,
             "lane_change_success_rate": 1.0 - (timeouts + failures) / attempts if attempts else float("nan"),
             "lane_change_failure_rate": failures / attempts if attempts else float("nan"),
@@ -859,7 +865,8 @@ def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), sca
 
 
 TASK_TABLE = ("policy", "mask", "protocol", "tasks", "reached_rate", "collision_rate", "driving_time_s_reached",
-              "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "lane_change_attempts",
+              "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "overtook_rate",
+              "lane_change_attempts",
               "lane_change_success_rate", "lane_change_failure_rate", "courteous_lane_change_rate")
 MANEUVER_TABLE = ("stage", "episodes", "steps", "clean_rate", "collision_rate", "lane_departure_rate",
                   "success_rate", "courteous_success_rate", "lane_change_duration_s", "mean_speed_kmh",

@@ -131,7 +131,7 @@ def test_task_figures_against_a_hand_computed_drive():
     env = gym.make("hrl_highway/ManeuverSelection-v0", config={
         "maneuver_policies": stand_in_policies(), **PROTOCOLS["paper"], "duration": 400})
     row, trace = drive_task(env, lambda obs, env: 0, TaskSetting("hrl", "paper", 0, 3, 1.0, trace=True))
-    assert row["lane_changes"] == 0 and row["high_speed_lane_share"] == 0.0
+    assert row["lane_changes"] == 0 and row["high_speed_lane_share"] == 0.0 and row["overtook"] is False
     assert row["steps"] == len(trace) == 400 and row["outcome"] == "time_limit"
     assert row["total_reward"] == pytest.approx(0.5 * 400)
     assert row["decisions"] == 10  # 40-step options
@@ -147,11 +147,23 @@ def test_a_lane_change_is_counted_and_the_time_in_the_left_lane_measured():
     row, trace = drive_task(env, lambda obs, env: next(actions), TaskSetting("hrl", "paper", 0, 1, 1.0, trace=True))
     lanes = [t["lane"] for t in trace]
     assert row["lane_changes"] == 1 and lanes[0] == "right" and lanes[-1] == "left"
+    assert row["overtook"] is False  # never back in the low-speed lane
     assert row["high_speed_lane_share"] == pytest.approx(lanes.count("left") / len(lanes))
     rewards = [float(t["reward"]) for t in trace]
     assert row["total_reward"] == pytest.approx(lanes.count("left") * 1.0 + lanes.count("right") * 0.5)
     assert rewards == [1.0 if lane == "left" else 0.5 for lane in lanes]
     assert (row["lane_change_attempts"], row["lane_change_timeouts"], row["lane_change_failures"]) == (1, 0, 0)
+
+
+@pytest.mark.parametrize(("actions", "overtook"), [([1] + [0] * 3 + [2], True), ([1, 2, 1, 2], False)])
+def test_a_task_driven_as_in_the_paper_goes_left_once_and_back_before_the_destination(actions, overtook):
+    env = gym.make("hrl_highway/ManeuverSelection-v0", config={
+        "maneuver_policies": stand_in_policies(), **PROTOCOLS["paper"], "destination_distance": [700.0, 700.0],
+        "traffic_density": 1.0})
+    choices = iter(actions + [0] * 200)
+    row, _ = drive_task(env, lambda obs, env: next(choices), TaskSetting("hrl", "paper", 0, 1, 1.0))
+    assert row["reached_destination"] and row["lane_changes"] == len(actions) - actions.count(0)
+    assert row["overtook"] is overtook
 
 
 def test_lane_change_timeouts_and_unsafe_changes_are_counted_apart():
