@@ -1,7 +1,7 @@
 """Command-line interface of hrl-highway.
 
-    hrl-highway train-all [--profile default] [--run-dir runs] [--force]
-    hrl-highway train STAGE [--profile default] [--run-dir runs] [--force]
+    hrl-highway train-all [--profile default] [--run-dir runs] [--force] [--seed N] [--set STAGE.KEY=VALUE ...]
+    hrl-highway train STAGE [--profile default] [--run-dir runs] [--force] [--seed N] [--set STAGE.KEY=VALUE ...]
     hrl-highway bench-env
     hrl-highway eval [--run-dir DIR] [--tasks 20] [--protocols paper,random] [--out eval]
     hrl-highway video [--policy hrl] [--run-dir DIR | --stand-ins] [--episodes 2] [--out videos]
@@ -24,23 +24,32 @@ def _pipeline_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--run-dir", type=Path, default=Path("runs"), help="run folder (default: runs)")
     parser.add_argument("--force", action="store_true", help="retrain finished stages (old folders are kept aside)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--seed", type=int, default=None, metavar="N", help="seed of the run (default: the profile's)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="STAGE.KEY=VALUE",
+                        help="override a setting of the profile, VALUE read as YAML and checked like the profile "
+                             "(e.g. master.total_timesteps=1000, master.env_config.mask=lanes, "
+                             "flat.hyperparams.gamma=0.995); repeatable; recorded in each stage's config.yaml")
+
+
+def _load_config(args: argparse.Namespace):
+    from hrl_highway.config import load_config
+
+    return load_config(args.profile, overrides=args.overrides, seed=args.seed)
 
 
 def _train_all(args: argparse.Namespace) -> int:
-    from hrl_highway.config import load_config
     from hrl_highway.pipeline import train_all
 
-    train_all(load_config(args.profile), args.run_dir, force=args.force, progress=not args.no_progress,
+    train_all(_load_config(args), args.run_dir, force=args.force, progress=not args.no_progress,
               command=args.command_line)
     return 0
 
 
 def _train(args: argparse.Namespace) -> int:
-    from hrl_highway.config import load_config
     from hrl_highway.evaluation import terminal_width
     from hrl_highway.pipeline import summary_table, train_stage
 
-    config = load_config(args.profile)
+    config = _load_config(args)
     record = train_stage(config.stages[args.stage], config, args.run_dir, force=args.force,
                          progress=not args.no_progress, command=args.command_line)
     print(summary_table({args.stage: record}, terminal_width()))

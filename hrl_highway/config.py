@@ -14,13 +14,21 @@ Everything is checked when the file is loaded, before anything is trained or wri
 keys given twice, wrong types and out-of-range values (NaN and infinities included) raise ``ValueError``
 naming the file, the key path and what is allowed; env configs are checked against the env's own rules;
 hyperparameters against the learner's constructor and :data:`HYPERPARAM_RULES`.
+
+A loaded profile can be changed for one run without a file (``hrl-highway train-all --seed 3 --set
+master.total_timesteps=1000``): ``seed`` replaces the profile's seed, and each override ``STAGE.KEY=VALUE``
+(:func:`parse_override`; ``KEY`` a dotted path such as ``env_config.mask`` or ``hyperparams.gamma``, ``VALUE``
+read as YAML) replaces the value at ``stages.STAGE.KEY`` after the ``base`` profiles are merged and before
+anything is checked, so an overridden value passes the same checks, with the same messages, as one written in
+the file. A mapping value replaces the whole mapping; a longer key sets one entry of it.
 """
 
 from __future__ import annotations
 
 import copy
 import inspect
-from collections.abc import Iterator, Mapping
+import shlex
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from importlib import resources
@@ -153,12 +161,20 @@ class StageConfig:
 
 @dataclass(frozen=True)
 class PipelineConfig:
-    """A whole profile: seed and stages in training order."""
+    """A whole profile: seed and stages in training order.
+
+    :param profile: the profile's name (its file's stem)
+    :param source: how run folders record the profile's file (:func:`_source`)
+    :param seed: the seed of every stage (the profile's, or ``--seed``)
+    :param stages: the resolved stages, in training order
+    :param overrides: the ``STAGE.KEY=VALUE`` overrides applied on top of the profile, as given
+    """
 
     profile: str
     source: str
     seed: int
     stages: dict[str, StageConfig]
+    overrides: tuple[str, ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
         """Plain data for writing the resolved config next to a run."""
@@ -166,6 +182,7 @@ class PipelineConfig:
             "profile": self.profile,
             "source": self.source,
             "seed": self.seed,
+            "overrides": list(self.overrides),
             "stages": {
                 name: {k: v for k, v in stage.__dict__.items() if k != "name"} for name, stage in self.stages.items()
             },
@@ -402,6 +419,15 @@ def _check_arguments(label: str, keys: str, owner: str, allowed: dict[str, inspe
                              _per_learner_parameters(), value)
 
 
+def learner_defaults(learner: str) -> dict[str, Any]:
+    """The default of every constructor argument a profile may set for ``learner`` (``hyperparams`` keys).
+
+    :param learner: ``"maneuver_a2c"``, ``"maskable_a2c"`` or ``"maskable_ppo"``
+    :return: argument name -> the constructor's default
+    """
+    return {name: parameter.default for name, parameter in _learner_parameters(learner).items()}
+
+
 def _check_hyperparams(label: str, keys: str, learner: str, hyperparams: Mapping[str, Any]) -> None:
     _check_arguments(label, f"{keys}.hyperparams", learner, _learner_parameters(learner), hyperparams)
 
@@ -429,24 +455,78 @@ def _mapping_or_empty(section: dict, key: str) -> dict[str, Any]:
     return {} if value is None else dict(value)
 
 
-def load_config(profile: str | Path) -> PipelineConfig:
-    """Load and check a profile (a name in ``configs/`` or a path to a YAML file).
+def parse_override(text: str) -> tuple[str, tuple[str, ...], Any]:
+    """Split an override ``STAGE.KEY=VALUE`` (``hrl-highway train --set``) and read its value as YAML.
+
+    :param text: e.g. ``master.total_timesteps=1000``, ``master.env_config.mask=lanes``,
+        ``flat.hyperparams.gamma=0.995``, ``master.env_config.destination_distance=[150.0, 200.0]``
+    :return: the stage, the key path below it (``("env_config", "mask")``) and the value (``yaml.safe_load``'s,
+        duplicate keys rejected as in profiles)
+    :raises ValueError: naming the override, for a missing ``=``, a key that is not ``STAGE.KEY``, a stage that is
+        not one of :data:`STAGES` or a value that is not valid YAML
+    """
+    name, equals, raw = text.partition("=")
+    example = "allowed: STAGE.KEY=VALUE, e.g. master.total_timesteps=1000 or flat.hyperparams.gamma=0.995"
+    if not equals:
+        raise ValueError(f"--set {text!r}: no '=' in it; {example}")
+    path = tuple(part.strip() for part in name.split("."))
+    if len(path) < 2 or not all(path):
+        raise ValueError(f"--set {text!r}: {name.strip()!r} is not STAGE.KEY; {example}")
+    if path[0] not in STAGES:
+        raise ValueError(f"--set {text!r}: unknown stage {path[0]!r}; allowed: {list(STAGES)}")
+    try:
+        value = yaml.load(raw, Loader=UniqueKeyLoader)
+    except yaml.YAMLError as error:
+        one_line = " ".join(line.strip() for line in str(error).splitlines() if line.strip())
+        raise ValueError(f"--set {text!r}: the value {raw!r} is not valid YAML: {one_line}") from None
+    return path[0], path[1:], value
+
+
+def _apply_override(label: str, stages_data: dict, text: str) -> None:
+    """Put an override's value at its key path in the profile's ``stages`` (mappings made where missing)."""
+    stage, keys, value = parse_override(text)
+    node, where = stages_data, "stages"
+    for key in (stage, *keys[:-1]):
+        where = f"{where}.{key}"
+        if node.get(key) is None:
+            node[key] = {}
+        elif not isinstance(node[key], dict):
+            raise ValueError(f"{label}: {where}: got {_short(node[key])}, allowed: a mapping "
+                             f"(--set {text!r} sets a key inside it)")
+        node = node[key]
+    node[keys[-1]] = value
+
+
+def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | None = None) -> PipelineConfig:
+    """Load and check a profile (a name in ``configs/`` or a path to a YAML file), with overrides on top.
 
     :param profile: profile name (``"default"``, ``"paper"``, ``"smoke"``) or path
+    :param overrides: ``STAGE.KEY=VALUE`` overrides (:func:`parse_override`), applied in order after the
+        ``base`` profiles are merged, then checked with the rest of the profile
+    :param seed: replaces the profile's ``seed`` (``None``: the profile's)
     :return: the resolved configuration
-    :raises ValueError: naming the file and key path of any unknown or repeated key, wrong type or bad value
-        (NaN and infinities included), and for a file that is not readable YAML
+    :raises ValueError: naming the file (and the overrides) and key path of any unknown or repeated key, wrong
+        type or bad value (NaN and infinities included), for a file that is not readable YAML, and for an
+        override that is not ``STAGE.KEY=VALUE`` with a known stage and a YAML value
     :raises FileNotFoundError: for a missing profile file or ``base`` file, naming it
     """
+    if isinstance(overrides, str):
+        raise TypeError(f"overrides: got the string {overrides!r}, allowed: a sequence of STAGE.KEY=VALUE strings")
+    overrides = tuple(overrides)
     path = _resolve_path(profile)
     data = _read(path)
     where = str(path)
-    label = f"config {where}"
+    flags = (["--seed", str(seed)] if seed is not None else []) + [f for text in overrides for f in ("--set", text)]
+    label = f"config {where}" + (f" with {shlex.join(flags)}" if flags else "")
+    if seed is not None:
+        data["seed"] = seed
     with _reworded(label, ""):
         check.validate(data, TOP_RULES, "a profile")
     stages_data = data.get("stages") or {}
     if not isinstance(stages_data, dict):
         raise ValueError(f"{label}: stages: got {_short(stages_data)}, allowed: a mapping keyed by stage")
+    for text in overrides:
+        _apply_override(label, stages_data, text)
     unknown = sorted(set(stages_data) - set(STAGES), key=str)
     if unknown:
         raise ValueError(f"{label}: unknown stage(s) {unknown}; allowed: {list(STAGES)}")
@@ -491,7 +571,8 @@ def load_config(profile: str | Path) -> PipelineConfig:
                                   "select_freq", "select_episodes", "log_interval")
                if k in section},
         )
-    return PipelineConfig(profile=path.stem, source=_source(path), seed=data.get("seed", 0), stages=stages)
+    return PipelineConfig(profile=path.stem, source=_source(path), seed=data.get("seed", 0), stages=stages,
+                          overrides=overrides)
 
 
 def _source(path: Path) -> str:

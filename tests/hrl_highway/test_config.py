@@ -239,3 +239,79 @@ def test_missing_base_file_is_file_not_found_naming_the_profile(tmp_path):
     path = write(tmp_path, {"base": str(tmp_path / "gone.yaml")})
     with pytest.raises(FileNotFoundError, match=rf"config {re.escape(str(path))}: key 'base': .*gone\.yaml"):
         load_config(path)
+
+
+# ---------------------------------------------------------------------- overrides (--set, --seed)
+def test_overrides_and_seed_reach_the_stages_and_are_recorded():
+    overrides = ["master.total_timesteps=1000", "master.env_config.mask=safe", "flat.hyperparams.gamma=0.995",
+                 "flat.env_config.destination_distance=[150.0, 200.0]", "master.learner=maskable_ppo"]
+    config = load_config("smoke", overrides=overrides, seed=7)
+    smoke = load_config("smoke")
+    master, flat = config.stages["master"], config.stages["flat"]
+    assert config.seed == 7 != smoke.seed and config.overrides == tuple(overrides)
+    assert master.total_timesteps == 1000 and master.learner == "maskable_ppo"
+    assert master.env_config == {**smoke.stages["master"].env_config, "mask": "safe"}  # one entry set, the rest kept
+    assert flat.hyperparams == {**smoke.stages["flat"].hyperparams, "gamma": 0.995}
+    assert flat.env_config["destination_distance"] == [150.0, 200.0]
+    assert config.stages["lane_keeping_left"] == smoke.stages["lane_keeping_left"]
+    assert config.as_dict()["overrides"] == overrides and smoke.as_dict()["overrides"] == []
+
+
+def test_an_override_of_a_mapping_replaces_it_and_later_overrides_win():
+    config = load_config("smoke", overrides=["master.env_config={mask: safe}", "flat.n_envs=3", "flat.n_envs=4"])
+    assert config.stages["master"].env_config == {"mask": "safe"}
+    assert config.stages["flat"].n_envs == 4
+
+
+def error_after_label(error: pytest.ExceptionInfo) -> str:
+    """The message without its ``config <file>[ with ...]: `` label."""
+    return str(error.value).split(": ", 1)[1]
+
+
+@pytest.mark.parametrize(
+    ("override", "stages"),
+    [
+        ("master.total_timesteps=many", {"master": {"total_timesteps": "many"}}),
+        ("master.total_timesteps=0", {"master": {"total_timesteps": 0}}),
+        ("master.bogus=1", {"master": {"total_timesteps": 40, "bogus": 1}}),
+        ("master.vec_env=threads", {"master": {"total_timesteps": 40, "vec_env": "threads"}}),
+        ("flat.hyperparams.gamma=1.5", {"flat": {"total_timesteps": 320, "hyperparams": {"gamma": 1.5}}}),
+        ("flat.hyperparams.learning_rate=1e-4", {"flat": {"total_timesteps": 320, "hyperparams": {"learning_rate": "1e-4"}}}),
+        ("flat.hyperparams.lr=0.1", {"flat": {"total_timesteps": 320, "hyperparams": {"lr": 0.1}}}),
+        ("master.env_config.mask=everything", {"master": {"total_timesteps": 40, "env_config": {"mask": "everything"}}}),
+        ("master.env_config.bogus=1", {"master": {"total_timesteps": 40, "env_config": {"bogus": 1}}}),
+        ("flat.learner=maskable_ppo", {"flat": {"total_timesteps": 320, "learner": "maskable_ppo"}}),
+    ],
+)
+def test_a_bad_override_fails_at_load_like_the_same_value_in_a_profile(tmp_path, override, stages):
+    with pytest.raises(ValueError) as from_override:
+        load_config("smoke", overrides=[override])
+    message = str(from_override.value)
+    assert message.startswith("config ") and f"smoke.yaml with --set {override}: " in message  # file and override named
+    with pytest.raises(ValueError) as from_profile:
+        load_config(write(tmp_path, {"base": "smoke", "stages": stages}))
+    assert error_after_label(from_override) == error_after_label(from_profile)  # the same key path and rule
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("master.total_timesteps", r"--set 'master\.total_timesteps': no '=' in it; allowed: STAGE\.KEY=VALUE"),
+        ("total_timesteps=5", r"--set 'total_timesteps=5': 'total_timesteps' is not STAGE\.KEY"),
+        ("master..mask=safe", r"'master\.\.mask' is not STAGE\.KEY"),
+        ("takeover.total_timesteps=5", r"unknown stage 'takeover'; allowed: \['lane_keeping_left'"),
+        ("master.env_config.destination_distance=[150.0,", r"the value '\[150\.0,' is not valid YAML"),
+        ("master.env_config={mask: safe, mask: lanes}", r"is not valid YAML: duplicate key 'mask'"),
+        ("master.total_timesteps.steps=5", r"stages\.master\.total_timesteps: got 40, allowed: a mapping \(--set"),
+    ],
+)
+def test_a_malformed_override_fails_at_load_naming_it(override, message):
+    with pytest.raises(ValueError, match=message):
+        load_config("smoke", overrides=[override])
+
+
+def test_a_bad_seed_fails_at_load_naming_it():
+    with pytest.raises(ValueError, match=r"with --seed -1: seed: got -1, allowed: an integer >= 0"):
+        load_config("smoke", seed=-1)
+    with pytest.raises(TypeError, match="a sequence of STAGE.KEY=VALUE strings"):
+        load_config("smoke", overrides="master.total_timesteps=10")
