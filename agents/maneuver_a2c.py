@@ -20,8 +20,20 @@ How SB3 is reused (nothing of SB3 is patched):
   real env, each learner's ``RolloutBuffer`` gets its own reward) and ``train()``, which calls each
   learner's own, unmodified ``A2C.train()``;
 * one SB3 ``Logger`` (configured as SB3 does from ``tensorboard_log``/``verbose``) is shared: each
-  learner logs through a :class:`PrefixedLogger` that files its ``train/...`` keys under ``lateral/...``
-  or ``longitudinal/...``.
+  learner logs through a :class:`PrefixedLogger` that files its keys under its role.
+
+Logged keys (TensorBoard, and any other format configured), grouped as SB3 groups them with the role in front
+of a learner's own groups:
+
+* ``<role>/train/<key>`` for ``<role>`` in ``lateral``, ``longitudinal``: each learner's ``A2C.train()`` keys
+  (``policy_loss``, ``value_loss``, ``entropy_loss``, ``explained_variance``, ``learning_rate``; ``n_updates``
+  is excluded from TensorBoard, as SB3 does);
+* ``<role>/ep_rew_mean``: each learner's own mean episode return (of ``info["rewards"][<role>]``);
+* ``rollout/``: SB3's ``ep_rew_mean`` and ``ep_len_mean`` (the env's scalar return) and the driving
+  statistics of :class:`ManeuverEpisodeStatistics` (``crash_rate``, ``lane_departure_rate``,
+  ``lane_change_success_rate``, ``courteous_lane_change_success_rate``, ``collision_<kind>_rate``,
+  ``mean_speed_kmh``);
+* ``time/``: SB3's ``fps``, ``time_elapsed``, ``total_timesteps``.
 """
 
 import contextlib
@@ -137,8 +149,8 @@ class LearnerEnvView(VecEnv):
 class PrefixedLogger(Logger):
     """
     A :class:`~stable_baselines3.common.logger.Logger` with no outputs of its own that records every
-    key into another logger under ``prefix/``: ``train/policy_loss`` becomes ``lateral/policy_loss``
-    (the part before the first ``/`` is replaced; a key without ``/`` is just prefixed).
+    key into another logger under ``prefix/``: ``train/policy_loss`` becomes ``lateral/train/policy_loss``,
+    so that the learner's SB3 groups (``train/``) stay recognisable under its role.
     Exclusions (e.g. ``exclude="tensorboard"``) are kept. ``dump`` and ``log`` go to the target.
 
     :param target: The logger that owns the output formats
@@ -153,9 +165,9 @@ class PrefixedLogger(Logger):
     def prefixed(self, key: str) -> str:
         """
         :param key: A key as SB3 records it (e.g. ``train/entropy_loss``)
-        :return: The key as it is recorded in the target
+        :return: The key as it is recorded in the target (e.g. ``lateral/train/entropy_loss``)
         """
-        return f"{self.prefix}/{key.split('/', 1)[-1]}"
+        return f"{self.prefix}/{key}"
 
     def record(self, key: str, value: Any, exclude: str | tuple[str, ...] | None = None) -> None:
         self.target.record(self.prefixed(key), value, exclude)
@@ -189,7 +201,9 @@ class ManeuverEpisodeStatistics:
     * ``rollout/lane_departure_rate``: the same for ``info["lane_departure"]``;
     * ``rollout/lane_change_success_rate``: mean of ``info["success"]`` at the last step, over the last
       ``window`` episodes that report ``success`` (lane-change envs);
-    * ``rollout/mean_speed_kmh``: ``3.6 * info["speed"]`` averaged over all env steps since the last dump;
+    * ``rollout/mean_speed_kmh``: ``3.6 * info["speed"]`` averaged over all env steps since the last
+      :meth:`record`; an info that stands for ``info["option_steps"]`` steps (an options env's decision, whose
+      info holds the speed at its last step) weighs that many steps;
     * ``rollout/collision_<kind>_rate`` for the world's collision classes ``rear_end``, ``hit_from_behind`` and
       ``side`` (``info["collision_kind"]``, the failure taxonomy of the evaluations): the share of the last
       ``window`` episodes whose first collision was of that kind;
@@ -241,8 +255,9 @@ class ManeuverEpisodeStatistics:
                 self._departed[idx] = bool(departed) or bool(self._departed[idx])
             speed = info.get("speed")
             if speed is not None:
-                self.speed_sum += float(speed)
-                self.speed_count += 1
+                steps = int(info.get("option_steps", 1))
+                self.speed_sum += float(speed) * steps
+                self.speed_count += steps
             if dones[idx]:
                 if self._crashed[idx] is not None:
                     self.crashes.append(self._crashed[idx])
@@ -740,7 +755,7 @@ class ManeuverA2C(OnPolicyAlgorithm):
     def dump_logs(self, iteration: int = 0) -> None:
         """
         Write the logs: per learner ``<role>/ep_rew_mean`` (its own episode return) next to its training
-        losses; the driving statistics of :class:`ManeuverEpisodeStatistics`; then SB3's ``rollout/`` and
+        losses (``<role>/train/...``); the driving statistics of :class:`ManeuverEpisodeStatistics`; then SB3's ``rollout/`` and
         ``time/`` keys (``rollout/ep_rew_mean`` is the env's scalar return, ``time/fps`` env steps per second).
 
         :param iteration: Current logging iteration

@@ -15,7 +15,13 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from toy_envs import N_ACTIONS, TOY_ENV_ID, ToyManeuverEnv
 
 from hrl_highway.agents.benchmark import benchmark_training_throughput, main
-from hrl_highway.agents.maneuver_a2c import LATERAL, LONGITUDINAL, ManeuverA2C, PrefixedLogger
+from hrl_highway.agents.maneuver_a2c import (
+    LATERAL,
+    LONGITUDINAL,
+    ManeuverA2C,
+    ManeuverEpisodeStatistics,
+    PrefixedLogger,
+)
 from hrl_highway.agents.vec_env import MultiEnvSubprocVecEnv, make_maneuver_vec_env
 
 th.set_num_threads(1)
@@ -205,9 +211,10 @@ def test_logged_keys_and_driving_statistics(tmp_path):
     assert len(rows) == 4
     last = rows[-1]
     for key in (LATERAL, LONGITUDINAL):
-        for name in ("policy_loss", "entropy_loss", "value_loss", "ep_rew_mean", "explained_variance", "learning_rate"):
-            assert last[f"{key}/{name}"] != "", f"{key}/{name}"
-    assert not [column for column in last if column.startswith("train/")]
+        for name in ("policy_loss", "entropy_loss", "value_loss", "explained_variance", "learning_rate", "n_updates"):
+            assert last[f"{key}/train/{name}"] != "", f"{key}/train/{name}"
+        assert last[f"{key}/ep_rew_mean"] != ""
+    assert not [column for column in last if column.startswith("train/")]  # every loss belongs to its learner
     # The toy env's known frequencies: 1 crash in 4 episodes, 1 lane departure in 2, success = no crash
     assert float(last["rollout/crash_rate"]) == 0.25
     assert float(last["rollout/lane_departure_rate"]) == 0.5
@@ -233,17 +240,29 @@ def test_tensorboard_log_has_prefixed_scalars(tmp_path):
     accumulator = EventAccumulator(str(run_folder))
     accumulator.Reload()
     tags = set(accumulator.Tags()["scalars"])
-    assert {"lateral/policy_loss", "longitudinal/value_loss", "lateral/ep_rew_mean", "rollout/crash_rate", "time/fps"} <= tags
-    assert "lateral/n_updates" not in tags  # excluded from TensorBoard, as SB3 does
+    assert {"lateral/train/policy_loss", "longitudinal/train/value_loss", "lateral/ep_rew_mean", "rollout/crash_rate",
+            "time/fps"} <= tags
+    assert "lateral/train/n_updates" not in tags  # excluded from TensorBoard, as SB3 does
 
 
 def test_prefixed_logger_rewrites_keys():
     target = configure(None, [""])
     logger = PrefixedLogger(target, "lateral")
     logger.record("train/policy_loss", 1.0)
-    logger.record("n_updates", 3, exclude="tensorboard")
-    assert dict(target.name_to_value) == {"lateral/policy_loss": 1.0, "lateral/n_updates": 3}
-    assert target.name_to_excluded["lateral/n_updates"] == ("tensorboard",)
+    logger.record("train/n_updates", 3, exclude="tensorboard")
+    logger.record("n_updates", 4)
+    assert dict(target.name_to_value) == {"lateral/train/policy_loss": 1.0, "lateral/train/n_updates": 3,
+                                          "lateral/n_updates": 4}
+    assert target.name_to_excluded["lateral/train/n_updates"] == ("tensorboard",)
+
+
+def test_episode_statistics_weigh_an_options_decision_by_its_steps():
+    statistics = ManeuverEpisodeStatistics(n_envs=2)
+    # an options env's decision of 3 steps (its info holds the speed of the last) and one plain step
+    statistics.update([{"speed": 10.0, "option_steps": 3}, {"speed": 30.0}], np.array([False, False]))
+    logger = configure(None, [""])
+    statistics.record(logger)
+    assert logger.name_to_value["rollout/mean_speed_kmh"] == pytest.approx(3.6 * (3 * 10.0 + 30.0) / 4)
 
 
 class RecordingCallback(BaseCallback):

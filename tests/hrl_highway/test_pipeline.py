@@ -60,7 +60,7 @@ def test_tensorboard_has_prefixed_learner_and_episode_keys(smoke_run):
     accumulator = EventAccumulator(str(events))
     accumulator.Reload()
     tags = set(accumulator.Tags()["scalars"])
-    assert {"lateral/policy_loss", "longitudinal/value_loss", "rollout/crash_rate"} <= tags
+    assert {"lateral/train/policy_loss", "longitudinal/train/value_loss", "rollout/crash_rate"} <= tags
 
 
 def test_finished_stages_are_skipped(smoke_run, capsys):
