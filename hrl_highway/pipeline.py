@@ -5,14 +5,16 @@ the left lane change (handing over to the trained driving-in-lane networks), the
 frozen maneuvers, and the flat baseline; each stage then gets a short evaluation. A stage writes
 ``<run_dir>/<stage>/``:
 
-- ``config.yaml`` (the stage's resolved settings and the profile), ``command.txt``, ``git_revision.txt``;
-- ``tensorboard/`` (the learners' losses, entropies, returns and the env's episode statistics);
+- ``config.yaml`` (the stage's resolved settings, the profile, the seed and the ``--set`` overrides),
+  ``command.txt``, ``git_revision.txt``;
+- ``tensorboard/`` (the learners' losses, entropies, returns, the env's episode statistics, the selection's
+  evaluations and the stage's settings; the keys are listed in :mod:`hrl_highway.stage_logs`);
 - ``checkpoints/step_<n>/`` at the first rollout start past every multiple of ``checkpoint_freq`` env
   steps, and at the end: the model with exactly ``n`` steps learned from, ``checkpoint.json`` (the step,
   the weights' digest, the model selection's state) and the selection's ``best/`` (each written under
   a temporary name and renamed when complete);
 - with model selection (``select_freq``), ``selection.json`` (every evaluation: step, weights' digest,
-  figures) and ``best/``;
+  statistics, named as in TensorBoard: :func:`~hrl_highway.stage_logs.canonical_statistics`) and ``best/``;
 - the final models — ``lateral.zip`` and ``longitudinal.zip`` (plain SB3 ``A2C``) with ``.npz``
   exports for torch-free inference, or ``master.zip`` — and ``evaluation.json``;
 - ``done.json``, written last: a stage with it is finished and skipped unless forced.
@@ -40,7 +42,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from tqdm.auto import tqdm
 
 from hrl_highway.agents import ManeuverA2C, NumpyPolicy
-from hrl_highway.config import STAGES, PipelineConfig, StageConfig
+from hrl_highway.config import STAGES, PipelineConfig, StageConfig, learner_defaults
 from hrl_highway.envs.maneuver_selection import ManeuverNetworks
 from hrl_highway.evaluation import (
     layout_table,
@@ -60,6 +62,14 @@ from hrl_highway.run_folder import (
     temporary_name,
     write_atomic,
     write_json,
+)
+from hrl_highway.stage_logs import (
+    TASK_STAGES,
+    StageHyperparameters,
+    TaskStatisticsCallback,
+    canonical_statistics,
+    stage_hparams,
+    stage_metrics,
 )
 
 DONE = "done.json"
@@ -188,6 +198,9 @@ class BestModelSelection(PeriodicCallback):
     its best entry and a copy of ``best/``); :meth:`restore` takes the selection back to it, so a resumed
     run keeps nothing of the branch that the kill threw away.
 
+    Every statistic of an evaluation is logged as ``eval/<statistic>`` (``eval/mean_return``, ``eval/crash_rate``,
+    ...; as SB3's ``EvalCallback``) and dumped at once, at the step whose weights were evaluated.
+
     :param stage: the stage's settings
     :param run_dir: the run folder (earlier stages' networks for the stage's env)
     :param folder: where the best model and ``selection.json`` go
@@ -220,8 +233,9 @@ class BestModelSelection(PeriodicCallback):
         state = checkpoint_record(checkpoint).get("selection") if checkpoint is not None else None
         if state and state["best"] is not None and not (checkpoint / "best").is_dir():
             state = None
-        self.history = list(state["history"]) if state else []
-        self.best = state["best"] if state else None
+        # entries of checkpoints written before the renaming of statistics get the names of today's
+        self.history = [canonical_statistics(entry) for entry in state["history"]] if state else []
+        self.best = canonical_statistics(state["best"]) if state and state["best"] is not None else None
         if self.best is not None:
             copy_folder(checkpoint / "best", self.best_folder)
         else:
@@ -242,7 +256,7 @@ class BestModelSelection(PeriodicCallback):
             actor = masked_model_actor(NumpyPolicy.from_model(self.model))
         records = run_episodes(self.stage.env_id, stage_env_config(self.stage, self.run_dir), actor, self.episodes,
                                seed=20_000 + self.seed)
-        entry = {"step": step, "weights": weights, **summarize(records)}
+        entry = {"step": step, "weights": weights, **canonical_statistics(summarize(records))}
         self.history.append(entry)
         if self.best is None or entry["mean_return"] > self.best["mean_return"]:
             tmp = temporary_name(self.best_folder)
@@ -252,9 +266,19 @@ class BestModelSelection(PeriodicCallback):
             self.best = entry
         write_json(self.folder / "selection.json", self.state())
         crash_point("evaluation", step)
-        if self.logger is not None:
-            self.logger.record("selection/mean_return", entry["mean_return"])
+        self.log(entry)
         return entry
+
+    def log(self, entry: dict[str, Any]) -> None:
+        """Log an evaluation's statistics under ``eval/`` and dump them at its step (nothing for a model that has
+        not been set up for learning: it has no logger)."""
+        logger = getattr(self.model, "_logger", None)
+        if logger is None:
+            return
+        for name, value in entry.items():
+            if name not in ("step", "weights", "episodes"):
+                logger.record(f"eval/{name}", value)
+        logger.dump(entry["step"])
 
 
 class AtomicCheckpoint(PeriodicCallback):
@@ -361,9 +385,31 @@ def stage_env_config(stage: StageConfig, run_dir: Path) -> dict[str, Any]:
     return config
 
 
+def learner_kwargs(stage: StageConfig) -> dict[str, Any]:
+    """The constructor arguments the pipeline gives a new learner of the stage besides env, seed and logging: the
+    profile's ``hyperparams``, and the paper's network (:func:`~hrl_highway.agents.maneuver_a2c.paper_policy_kwargs`)
+    where the profile does not name ``policy_kwargs`` (``ManeuverA2C``'s own default; the masters' would be SB3's)."""
+    from hrl_highway.agents.maneuver_a2c import paper_policy_kwargs
+
+    hyperparams = dict(stage.hyperparams)
+    hyperparams.setdefault("policy_kwargs", paper_policy_kwargs())
+    return hyperparams
+
+
+def stage_callbacks(stage: StageConfig, pipeline: PipelineConfig) -> list[BaseCallback]:
+    """What the stage logs besides its learner's own keys (:mod:`hrl_highway.stage_logs`): its settings as
+    ``HParam`` and, for the driving tasks, the task statistics."""
+    arguments = {**learner_defaults(stage.learner), **learner_kwargs(stage)}
+    callbacks: list[BaseCallback] = [
+        StageHyperparameters(stage_hparams(stage, pipeline.profile, pipeline.seed, arguments), stage_metrics(stage))]
+    if stage.name in TASK_STAGES:
+        callbacks.append(TaskStatisticsCallback())
+    return callbacks
+
+
 def build_model(stage: StageConfig, run_dir: Path, seed: int, resume_from: Path | None = None):
     """The stage's learner on its vectorised env, new or loaded from a checkpoint."""
-    from hrl_highway.agents.maneuver_a2c import ManeuverA2C, paper_policy_kwargs
+    from hrl_highway.agents.maneuver_a2c import ManeuverA2C
     from hrl_highway.agents.vec_env import make_maneuver_vec_env
 
     tensorboard = str(run_dir / stage.name / "tensorboard")
@@ -372,15 +418,13 @@ def build_model(stage: StageConfig, run_dir: Path, seed: int, resume_from: Path 
         common = dict(n_envs=stage.n_envs, vec_env=stage.vec_env, env_kwargs=env_kwargs)
         if resume_from is not None:
             return ManeuverA2C.load(resume_from, env=stage.env_id, tensorboard_log=tensorboard, **common)
-        return ManeuverA2C(stage.env_id, tensorboard_log=tensorboard, seed=seed, **common, **stage.hyperparams)
+        return ManeuverA2C(stage.env_id, tensorboard_log=tensorboard, seed=seed, **common, **learner_kwargs(stage))
     venv = make_maneuver_vec_env(stage.env_id, n_envs=stage.n_envs, vec_env=stage.vec_env, env_kwargs=env_kwargs,
                                  seed=seed)
     learner_class = master_class(stage.learner)
     if resume_from is not None:
         return learner_class.load(resume_from / "master.zip", env=venv, tensorboard_log=tensorboard)
-    hyperparams = dict(stage.hyperparams)
-    hyperparams.setdefault("policy_kwargs", paper_policy_kwargs())
-    return learner_class("MlpPolicy", venv, tensorboard_log=tensorboard, seed=seed, **hyperparams)
+    return learner_class("MlpPolicy", venv, tensorboard_log=tensorboard, seed=seed, **learner_kwargs(stage))
 
 
 def master_class(learner: str):
@@ -416,7 +460,7 @@ def evaluate_stage(stage: StageConfig, run_dir: Path, seed: int) -> dict[str, fl
     config = stage_env_config(stage, run_dir)
     actor = masked_model_actor(policy) if stage.name == "master" else policy_actor(policy)
     records = run_episodes(stage.env_id, config, actor, stage.eval_episodes, seed=10_000 + seed)
-    return summarize(records)
+    return canonical_statistics(summarize(records))
 
 
 # ---------------------------------------------------------------------- stages
@@ -451,7 +495,7 @@ def _train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, fo
     folder.mkdir(parents=True, exist_ok=True)
     write_atomic(folder / "config.yaml", yaml.safe_dump(
         {"profile": pipeline.profile, "source": pipeline.source, "seed": pipeline.seed,
-         "stage": {k: v for k, v in stage.__dict__.items()}}, sort_keys=False))
+         "overrides": list(pipeline.overrides), "stage": {k: v for k, v in stage.__dict__.items()}}, sort_keys=False))
     write_atomic(folder / "command.txt", command + "\n")
     write_atomic(folder / "git_revision.txt", git_revision() + "\n")
     found = checkpoints(folder / "checkpoints")
@@ -467,6 +511,7 @@ def _train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, fo
     checkpoint = AtomicCheckpoint(folder / "checkpoints", stage.checkpoint_freq, selection)
     # the selection first: a checkpoint at the same step carries that step's evaluation
     callbacks: list[BaseCallback] = [c for c in (selection, checkpoint) if c is not None]
+    callbacks += stage_callbacks(stage, pipeline)
     if progress:
         callbacks.append(StageProgress(stage.name, stage.total_timesteps, done_steps))
     try:
@@ -528,7 +573,7 @@ SUMMARY_COLUMNS = (
     ("train s", lambda r: f"{r['train_seconds']:.0f}"),
     ("episodes", lambda r: f"{r['evaluation'].get('episodes', 0):.0f}"),
     ("return", lambda r: f"{r['evaluation'].get('mean_return', float('nan')):.1f}"),
-    ("crash", lambda r: _rate(r, "crashed_rate")),
+    ("crash", lambda r: _rate(r, "crash_rate")),
     ("departure", lambda r: _rate(r, "lane_departure_rate")),
     ("success", lambda r: _rate(r, "success_rate")),
     ("reached", lambda r: _rate(r, "reached_destination_rate")),
@@ -538,7 +583,7 @@ SUMMARY_COLUMNS = (
 
 
 def _rate(record: dict[str, Any], key: str) -> str:
-    value = record["evaluation"].get(key)
+    value = canonical_statistics(record["evaluation"]).get(key)  # done.json files of before the renaming too
     return "-" if value is None else f"{100 * value:.0f}%"
 
 

@@ -9,19 +9,23 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import pytest
 import torch as th
 import yaml
 from stable_baselines3 import A2C
 from stable_baselines3.common.save_util import load_from_zip_file
 
+import hrl_highway
 import hrl_highway.envs  # noqa: F401
 from hrl_highway.agents import MaskableA2C
 from hrl_highway.cli import main
-from hrl_highway.config import STAGES
-from hrl_highway.pipeline import weights_digest
+from hrl_highway.config import STAGES, load_config
+from hrl_highway.failures import FAILURES
+from hrl_highway.pipeline import summary_table, weights_digest
 from hrl_highway.run_folder import KILL_VARIABLE, RunFolderLock, is_temporary
 from hrl_highway.shipping import export_run
 
@@ -53,14 +57,82 @@ def test_maneuver_models_open_with_plain_a2c_and_master_with_maskable_a2c(smoke_
     assert int(action) == 0
 
 
-def test_tensorboard_has_prefixed_learner_and_episode_keys(smoke_run):
+def stage_tensorboard(folder):
+    """A stage's TensorBoard log, read with TensorBoard's reader: the scalars by tag, the settings of its HParams
+    session and the metrics its HParams experiment names."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    from tensorboard.plugins.hparams.plugin_data_pb2 import HParamsPluginData
 
-    events = next((smoke_run / "lane_keeping_right" / "tensorboard").rglob("events.out.tfevents.*"))
-    accumulator = EventAccumulator(str(events))
+    (events,) = {path.parent for path in (folder / "tensorboard").rglob("events.out.tfevents.*")}
+    accumulator = EventAccumulator(str(events), size_guidance={"scalars": 0})
     accumulator.Reload()
-    tags = set(accumulator.Tags()["scalars"])
-    assert {"lateral/train/policy_loss", "longitudinal/train/value_loss", "rollout/crash_rate"} <= tags
+    scalars = {tag: accumulator.Scalars(tag) for tag in accumulator.Tags()["scalars"]}
+    content = accumulator.PluginTagToContent("hparams")
+    session = HParamsPluginData.FromString(content["_hparams_/session_start_info"]).session_start_info
+    hparams = {name: getattr(value, value.WhichOneof("kind")) for name, value in session.hparams.items()}
+    experiment = HParamsPluginData.FromString(content["_hparams_/experiment"]).experiment
+    return scalars, hparams, [metric.name.tag for metric in experiment.metric_infos]
+
+
+ROLE_KEYS = {f"{role}/{key}" for role in ("lateral", "longitudinal") for key in (
+    "train/policy_loss", "train/value_loss", "train/entropy_loss", "train/explained_variance", "train/learning_rate",
+    "ep_rew_mean")}
+DRIVING_KEYS = {"rollout/ep_rew_mean", "rollout/ep_len_mean", "rollout/crash_rate", "rollout/lane_departure_rate",
+                "rollout/mean_speed_kmh", *(f"rollout/collision_{kind}_rate" for kind in ("rear_end", "side")), "time/fps"}
+TASK_KEYS = {"rollout/reached_destination_rate", "rollout/lane_changes_per_task", "rollout/high_speed_lane_share",
+             *(f"rollout/failure_{name}_rate" for name in FAILURES)}
+EVAL_KEYS = {f"eval/{key}" for key in ("mean_return", "mean_length", "mean_duration_s", "mean_speed_kmh", "crash_rate",
+                                       "lane_departure_rate")}
+#: the keys of each stage of the smoke run (model selection on lane_keeping_left and the master)
+STAGE_KEYS = {
+    "lane_keeping_left": ROLE_KEYS | DRIVING_KEYS | EVAL_KEYS,
+    "lane_keeping_right": ROLE_KEYS | DRIVING_KEYS,
+    "lane_change_right": ROLE_KEYS | DRIVING_KEYS | {"rollout/lane_change_success_rate"},
+    "lane_change_left": ROLE_KEYS | DRIVING_KEYS | {"rollout/courteous_lane_change_success_rate"},
+    "master": {"train/policy_loss", "train/value_loss", "train/entropy_loss"} | DRIVING_KEYS | TASK_KEYS | EVAL_KEYS
+    | {"eval/reached_destination_rate"},
+    "flat": ROLE_KEYS | DRIVING_KEYS | TASK_KEYS,
+}
+
+
+def test_every_stage_logs_its_keys_and_settings_to_tensorboard(smoke_run):
+    config = load_config("smoke")
+    for stage, expected in STAGE_KEYS.items():
+        scalars, hparams, metrics = stage_tensorboard(smoke_run / stage)
+        assert expected <= set(scalars), f"{stage}: missing {sorted(expected - set(scalars))}"
+        # SB3's groups stay recognisable: a learner's keys are under its role, and nothing is outside the groups
+        for tag in scalars:
+            group, rest = tag.split("/", 1)
+            assert group in ("rollout", "train", "time", "eval", "lateral", "longitudinal"), tag
+            if group in ("lateral", "longitudinal"):
+                assert rest.startswith("train/") or rest == "ep_rew_mean", tag
+        settings = config.stages[stage]
+        assert hparams["stage"] == stage and hparams["seed"] == config.seed and hparams["profile"] == "smoke"
+        assert hparams["total_timesteps"] == settings.total_timesteps and hparams["learner"] == settings.learner
+        assert hparams["hyperparams.gamma"] == pytest.approx(settings.hyperparams["gamma"])
+        assert hparams["hyperparams.n_steps"] == settings.hyperparams["n_steps"]
+        assert metrics and set(metrics) <= set(scalars), f"{stage}: HParams metrics {metrics} not all logged"
+
+
+def test_selection_evaluations_are_logged_at_their_steps_under_one_name(smoke_run):
+    for stage in ("lane_keeping_left", "master"):
+        folder = smoke_run / stage
+        history = json.loads((folder / "selection.json").read_text())["history"]
+        scalars, _, _ = stage_tensorboard(folder)
+        for key in ("mean_return", "crash_rate", "mean_speed_kmh"):
+            logged = [(event.step, event.value) for event in scalars[f"eval/{key}"]]
+            assert logged == [(entry["step"], pytest.approx(entry[key], rel=1e-6)) for entry in history]
+        assert not [entry for entry in history if "crashed_rate" in entry]
+        done = json.loads((folder / "done.json").read_text())
+        assert "crash_rate" in done["evaluation"] and "crashed_rate" not in done["evaluation"]
+
+
+def test_summary_table_reads_records_written_before_the_renaming():
+    shipped = json.loads((Path(hrl_highway.__file__).parent / "pretrained" / "flat" / "done.json").read_text())
+    assert shipped["evaluation"]["crashed_rate"] == 0.1  # the shipped record's old name
+    header, row = summary_table({"flat": shipped}, width=200).splitlines()[:2]
+    end = header.index(" crash ") + len(" crash")  # the column's cells are right-aligned under its name
+    assert row[:end].split()[-1] == "10%"
 
 
 def test_finished_stages_are_skipped(smoke_run, capsys):
@@ -232,6 +304,11 @@ def test_maskable_ppo_is_selectable_as_the_master_learner(smoke_run, tmp_path):
     model = MaskablePPO.load(run_dir / "master" / "master.zip", device="cpu")
     done = json.loads((run_dir / "master" / "done.json").read_text())
     assert done["timesteps"] >= 40 and model.num_timesteps == done["selected_step"] >= 16
+    scalars, hparams, metrics = stage_tensorboard(run_dir / "master")
+    expected = {"train/approx_kl", "train/clip_fraction", "train/value_loss"} | DRIVING_KEYS | TASK_KEYS | EVAL_KEYS
+    assert expected <= set(scalars) and set(metrics) <= set(scalars)
+    assert hparams["learner"] == "maskable_ppo" and hparams["hyperparams.batch_size"] == 16
+    assert hparams["hyperparams.clip_range"] == pytest.approx(0.2)  # MaskablePPO's default, not in the profile
     # shipped as a MaskableA2C file of the same policy network: the same masked actions
     shutil.copytree(smoke_run / "flat", run_dir / "flat")
     shipped_dir = export_run(run_dir, tmp_path / "pretrained")
