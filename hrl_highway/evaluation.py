@@ -599,8 +599,9 @@ def paired_time_ratio(rows: list[dict[str, Any]], protocol: str, mask: str | Non
 
     :param mask: H-RL's rows of this ``mask`` only (``None``: the first mask of H-RL's rows)
 
-    :return: ``pairs`` (tasks both reached), ``hrl_time_s``, ``flat_time_s`` (means over those) and
-        ``time_saving`` = 1 - hrl / flat (the paper reports about 0.25)
+    :return: ``pairs`` (tasks both reached), ``hrl_time_s``, ``flat_time_s`` (means over those),
+        ``time_saving`` = 1 - hrl / flat (the paper reports about 0.25) and ``time_saving_ci95``, the 95 %
+        t-interval half-width of the mean per-task saving ``1 - hrl_i / flat_i`` (``time_saving_per_task``)
     """
     if mask is None:
         mask = next((row.get("mask") for row in rows if row["policy"] == "hrl"), None)
@@ -611,9 +612,12 @@ def paired_time_ratio(rows: list[dict[str, Any]], protocol: str, mask: str | Non
     pairs = [(t["hrl"]["driving_time_s"], t["flat"]["driving_time_s"]) for t in by_task.values()
              if "hrl" in t and "flat" in t and t["hrl"]["reached_destination"] and t["flat"]["reached_destination"]]
     if not pairs:
-        return {"pairs": 0, "hrl_time_s": float("nan"), "flat_time_s": float("nan"), "time_saving": float("nan")}
+        return {"pairs": 0, "hrl_time_s": float("nan"), "flat_time_s": float("nan"), "time_saving": float("nan"),
+                "time_saving_per_task": float("nan"), "time_saving_ci95": float("nan")}
     hrl, flat = (float(np.mean(v)) for v in zip(*pairs, strict=True))
-    return {"pairs": len(pairs), "hrl_time_s": hrl, "flat_time_s": flat, "time_saving": 1.0 - hrl / flat}
+    per_task, half_width = mean_ci95([1.0 - h / f for h, f in pairs])
+    return {"pairs": len(pairs), "hrl_time_s": hrl, "flat_time_s": flat, "time_saving": 1.0 - hrl / flat,
+            "time_saving_per_task": per_task, "time_saving_ci95": half_width}
 
 
 def summarize_maneuvers(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -876,6 +880,14 @@ TASK_FAILURE_TABLE = ("policy", "mask", "protocol", "tasks", *FAILURES)
 MANEUVER_FAILURE_TABLE = ("stage", "episodes", *FAILURES)
 
 
+def time_saving_interval(pair: dict[str, Any]) -> str:
+    """The mean per-task saving of a :func:`paired_time_ratio` and its 95 % interval as text ("" if unknown)."""
+    half_width = pair.get("time_saving_ci95")
+    if half_width is None or half_width != half_width:
+        return ""
+    return f"per task {100 * pair['time_saving_per_task']:.0f} ± {100 * half_width:.0f} % (95 % t-interval)"
+
+
 def report_tables(result: dict[str, Any], width: int | None = None) -> str:
     """The printed tables of an :func:`evaluate` result.
 
@@ -889,7 +901,8 @@ def report_tables(result: dict[str, Any], width: int | None = None) -> str:
     for protocol, pair in result.get("hrl_vs_flat", {}).items():
         if pair["pairs"]:
             parts.append(f"{protocol}: H-RL {pair['hrl_time_s']:.1f} s vs flat {pair['flat_time_s']:.1f} s on the "
-                         f"{pair['pairs']} tasks both reached: H-RL {100 * pair['time_saving']:.0f} % less driving time")
+                         f"{pair['pairs']} tasks both reached: H-RL {100 * pair['time_saving']:.0f} % less driving time"
+                         + (f"; {time_saving_interval(pair)}" if time_saving_interval(pair) else ""))
         else:
             parts.append(f"{protocol}: no task reached by both H-RL and flat: no driving-time comparison")
     if result["maneuvers"]:

@@ -32,6 +32,7 @@ from hrl_highway.evaluation import (
     format_table,
     noise_sensitivity,
     stage_env_config,
+    time_saving_interval,
 )
 from hrl_highway.failures import failure_table_rows
 from hrl_highway.run_folder import display_path, read_json
@@ -76,7 +77,8 @@ def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summ
     for protocol, pair in evaluation.get("hrl_vs_flat", {}).items():
         if pair.get("pairs"):
             measured = (f"{_pct(pair['time_saving'])} less ({pair['hrl_time_s']:.1f} s vs {pair['flat_time_s']:.1f} s, "
-                        f"{pair['pairs']} tasks both reached)")
+                        f"{pair['pairs']} tasks both reached"
+                        + (f"; {time_saving_interval(pair)})" if time_saving_interval(pair) else ")"))
         else:
             measured = "no task reached by both: not comparable"
         claims.append((f"H-RL drives the task faster than the non-hierarchical policy ({protocol} protocol)",

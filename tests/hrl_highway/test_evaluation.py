@@ -27,6 +27,7 @@ from hrl_highway.evaluation import (
     paired_time_ratio,
     report_tables,
     summarize_tasks,
+    time_saving_interval,
 )
 from hrl_highway.failures import FAILURES
 
@@ -200,8 +201,22 @@ def test_paired_time_ratio_uses_only_tasks_both_reached():
         {"protocol": "random", "task": 0, "policy": "hrl", "driving_time_s": 1.0, "reached_destination": True},
     ]
     ratio = paired_time_ratio(rows, "paper")
-    assert ratio == {"pairs": 1, "hrl_time_s": 30.0, "flat_time_s": 40.0, "time_saving": pytest.approx(0.25)}
+    assert {k: ratio[k] for k in ("pairs", "hrl_time_s", "flat_time_s")} == {"pairs": 1, "hrl_time_s": 30.0,
+                                                                           "flat_time_s": 40.0}
+    assert ratio["time_saving"] == pytest.approx(0.25) and ratio["time_saving_per_task"] == pytest.approx(0.25)
     assert paired_time_ratio(rows, "random")["pairs"] == 0
+
+
+def test_the_time_saving_interval_is_the_t_interval_of_the_per_task_savings():
+    times = [(30.0, 40.0), (45.0, 50.0), (20.0, 40.0)]  # savings 0.25, 0.1, 0.5
+    rows = [{"protocol": "paper", "task": i, "policy": policy, "driving_time_s": t, "reached_destination": True}
+            for i, pair in enumerate(times) for policy, t in zip(("hrl", "flat"), pair, strict=True)]
+    ratio = paired_time_ratio(rows, "paper")
+    savings = np.array([0.25, 0.1, 0.5])
+    assert ratio["time_saving_per_task"] == pytest.approx(savings.mean())
+    assert ratio["time_saving_ci95"] == pytest.approx(4.302653 * savings.std(ddof=1) / np.sqrt(3), rel=1e-5)
+    assert ratio["time_saving"] == pytest.approx(1 - 95.0 / 130.0)
+    assert time_saving_interval(ratio) == "per task 28 ± 50 % (95 % t-interval)"
 
 
 def test_cli_prints_the_tables_and_paths(smoke_run, tmp_path, capsys):
