@@ -5,7 +5,9 @@
 of each chosen stage with the stage's env id, env config and hyperparameters from the ``default`` profile
 (:func:`hrl_highway.config.load_config`), once with 32 envs and once with 1 env, for several seeds; reads
 ``lateral/ep_rew_mean`` and ``longitudinal/ep_rew_mean`` back from the TensorBoard logs; and plots the
-normalised reward of every network against the epoch, mean and 95 % interval over the seeds.
+normalised reward of every network against the epoch: mean and 95 % t-interval over the seeds
+(``curves.png``), and beside it the interquartile mean with its 95 % stratified bootstrap interval
+(``curves_iqm.png``, with rliable: the extra ``stats``).
 
 **Epochs.** As in the paper, one epoch is 1000 updates of the shared networks. One update of this
 synchronous stand-in is one SB3 ``A2C.train()`` of each learner on ``n_envs x n_steps`` samples
@@ -28,7 +30,21 @@ grid: 0 is the worst mean seen for that network, 1 the best. (Dividing by the la
 not put the best at 1 when returns are negative, as a lane change's are at first.) Where a network barely
 moves, ``hi - lo`` is small and the normalisation magnifies small differences: each subplot states the raw
 ``lo`` and ``hi``, and the final table the raw means. The interval is the
-95 % t-interval of the mean over the seeds, ``mean +- t(0.975, n - 1) s / sqrt(n)``, scaled alike.
+95 % t-interval of the mean over the seeds, ``mean +- t(0.975, n - 1) s / sqrt(n)`` (scipy), scaled alike.
+
+**IQM.** With few seeds a mean and its t-interval lean on one run and on normality; the second figure shows
+what Agarwal et al. (NeurIPS 2021) recommend, through rliable (:func:`hrl_highway.stats.iqm_and_interval`):
+the interquartile mean over the seeds (the 25 % trimmed mean: with 3 seeds the mean, with 4 the mean of the
+middle two) of the normalised reward on ``IQM_POINTS`` epochs, with the percentile interval of 2,000
+stratified bootstrap resamples of the seeds, per network; and in a last row all networks of a role together
+(each network one task of the stratified bootstrap, seeds resampled within each network), which is the
+aggregate of the rliable paper's sample-efficiency curves. Without rliable installed the command says so at
+its start and leaves the IQM figure and table out.
+
+**Ray.** The runs are independent: with ray installed (the extra ``cluster``) they train as Ray tasks,
+:class:`~hrl_highway.cluster.RunExecutor` (on a local Ray by default, ``--ray-address`` for a cluster,
+``--serial`` for one after another in this process, which is also what happens without ray). Each run's
+folder and files are the same either way.
 
 **Hand-over.** The lane-change envs hand over to a driving-in-lane policy of the new lane after completion
 (env config ``handover_policy``). ``--handover-policy RUN_DIR`` uses the trained ``lane_keeping_<lane>/``
@@ -84,9 +100,16 @@ from typing import Any
 
 import numpy as np
 
+from hrl_highway.cluster import RunExecutor, absolute, add_cluster_arguments, executor_from_args
 from hrl_highway.config import StageConfig, load_config
+from hrl_highway.extras import available, install_hint
 from hrl_highway.run_folder import RunFolderLock, write_atomic
-from hrl_highway.stats import mean_and_interval, t_critical  # noqa: F401  (t_critical: part of this API)
+from hrl_highway.stats import (  # noqa: F401  (t_critical: part of this API)
+    BOOTSTRAP_REPS,
+    iqm_and_interval,
+    mean_and_interval,
+    t_critical,
+)
 
 #: Learner roles and the paper's names of their policy networks
 ROLES: tuple[str, ...] = ("lateral", "longitudinal")
@@ -118,6 +141,8 @@ MEASURED_UPDATES_PER_SECOND: dict[tuple[str, int], float] = {
 }
 #: Seconds to build one run's learners and envs (measured: 1 s with 1 env, 3.5 s with 32)
 BUILD_SECONDS = 3.0
+#: Epoch grid points of the IQM curves (each point is one stratified bootstrap over the seeds)
+IQM_POINTS = 51
 
 # ---------------------------------------------------------------------- files
 def run_folder(out: Path, stage: str, n_envs: int, seed: int) -> Path:
@@ -185,8 +210,9 @@ def _comparable(settings: dict[str, Any]) -> dict[str, Any]:
     return json.loads(json.dumps({key: settings.get(key) for key in RUN_KEYS}))
 
 
-def train_run(settings: dict[str, Any], folder: Path, progress: bool = False) -> dict[str, Any]:
-    """Train one run from scratch and write its files (``run.json`` first, ``done.json`` last).
+def train_run(settings: dict[str, Any], folder: str | os.PathLike, progress: bool = False) -> dict[str, Any]:
+    """Train one run from scratch and write its files (``run.json`` first, ``done.json`` last); a Ray task of
+    :func:`run_curves` on Ray.
 
     :param settings: the run's settings (see :func:`run_curves`)
     :param folder: the run's folder (a previous partial run in it is deleted)
@@ -195,6 +221,7 @@ def train_run(settings: dict[str, Any], folder: Path, progress: bool = False) ->
     """
     from hrl_highway.agents.maneuver_a2c import ManeuverA2C
 
+    folder = Path(folder)
     if folder.exists():
         shutil.rmtree(folder)
     write_atomic(folder / RUN_FILE, json.dumps(settings, indent=2) + "\n")
@@ -250,8 +277,12 @@ def run_curves(
     env_config: dict[str, Any] | None = None,
     progress: bool = False,
     log: Callable[[str], None] | None = print,
+    executor: RunExecutor | None = None,
 ) -> list[dict[str, Any]]:
     """Train every missing run of the experiment (stages x settings x seeds); skip the finished ones.
+
+    The missing runs are independent: with an ``executor`` on Ray they train as Ray tasks, as many at once as
+    it has slots (:class:`~hrl_highway.cluster.RunExecutor`); without one, one after another in this process.
 
     :param out: the experiment folder; run ``<out>/<stage>/n<envs>_seed<seed>/``
     :param stages: ManeuverA2C stages (of :data:`CURVE_STAGES`)
@@ -266,6 +297,8 @@ def run_curves(
     :param env_config: env config values over the profile's (e.g. a short ``duration`` for tests)
     :param progress: SB3's progress bar during each run
     :param log: where to write one line per run (``None``: nowhere)
+    :param executor: where the runs train, entered by the caller (``None``: serially, in this process); on Ray
+        the progress bars are off
     :return: one record per run: its settings, ``folder``, ``trained`` (False if skipped) and ``done.json``
     :raises ValueError: for an unknown stage, or a finished run made with other settings
     """
@@ -302,20 +335,30 @@ def run_curves(
         _, handover = resolve_handover(stage, handover_policy)
         if handover is not None:
             say(f"curves: {stage} hands over to the {handover}")
-    to_train = {folder: index for index, (_, folder) in enumerate(missing, start=1)}
+    executor = executor or RunExecutor(serial=True, log=None)
+    on_ray = executor.mode == "ray"
+    if missing and on_ray:
+        say(f"curves: {executor.describe()}")
+
+    def started(index: int) -> None:
+        run = missing[index][0]
+        say(f"[{index + 1}/{len(missing)}] {run['stage']} n{run['n_envs']} seed{run['seed']}: {run['epochs']:g} epochs = "
+            f"{run['updates']:,} updates = {run['updates'] * run['n_envs'] * run['n_steps']:,} env steps")
+
+    def finished(index: int, done: dict[str, Any]) -> None:
+        run = missing[index][0]
+        say(f"[{index + 1}/{len(missing)}] {run['stage']} n{run['n_envs']} seed{run['seed']} done in "
+            f"{done['train_seconds']:.0f} s ({done['updates_per_second']:.1f} updates/s, "
+            f"{done['env_steps_per_second']:,.0f} env steps/s)")
+
     records = []
     with RunFolderLock(out, "hrl-highway curves"):  # one writer per experiment folder
+        calls = [(run, absolute(folder) if on_ray else folder, progress and not on_ray) for run, folder in missing]
+        dones = executor.map(train_run, calls, on_start=started, on_result=finished)
+        trained_runs = {folder: done for (_, folder), done in zip(missing, dones, strict=True)}
         for run, folder in planned:
-            trained = folder in to_train
-            if trained:
-                index = to_train[folder]
-                say(f"[{index}/{len(missing)}] {run['stage']} n{run['n_envs']} seed{run['seed']}: {run['epochs']:g} epochs = "
-                    f"{run['updates']:,} updates = {run['updates'] * run['n_envs'] * run['n_steps']:,} env steps")
-                done = train_run(run, folder, progress=progress)
-                say(f"[{index}/{len(missing)}] done in {done['train_seconds']:.0f} s ({done['updates_per_second']:.1f} "
-                    f"updates/s, {done['env_steps_per_second']:,.0f} env steps/s)")
-            else:
-                done = json.loads((folder / DONE_FILE).read_text())
+            trained = folder in trained_runs
+            done = trained_runs[folder] if trained else json.loads((folder / DONE_FILE).read_text())
             records.append({**run, "folder": str(folder), "trained": trained, **done})
     return records
 
@@ -485,6 +528,101 @@ def aggregate(curves: Sequence[RunCurves], points: int = 201) -> list[NetworkCur
     return networks
 
 
+@dataclass
+class IQMCurve:
+    """The interquartile mean over seeds (and networks) of the normalised reward, with its 95 % stratified
+    bootstrap interval (:func:`hrl_highway.stats.iqm_and_interval`), per setting.
+
+    :param label: the network (``"lane_keeping_left lateral (SP-Net)"``) or the networks aggregated
+        (``"all SP-Nets (lateral)"``)
+    :param role: the role of the networks
+    :param grid: the epochs
+    :param iqm: n_envs -> IQM on the grid (NaN where a run has no value)
+    :param low: n_envs -> lower end of the interval (NaN with fewer than two seeds)
+    :param high: n_envs -> upper end
+    :param seeds: n_envs -> seeds per network
+    :param networks: networks aggregated (the bootstrap's tasks)
+    """
+
+    label: str
+    role: str
+    grid: np.ndarray
+    iqm: dict[int, np.ndarray]
+    low: dict[int, np.ndarray]
+    high: dict[int, np.ndarray]
+    seeds: dict[int, int]
+    networks: int = 1
+
+
+def network_label(stage: str, role: str) -> str:
+    """
+    :param stage: the stage
+    :param role: the role
+    :return: e.g. ``"lane_keeping_left lateral (SP-Net)"``
+    """
+    return f"{stage} {role} ({NETWORK_NAMES[role]})"
+
+
+def iqm_curves(curves: Sequence[RunCurves], points: int = IQM_POINTS, reps: int = BOOTSTRAP_REPS,
+               seed: int = 0) -> list[IQMCurve]:
+    """The IQM curves of every network, and of all networks of each role together when there are several.
+
+    Each network's runs are normalised as in :func:`aggregate` (0 and 1: the worst and best seed-mean of that
+    network), put on ``points`` epochs from its earliest to its latest logged epoch, and the IQM over the seeds
+    is taken at every epoch. The aggregate of a role takes every network of that role as one task of rliable's
+    stratified bootstrap (seeds resampled within each network), on the epochs that all of them span, with the
+    seeds that every one of them has.
+
+    :param curves: runs, as :func:`load_curves` returns them
+    :param points: epochs per curve
+    :param reps: bootstrap replications
+    :param seed: seed of the bootstrap
+    :return: the networks' curves in the order of :func:`aggregate`, then one aggregate per role
+    :raises hrl_highway.extras.MissingExtraError: without rliable (the ``stats`` extra)
+    """
+    networks = aggregate(curves)
+    result: list[IQMCurve] = []
+    normalised: dict[tuple[str, str, int], dict[int, np.ndarray]] = {}  # (stage, role, n_envs) -> seed -> series
+    for network in networks:
+        runs = [run for run in curves if run.stage == network.stage and len(run.series[network.role])]
+        if not runs:
+            continue
+        grid = np.linspace(min(r.series[network.role][0, 0] for r in runs),
+                           max(r.series[network.role][-1, 0] for r in runs), points)
+        iqm, low, high, seeds = {}, {}, {}, {}
+        for n_envs in network.mean:
+            group = {run.seed: run.series[network.role] for run in runs if run.n_envs == n_envs}
+            series = {s: np.column_stack([p[:, 0], (p[:, 1] - network.low) / network.span]) for s, p in group.items()}
+            normalised[(network.stage, network.role, n_envs)] = series
+            values = np.array([on_grid(points_, grid) for points_ in series.values()])[:, None, :]
+            iqm[n_envs], low[n_envs], high[n_envs] = iqm_and_interval(values, reps=reps, seed=seed)
+            seeds[n_envs] = len(series)
+        result.append(IQMCurve(network_label(network.stage, network.role), network.role, grid, iqm, low, high, seeds))
+    for role in ROLES:
+        stages = list(dict.fromkeys(stage for stage, r, _ in normalised if r == role))
+        if len(stages) < 2:
+            continue
+        members = {}  # n_envs -> (each network's series by seed, the seeds every network has)
+        for n_envs in sorted({n for _, r, n in normalised if r == role}, reverse=True):
+            groups = [normalised.get((stage, role, n_envs), {}) for stage in stages]
+            common = sorted(set.intersection(*(set(group) for group in groups)))
+            if common:
+                members[n_envs] = (groups, common)
+        spans = [(group[s][0, 0], group[s][-1, 0]) for groups, common in members.values() for group in groups
+                 for s in common]
+        if not spans or max(a for a, _ in spans) > min(b for _, b in spans):
+            continue
+        grid = np.linspace(max(a for a, _ in spans), min(b for _, b in spans), points)
+        iqm, low, high, seeds = {}, {}, {}, {}
+        for n_envs, (groups, common) in members.items():
+            values = np.array([[on_grid(group[s], grid) for group in groups] for s in common])
+            iqm[n_envs], low[n_envs], high[n_envs] = iqm_and_interval(values, reps=reps, seed=seed)
+            seeds[n_envs] = len(common)
+        result.append(IQMCurve(f"all {NETWORK_NAMES[role]}s ({role})", role, grid, iqm, low, high, seeds,
+                               networks=len(stages)))
+    return result
+
+
 # ---------------------------------------------------------------------- plotting and table
 def setting_label(n_envs: int) -> str:
     """
@@ -506,48 +644,111 @@ def plot_curves(curves: Sequence[RunCurves], path: str | os.PathLike, dpi: int =
     :param dpi: resolution
     :return: the matplotlib ``Figure`` (with an Agg canvas; no pyplot state)
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
     networks = aggregate(curves)
     stages = list(dict.fromkeys(network.stage for network in networks))
-    rows = max(len(stages), 1)
-    figure = Figure(figsize=(10.0, 2.8 * rows), dpi=dpi)
-    FigureCanvasAgg(figure)
-    axes = figure.subplots(rows, len(ROLES), squeeze=False)
-    settings = sorted({run.n_envs for run in curves}, reverse=True)
-    colours = {n_envs: f"C{index}" for index, n_envs in enumerate(settings)}
-    updates_per_epoch = sorted({run.info.get("updates_per_epoch", UPDATES_PER_EPOCH) for run in curves}) or [UPDATES_PER_EPOCH]
+    figure, axes = _figure(max(len(stages), 1), dpi)
+    colours, epoch_label = _colours(curves), _epoch_label(curves)
     for network in networks:
         ax = axes[stages.index(network.stage)][ROLES.index(network.role)]
         lows, highs = [0.0], [1.0]
         for n_envs in network.mean:
             mean, half = network.normalised(n_envs)
-            colour = colours[n_envs]
-            ax.plot(network.grid, mean, color=colour, linewidth=1.5,
-                    label=f"{setting_label(n_envs)} ({network.seeds[n_envs]} seed{'s' if network.seeds[n_envs] != 1 else ''})")
-            ax.fill_between(network.grid, mean - half, mean + half, color=colour, alpha=0.25, linewidth=0)
-            with np.errstate(invalid="ignore"):
-                lows.extend(np.ravel(mean - np.nan_to_num(half))[~np.isnan(mean)])
-                highs.extend(np.ravel(mean + np.nan_to_num(half))[~np.isnan(mean)])
-        # the means lie in [0, 1]; intervals of a few seeds can be far wider, so the axis stops at [-0.5, 1.5]
-        ax.set_ylim(max(-0.5, min(lows)) - 0.05, min(1.5, max(highs)) + 0.05)
-        ax.set_title(f"{network.stage.replace('_', ' ')}: {network.role} ({NETWORK_NAMES[network.role]})", fontsize=10)
-        ax.set_xlabel(f"epoch ({'/'.join(str(n) for n in updates_per_epoch)} updates)", fontsize=9)
-        ax.set_ylabel("normalised reward", fontsize=9)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="best")
+            _band(ax, network.grid, mean, mean - half, mean + half, colours[n_envs],
+                  f"{setting_label(n_envs)} ({_seeds(network.seeds[n_envs])})", lows, highs)
+        _decorate(ax, f"{network.stage.replace('_', ' ')}: {network.role} ({NETWORK_NAMES[network.role]})",
+                  epoch_label, lows, highs)
         ax.text(0.01, 0.98, f"0 = {network.low:.3g}, 1 = {network.high:.3g}"
                 + (f"\nhand-over: {network.handover.split(' (')[0]}" if network.handover else ""),
                 transform=ax.transAxes, fontsize=7, va="top", ha="left", color="0.3")
     figure.suptitle("Training curves: normalised ep_rew_mean, mean and 95 % t-interval over seeds", fontsize=11)
+    _save(figure, path, dpi)
+    return figure
+
+
+def plot_iqm_curves(curves: Sequence[RunCurves], path: str | os.PathLike, dpi: int = 100,
+                    reps: int = BOOTSTRAP_REPS, seed: int = 0):
+    """Plot the IQM curves of :func:`iqm_curves` as a PNG, laid out as :func:`plot_curves` (one row per stage,
+    one column per role) with a last row for all networks of each role together.
+
+    :param curves: runs, as :func:`load_curves` returns them
+    :param path: the PNG file
+    :param dpi: resolution
+    :param reps: bootstrap replications
+    :param seed: seed of the bootstrap
+    :return: the matplotlib ``Figure``
+    :raises hrl_highway.extras.MissingExtraError: without rliable (the ``stats`` extra)
+    """
+    iqms = iqm_curves(curves, reps=reps, seed=seed)
+    rows = list(dict.fromkeys(curve.label.rsplit(" ", 2)[0] if curve.networks == 1 else "all" for curve in iqms))
+    figure, axes = _figure(max(len(rows), 1), dpi)
+    colours, epoch_label = _colours(curves), _epoch_label(curves)
+    for curve in iqms:
+        row = rows.index(curve.label.rsplit(" ", 2)[0] if curve.networks == 1 else "all")
+        ax = axes[row][ROLES.index(curve.role)]
+        lows, highs = [0.0], [1.0]
+        for n_envs, iqm in curve.iqm.items():
+            _band(ax, curve.grid, iqm, curve.low[n_envs], curve.high[n_envs], colours[n_envs],
+                  f"{setting_label(n_envs)} ({_seeds(curve.seeds[n_envs])})", lows, highs)
+        title = curve.label.replace("_", " ") if curve.networks == 1 else f"{curve.label}, {curve.networks} networks"
+        _decorate(ax, title, epoch_label, lows, highs)
+    figure.suptitle("Training curves: normalised ep_rew_mean, IQM and 95 % stratified bootstrap CI over seeds "
+                    "(rliable)", fontsize=11)
+    _save(figure, path, dpi)
+    return figure
+
+
+def _figure(rows: int, dpi: int):
+    """A ``10 x 2.8 * rows`` inch figure with an Agg canvas (no pyplot state) and its ``rows x 2`` axes."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(10.0, 2.8 * rows), dpi=dpi)
+    FigureCanvasAgg(figure)
+    return figure, figure.subplots(rows, len(ROLES), squeeze=False)
+
+
+def _colours(curves: Sequence[RunCurves]) -> dict[int, str]:
+    settings = sorted({run.n_envs for run in curves}, reverse=True)
+    return {n_envs: f"C{index}" for index, n_envs in enumerate(settings)}
+
+
+def _epoch_label(curves: Sequence[RunCurves]) -> str:
+    updates = sorted({run.info.get("updates_per_epoch", UPDATES_PER_EPOCH) for run in curves}) or [UPDATES_PER_EPOCH]
+    return f"epoch ({'/'.join(str(n) for n in updates)} updates)"
+
+
+def _seeds(count: int) -> str:
+    return f"{count} seed{'s' if count != 1 else ''}"
+
+
+def _band(ax, grid: np.ndarray, centre: np.ndarray, low: np.ndarray, high: np.ndarray, colour: str, label: str,
+          lows: list[float], highs: list[float]) -> None:
+    """One setting's line and shaded interval; the interval's finite ends are added to ``lows`` and ``highs``."""
+    ax.plot(grid, centre, color=colour, linewidth=1.5, label=label)
+    ax.fill_between(grid, low, high, color=colour, alpha=0.25, linewidth=0)
+    shown = ~np.isnan(centre)
+    lows.extend(np.where(np.isnan(low), centre, low)[shown])
+    highs.extend(np.where(np.isnan(high), centre, high)[shown])
+
+
+def _decorate(ax, title: str, epoch_label: str, lows: list[float], highs: list[float]) -> None:
+    # the centres lie in [0, 1]; intervals of a few seeds can be far wider, so the axis stops at [-0.5, 1.5]
+    ax.set_ylim(max(-0.5, min(lows)) - 0.05, min(1.5, max(highs)) + 0.05)
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel(epoch_label, fontsize=9)
+    ax.set_ylabel("normalised reward", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+
+
+def _save(figure, path: str | os.PathLike, dpi: int) -> None:
+    """Lay the figure out and write it as a PNG, under a temporary name renamed when complete."""
     figure.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
     figure.savefig(tmp, dpi=dpi)
     os.replace(tmp, path)
-    return figure
 
 
 def final_table(curves: Sequence[RunCurves]) -> str:
@@ -558,10 +759,9 @@ def final_table(curves: Sequence[RunCurves]) -> str:
     """
     networks = aggregate(curves)
     settings = sorted({run.n_envs for run in curves}, reverse=True)
-    header = ["network", "epoch"] + [setting_label(n_envs) for n_envs in settings]
     rows = []
     for network in networks:
-        cells = [f"{network.stage} {network.role} ({NETWORK_NAMES[network.role]})", f"{network.grid[-1]:.2f}"]
+        cells = [network_label(network.stage, network.role), f"{network.grid[-1]:.2f}"]
         for n_envs in settings:
             if n_envs not in network.mean:
                 cells.append("-")
@@ -574,18 +774,62 @@ def final_table(curves: Sequence[RunCurves]) -> str:
             else:
                 cells.append(f"{mean:.2f} ± {half:.2f} [{raw:.1f}]")
         rows.append(cells)
-    widths = [max(len(row[i]) for row in [header] + rows) for i in range(len(header))]
-    lines = ["  ".join(cell.ljust(width) if i == 0 else cell.rjust(width) for i, (cell, width) in
-                       enumerate(zip(row, widths, strict=True))) for row in [header] + rows]
-    return "\n".join(lines)
+    return _table(settings, rows)
+
+
+def final_iqm_table(curves: Sequence[RunCurves], reps: int = BOOTSTRAP_REPS, seed: int = 0) -> str:
+    """A fixed-width table of every network's final normalised IQM per setting, with its 95 % stratified
+    bootstrap interval, and of all networks of each role together.
+
+    :param curves: runs, as :func:`load_curves` returns them
+    :param reps: bootstrap replications
+    :param seed: seed of the bootstrap
+    :return: the table; a column per setting, ``IQM [low, high]`` at the last epoch with a value
+    :raises hrl_highway.extras.MissingExtraError: without rliable (the ``stats`` extra)
+    """
+    settings = sorted({run.n_envs for run in curves}, reverse=True)
+    rows = []
+    for curve in iqm_curves(curves, reps=reps, seed=seed):
+        cells = [curve.label, f"{curve.grid[-1]:.2f}"]
+        for n_envs in settings:
+            iqm = curve.iqm.get(n_envs)
+            valid = np.flatnonzero(~np.isnan(iqm)) if iqm is not None else np.zeros(0, int)
+            if valid.size == 0:
+                cells.append("-")
+                continue
+            last = valid[-1]
+            low, high = curve.low[n_envs][last], curve.high[n_envs][last]
+            cells.append(f"{iqm[last]:.2f}" if math.isnan(low) else f"{iqm[last]:.2f} [{low:.2f}, {high:.2f}]")
+        rows.append(cells)
+    return _table(settings, rows)
+
+
+def _table(settings: Sequence[int], rows: list[list[str]]) -> str:
+    """Rows of ``network, epoch, one cell per setting`` under their header, the first column left-aligned."""
+    from hrl_highway.evaluation import layout_table
+
+    return layout_table([["network", "epoch"] + [setting_label(n_envs) for n_envs in settings]] + rows)
 
 
 # ---------------------------------------------------------------------- command line
+def iqm_figure_path(figure: str | os.PathLike) -> Path:
+    """
+    :param figure: the t-interval figure, e.g. ``runs/curves/curves.png``
+    :return: the IQM figure beside it, ``runs/curves/curves_iqm.png``
+    """
+    figure = Path(figure)
+    return figure.with_name(f"{figure.stem}_iqm{figure.suffix or '.png'}")
+
+
 def _curves_command(args: argparse.Namespace) -> int:
     seeds = list(range(args.seeds))
-    run_curves(args.out, stages=args.stages, seeds=seeds, epochs=args.epochs, settings=args.learners,
-               profile=args.profile, updates_per_epoch=args.updates_per_epoch,
-               handover_policy=args.handover_policy, progress=not args.no_progress)
+    with_iqm = available("rliable.library")
+    if not with_iqm:  # told before the hour of training, not after it
+        print(f"curves: rliable is not installed ({install_hint('stats')}): the IQM figure and table are left out")
+    with executor_from_args(args) as executor:
+        run_curves(args.out, stages=args.stages, seeds=seeds, epochs=args.epochs, settings=args.learners,
+                   profile=args.profile, updates_per_epoch=args.updates_per_epoch,
+                   handover_policy=args.handover_policy, progress=not args.no_progress, executor=executor)
     curves = [run for run in load_curves(args.out)
               if run.stage in args.stages and run.n_envs in args.learners and run.seed in seeds]
     figure_path = args.figure or Path(args.out) / "curves.png"
@@ -593,6 +837,11 @@ def _curves_command(args: argparse.Namespace) -> int:
     print(figure_path)
     print("final normalised reward (mean ± 95 % half-width [raw ep_rew_mean]):")
     print(final_table(curves))
+    if with_iqm:
+        plot_iqm_curves(curves, iqm_figure_path(figure_path))
+        print(iqm_figure_path(figure_path))
+        print("final normalised reward, IQM over the seeds [95 % stratified bootstrap CI]:")
+        print(final_iqm_table(curves))
     return 0
 
 
@@ -607,7 +856,9 @@ def add_curves_parser(subparsers: argparse._SubParsersAction) -> argparse.Argume
         description="Train the maneuver networks with 32 parallel learners and with 1 learner for several seeds "
                     "(what is missing in --out; finished runs are skipped), then plot the normalised "
                     "lateral/longitudinal ep_rew_mean per epoch (1000 updates; 320k env steps with 32 envs, 10k "
-                    "with 1), mean and 95 % t-interval over the seeds, and print the final values. Default: "
+                    "with 1), mean and 95 % t-interval over the seeds (<figure>), and IQM with rliable's 95 % "
+                    "stratified bootstrap CI (<figure stem>_iqm.png, with the extra 'stats'), and print the final "
+                    "values. The runs train as Ray tasks when ray is installed (see the Ray options). Default: "
                     "the four maneuver stages x 2 roles, 3 seeds, 4 epochs = 24 runs, measured at about "
                     "60-65 min on the 2-core machine with another training beside it (an estimated 50 min idle). "
                     "The master is not trained here (one 32-learner epoch of it alone: about 20-30 min).")
@@ -629,5 +880,6 @@ def add_curves_parser(subparsers: argparse._SubParsersAction) -> argparse.Argume
     parser.add_argument("--updates-per-epoch", type=int, default=UPDATES_PER_EPOCH,
                         help="updates per epoch (default 1000 as in the paper; smaller only to try the command)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_cluster_arguments(parser)
     parser.set_defaults(func=_curves_command)
     return parser

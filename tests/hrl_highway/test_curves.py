@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
-import warnings
 
 import matplotlib.image
 import numpy as np
@@ -17,14 +17,16 @@ from hrl_highway.curves import (
     DONE_FILE,
     RunCurves,
     aggregate,
+    final_iqm_table,
     final_table,
+    iqm_curves,
+    iqm_figure_path,
     load_curves,
-    mean_and_interval,
     on_grid,
     plot_curves,
+    plot_iqm_curves,
     resolve_handover,
     run_curves,
-    t_critical,
 )
 from hrl_highway.envs.maneuver_selection import pretrained_folder
 
@@ -45,35 +47,7 @@ def _event_files(folder):
     return {path: path.stat().st_mtime_ns for path in folder.rglob("events.out.tfevents.*")}
 
 
-# ---------------------------------------------------------------------- statistics
-def test_t_critical_table_and_expansion():
-    assert t_critical(1) == pytest.approx(12.706205, abs=1e-6)
-    assert t_critical(2) == pytest.approx(4.302653, abs=1e-6)
-    assert t_critical(30) == pytest.approx(2.042272, abs=1e-6)
-    # beyond the table (reference values of Student's t quantile)
-    assert t_critical(31) == pytest.approx(2.039513, abs=1e-5)
-    assert t_critical(60) == pytest.approx(2.000298, abs=1e-5)
-    assert t_critical(1000) == pytest.approx(1.962339, abs=1e-5)
-    with pytest.raises(ValueError, match="at least 1"):
-        t_critical(0)
-
-
-def test_mean_and_interval_against_hand_computed_values():
-    values = np.array([
-        [1.0, 2.0, 5.0, np.nan],
-        [2.0, 4.0, np.nan, np.nan],
-        [3.0, np.nan, np.nan, np.nan],
-    ])
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # no "mean of empty slice" for the all-NaN column
-        mean, half, count = mean_and_interval(values, axis=0)
-    # column 0: mean 2, s = 1, n = 3: 4.302653 / sqrt(3); column 1: mean 3, s = sqrt(2), n = 2: 12.706205
-    np.testing.assert_allclose(mean[:3], [2.0, 3.0, 5.0])
-    np.testing.assert_allclose(half[:2], [4.302653 / math.sqrt(3), 12.706205], rtol=1e-6)
-    assert math.isnan(half[2]) and math.isnan(half[3]) and math.isnan(mean[3])
-    np.testing.assert_array_equal(count, [3, 2, 1, 0])
-
-
+# ---------------------------------------------------------------------- grid
 def test_on_grid_interpolates_and_never_extrapolates():
     points = np.array([[1.0, 10.0], [3.0, 30.0]])
     np.testing.assert_allclose(on_grid(points, np.arange(5.0)), [np.nan, 10.0, 20.0, 30.0, np.nan])
@@ -234,6 +208,54 @@ def test_final_table_lists_every_network_and_setting():
     assert "1.00 ± 0.25 [10.0]" in table[1] and "0.40 ± 0.00 [4.0]" in table[1]
 
 
+def test_iqm_curves_on_known_data():
+    iqms = iqm_curves(_synthetic(), points=9, reps=200)
+    assert [curve.label for curve in iqms] == [
+        "lane_keeping_left lateral (SP-Net)", "lane_keeping_left longitudinal (AP-Net)",
+        "lane_change_right lateral (SP-Net)", "lane_change_right longitudinal (AP-Net)",
+        "all SP-Nets (lateral)", "all AP-Nets (longitudinal)"]
+    network = iqms[0]
+    np.testing.assert_allclose(network.grid, np.linspace(0.0, 4.0, 9))
+    # 32 learners: normalised 0.9, 1.0 and 1.1, whose IQM (of 3: the mean) is 1; resamples of them lie within
+    np.testing.assert_allclose(network.iqm[32], 1.0)
+    assert np.all((network.low[32] >= 0.9 - 1e-9) & (network.low[32] < 1.0))
+    assert np.all((network.high[32] <= 1.1 + 1e-9) & (network.high[32] > 1.0))
+    # 1 learner: every seed the same, so no spread
+    np.testing.assert_allclose(network.iqm[1], network.grid / 10)
+    np.testing.assert_allclose(network.low[1], network.grid / 10)
+    np.testing.assert_allclose(network.high[1], network.grid / 10)
+    assert network.seeds == {32: 3, 1: 3} and network.networks == 1
+    both = iqms[4]
+    assert both.networks == 2 and both.seeds == {32: 3, 1: 3}
+    # the IQM of 0.9, 0.9, 1, 1, 1.1, 1.1 (a quarter cut at each end) is 1; resampled within each network, the
+    # six values fall on one side less often than three, so the interval is narrower than one network's
+    np.testing.assert_allclose(both.iqm[32], 1.0)
+    assert np.all((both.low[32] >= 0.9 - 1e-9) & (both.low[32] < 1.0) & (both.high[32] > 1.0))
+    assert np.all(both.high[32] <= 1.1 + 1e-9)
+    assert np.mean(both.high[32] - both.low[32]) < np.mean(network.high[32] - network.low[32])
+    np.testing.assert_allclose(both.iqm[1], both.grid / 10)
+
+
+def test_plot_iqm_curves_adds_a_row_for_all_networks_of_each_role(tmp_path):
+    path = tmp_path / "curves_iqm.png"
+    assert iqm_figure_path(tmp_path / "curves.png") == path
+    figure = plot_iqm_curves(_synthetic(), path, dpi=50, reps=100)
+    assert len(figure.axes) == 6
+    assert matplotlib.image.imread(path).shape[:2] == (round(3 * 2.8 * 50), 10 * 50)
+    assert [ax.get_title() for ax in figure.axes[4:]] == ["all SP-Nets (lateral), 2 networks",
+                                                           "all AP-Nets (longitudinal), 2 networks"]
+    for ax in figure.axes:
+        lines = ax.get_lines()
+        assert [line.get_label() for line in lines] == ["32 learners (3 seeds)", "1 learner (3 seeds)"]
+        np.testing.assert_allclose(lines[0].get_ydata(), 1.0)
+
+
+def test_final_iqm_table_lists_the_last_epoch_with_its_interval():
+    table = final_iqm_table(_synthetic(), reps=100).splitlines()
+    assert len(table) == 7 and table[5].startswith("all SP-Nets (lateral)")
+    assert re.search(r"  1\.00 \[0\.9\d, 1\.[01]\d\]  0\.40 \[0\.40, 0\.40\]$", table[1])
+
+
 def test_plot_of_real_runs_names_the_hand_over(experiment, tmp_path):
     out, _ = experiment
     figure = plot_curves(load_curves(out), tmp_path / "real.png")
@@ -247,15 +269,17 @@ def test_plot_of_real_runs_names_the_hand_over(experiment, tmp_path):
 def test_cli_trains_what_is_missing_then_plots_and_prints_the_table(tmp_path, capsys):
     out = tmp_path / "curves"
     argv = ["curves", "--out", str(out), "--seeds", "2", "--epochs", "2", "--updates-per-epoch", "5",
-            "--learners", "1", "--stages", "lane_keeping_left", "--no-progress"]
+            "--learners", "1", "--stages", "lane_keeping_left", "--no-progress", "--serial"]
     assert main(argv) == 0
     printed = capsys.readouterr().out.splitlines()
-    figure = out / "curves.png"
-    assert str(figure) in printed and figure.is_file()
-    table = printed[printed.index(str(figure)) + 2:]
-    assert table[0].split()[:3] == ["network", "epoch", "1"]
-    assert [line.split()[:2] for line in table[1:]] == [["lane_keeping_left", "lateral"],
-                                                          ["lane_keeping_left", "longitudinal"]]
+    figure, iqm_figure = out / "curves.png", out / "curves_iqm.png"
+    assert str(figure) in printed and figure.is_file() and iqm_figure.is_file()
+    for path in (figure, iqm_figure):  # each followed by its caption and its table
+        table = printed[printed.index(str(path)) + 2:][:3]
+        assert table[0].split()[:3] == ["network", "epoch", "1"]
+        assert [line.split()[:2] for line in table[1:]] == [["lane_keeping_left", "lateral"],
+                                                              ["lane_keeping_left", "longitudinal"]]
+    assert "IQM" in printed[printed.index(str(iqm_figure)) + 1]
     assert sorted(json.loads(p.read_text())["seed"] for p in out.rglob("run.json")) == [0, 1]
 
     assert main(argv + ["--figure", str(tmp_path / "again.png")]) == 0
