@@ -8,6 +8,9 @@
     hrl-highway noise [--run-dir DIR] [--scales 0,1,...,10] [--episodes 10] [--out eval]
     hrl-highway report [--run-dir DIR] [--out report] [--refresh]
     hrl-highway curves [--out runs/curves] [--seeds 3] [--epochs 4] [--stages ...] [--figure PATH]
+    hrl-highway tune STAGE [--profile default] [--run-dir runs] [--trials 20] [--sampler tpe] [--pruner median]
+    hrl-highway sweep [--seeds 0,1,2] [--profiles default,paper] [--out runs/sweep] [--stages ...]
+    (curves, tune, sweep: [--ray-address ADDRESS | --serial] [--cpus-per-run 1])
 """
 
 from __future__ import annotations
@@ -101,9 +104,12 @@ def build_parser() -> argparse.ArgumentParser:
     from hrl_highway.curves import add_curves_parser
     from hrl_highway.evaluation import add_eval_parser, add_noise_parser
     from hrl_highway.report import add_report_parser
+    from hrl_highway.sweep import add_sweep_parser
+    from hrl_highway.tune import add_tune_parser
     from hrl_highway.video import add_video_parser
 
-    for add in (add_eval_parser, add_noise_parser, add_video_parser, add_curves_parser, add_report_parser):
+    for add in (add_eval_parser, add_noise_parser, add_video_parser, add_curves_parser, add_report_parser,
+                add_tune_parser, add_sweep_parser):
         add(commands)
     return parser
 
