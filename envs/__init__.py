@@ -7,7 +7,17 @@ so it also works in fresh ``SubprocVecEnv`` workers started by forkserver or spa
 
 from __future__ import annotations
 
-import gymnasium as gym
+import os
+
+if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    # Headless: SDL's dummy video and audio drivers, chosen before pygame is imported (here, before the
+    # scenario modules and highway-env import it), so that SDL does not try a desktop's drivers and print
+    # "XDG_RUNTIME_DIR is invalid or not set". rgb_array rendering draws offscreen and needs no display; with
+    # a display, "human" windows work as before. A driver the user has set is kept.
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+import gymnasium as gym  # noqa: E402  (after the SDL drivers: gymnasium's imports may bring pygame)
 
 ENV_IDS = {
     "hrl_highway/LaneKeeping-v0": "hrl_highway.envs.lane_keeping:LaneKeepingEnv",

@@ -4,6 +4,17 @@
 define which indicator subsets the two networks observe (``NETWORKS``), their rewards
 (``_rewards``, named parts ``lateral`` and ``longitudinal``), ``_is_terminated`` and the
 start state. One policy step is one 40 Hz simulation step.
+
+Rendering (``render_mode="rgb_array"`` or ``"human"``) draws highway-env's view of the road with this
+project's overlay: each lane's speed limits beside it, the destination's marker with its label, and one status
+line (speed, distance to the destination and its lane; config ``status_line``, which the videos turn off
+because their panel shows it). The view follows the ego car along the road and keeps the road centred
+vertically, so that the road band and its labels stay in the frame. Config ``scaling`` is the zoom [px/m]:
+by default 12, so the road's 7.5 m fill 90 of the view's 160 px and a car is 60 x 24 px, and the 1280 px
+width shows about 27 m behind and 80 m ahead of the ego car. ``metadata["render_fps"]`` is the simulation
+frequency: one rendered frame per 40 Hz step, so gymnasium's ``RecordVideo`` writes real-time files.
+Headless (no ``DISPLAY`` or ``WAYLAND_DISPLAY``), :mod:`hrl_highway.envs` selects SDL's dummy video and
+audio drivers before pygame is imported (no ``XDG_RUNTIME_DIR`` warnings), and offscreen drawing stays on.
 """
 
 from __future__ import annotations
@@ -28,6 +39,30 @@ from hrl_highway.envs.traffic import CAR_LENGTH, CAR_WIDTH, TRAFFIC_MODELS, Traf
 
 N_STEERING, N_ACCELERATION = len(STEERING_INCREMENTS_DEG), len(ACCELERATION_INCREMENTS)
 RAD2DEG = 180.0 / math.pi
+#: colours of the overlay: labels, the destination's label (the marker's blue, lighter)
+LABEL_COLOR, DESTINATION_COLOR = (255, 255, 255), (150, 190, 255)
+
+
+def format_distance(metres: float, width: int = 0) -> str:
+    """A distance in whole metres, without a negative zero: ``-0.4`` is ``"0 m"``, ``-1.6`` is ``"-2 m"``.
+
+    :param metres: the distance [m]
+    :param width: the number's minimum width (right-aligned), for labels that must not jump
+    """
+    return f"{round(metres):{width}d} m"
+
+
+class HighwayViewer(EnvViewer):
+    """highway-env's viewer, following the ego car along the road and keeping the road centred vertically (the
+    road band and its labels stay in the frame, whichever lane the ego car is in), and drawing offscreen even
+    under SDL's dummy video driver (highway-env's own viewer then draws nothing)."""
+
+    def __init__(self, env: TwoLaneHighwayEnv, config: dict | None = None) -> None:
+        super().__init__(env, config)
+        self.enabled = self.enabled or self.offscreen
+
+    def window_position(self) -> np.ndarray:
+        return np.array([self.env.vehicle.x, self.env.road.line_y[1]])
 
 
 class IncrementAction(ActionType):
@@ -131,10 +166,11 @@ class TwoLaneHighwayEnv(AbstractEnv):
                 "destination_lane": "random",  # "left" | "right" | "random" | "same" (as the start)
                 "destination_distance": [500.0, 1000.0],  # [m] ahead of the start
                 "road_length": 20_000.0,  # [m]
-                "screen_width": 800,  # [px]
-                "screen_height": 200,  # [px]
-                "scaling": 6.0,  # [px/m]
-                "centering_position": [0.3, 0.5],
+                "screen_width": 1280,  # [px]
+                "screen_height": 160,  # [px] the road's 7.5 m at the default zoom are 90 px, with room for labels
+                "scaling": 12.0,  # [px/m] the zoom of the view
+                "centering_position": [0.25, 0.5],  # the ego car at a quarter of the width, the road's middle centred
+                "status_line": True,  # speed and destination in the view (videos show them in their panel)
             }
         )
         return config
@@ -164,6 +200,10 @@ class TwoLaneHighwayEnv(AbstractEnv):
                 "destination_lane": check.choice("left", "right", "random", "same"),
                 "destination_distance": check.interval(minimum=0.0),
                 "road_length": check.number(1000.0),
+                "screen_width": check.integer(16),
+                "screen_height": check.integer(16),
+                "scaling": check.number(0.0, 200.0, strict_minimum=True),
+                "status_line": check.boolean(),
             }
         )
         return rules
@@ -189,6 +229,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
             )
         super().configure(config)
         self._derive_constants()
+        self.update_metadata()
 
     def _derive_constants(self) -> None:
         c = self.config
@@ -409,13 +450,22 @@ class TwoLaneHighwayEnv(AbstractEnv):
         return self.off_road()
 
     # ------------------------------------------------------------------ rendering
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 40}
+
+    def update_metadata(self, video_real_time_ratio: int = 1) -> None:
+        """``metadata["render_fps"]``: the simulation frequency times ``video_real_time_ratio``, in this env's own
+        copy of ``metadata``. Every rendered frame is one simulation step (the policies act at every step), so 1
+        plays in real time; highway-env's own default of 2 played videos at twice the speed."""
+        self.metadata = {**self.metadata,
+                         "render_fps": video_real_time_ratio * self.config["simulation_frequency"]}
+
     def render(self) -> np.ndarray | None:
-        """Render with highway-env's viewer plus the lanes' limits and the destination."""
+        """Render with highway-env's viewer (:class:`HighwayViewer`) plus the overlay of :meth:`_draw_overlay`."""
         if self.render_mode is None:
             return super().render()
         self.vehicle._sync()
         if self.viewer is None:
-            self.viewer = EnvViewer(self)
+            self.viewer = HighwayViewer(self)
         self.enable_auto_render = True
         self.viewer.display()
         self._draw_overlay(self.viewer.sim_surface)
@@ -427,22 +477,40 @@ class TwoLaneHighwayEnv(AbstractEnv):
             return self.viewer.get_image()
         return None
 
+    def status_text(self) -> str:
+        """The status line: speed, distance to the destination and its lane."""
+        return (f"V {self.vehicle.u * 3.6:5.1f} km/h   destination "
+                f"{format_distance(self.destination_x - self.vehicle.x)} ({LANE_NAMES[self.destination_lane]} lane)")
+
     def _draw_overlay(self, surface) -> None:
-        """Speed limits beside each lane, speed and distance to the destination."""
+        """Speed limits beside each lane, the destination's label beside its marker when it is in view, the status
+        line. The texts drawn are kept in ``overlay_texts`` (for tests and tools)."""
         if not pygame.font.get_init():
             pygame.font.init()
         font = pygame.font.Font(None, 20)
-        white = (255, 255, 255)
+        self.overlay_texts: list[str] = []
+
+        def draw(text: str, position: tuple[int, int], color=LABEL_COLOR, align: str = "left",
+                 above: bool = False) -> None:
+            image = font.render(text, True, color)
+            x, y = position
+            surface.blit(image, (x - image.get_width() if align == "right" else x, y - image.get_height() if above else y))
+            self.overlay_texts.append(text)
+
         y_left, _, y_right = self.road.line_y
-        for lane, y_line, above in ((LEFT, y_left, True), (RIGHT, y_right, False)):
+        lines = {LEFT: (y_left, True), RIGHT: (y_right, False)}  # the lane's outer line, label above or below it
+        for lane, (y_line, above) in lines.items():
             lower, upper = self.lane_limits_kmh[lane]
-            label = font.render(f"{LANE_NAMES[lane]} lane {lower:g}-{upper:g} km/h", True, white)
             _, y_pix = surface.pos2pix(self.vehicle.x, y_line)
-            surface.blit(label, (5, y_pix - label.get_height() - 3 if above else y_pix + 3))
-        status = (f"V {self.vehicle.u * 3.6:5.1f} km/h   destination {self.destination_x - self.vehicle.x:6.0f} m "
-                  f"({LANE_NAMES[self.destination_lane]} lane)")
-        text = font.render(status, True, white)
-        surface.blit(text, (5, surface.get_height() - text.get_height() - 3))
+            draw(f"{LANE_NAMES[lane]} lane {lower:g}-{upper:g} km/h", (5, y_pix - 3 if above else y_pix + 3),
+                 above=above)
+        for marker in self.road.objects:  # the destination's Landmark (highway-env draws it in blue)
+            x_pix, y_pix = surface.pos2pix(marker.position[0] + marker.LENGTH / 2, marker.position[1])
+            if 0 <= x_pix < surface.get_width():
+                draw("destination", (x_pix + 4, y_pix - font.get_height() // 2), DESTINATION_COLOR)
+        if self.config["status_line"]:
+            _, y_pix = surface.pos2pix(self.vehicle.x, y_right)
+            draw(self.status_text(), (surface.get_width() - 5, y_pix + 3), align="right")
 
 
 def make_env(env_id: str, **kwargs) -> gym.Env:

@@ -24,11 +24,14 @@ highway-env's ``_automatic_rendering``). Both hooks call a ``RecordVideo``-like 
 ``_capture_frame``; :func:`record_episode` installs one. An episode of ``n`` simulation steps is a video
 of ``n`` frames, and at ``fps = 40`` it plays in real time.
 
-Each frame is highway-env's view of the road (with the env's lane limits and status line) above a panel:
-the active maneuver in colour (and the policy driving it), the master's action mask at its last
-decision (available maneuvers green, the chosen one framed), the simulated time, the speed (green
-within the current lane's limits, orange outside), the current lane and its limits, and the distance to
-the destination and its lane. Files are H.264 (libx264), yuv420p, with even frame dimensions, written
+Each frame is the env's view of the road (:meth:`~hrl_highway.envs.highway.TwoLaneHighwayEnv.render`: the road
+scaled to fill it, config ``scaling`` being the zoom, with each lane's limits and the labelled destination
+marker) above a panel: the active maneuver in colour (and the policy driving it), the master's action mask
+at its last decision (available maneuvers green, the chosen one framed), the simulated time, and the one
+status line of the frame: the speed (green within the current lane's limits, orange outside), the current
+lane and its limits, and the distance to the destination and its lane (the view's own status line is
+turned off while recording). At the default zoom a frame is 1280 x 236 px (the view's 160 px, of which the
+road is 90, and the panel's 76). Files are H.264 (libx264), yuv420p, with even frame dimensions, written
 under a temporary name and renamed when complete.
 """
 
@@ -47,6 +50,7 @@ import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.envs.driving_task import DrivingTaskEnv
+from hrl_highway.envs.highway import format_distance
 from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.lane_keeping import LaneKeepingEnv
 from hrl_highway.envs.maneuver_selection import (
@@ -232,7 +236,7 @@ def draw_panel(env: gym.Env, state: PanelState, width: int, height: int = PANEL_
     parts = [f"{LANE_NAMES[lane]} lane {lower:g}-{upper:g} km/h"]
     if isinstance(sim, DrivingTaskEnv):
         distance = sim.destination_x - sim.vehicle.x
-        parts.append(f"destination {distance:6.0f} m, {LANE_NAMES[sim.destination_lane]} lane")
+        parts.append(f"destination {format_distance(distance, 5)}, {LANE_NAMES[sim.destination_lane]} lane")
     surface.blit(small.render("   ".join(parts), True, _TEXT), (cx, y))
     return np.ascontiguousarray(np.moveaxis(pygame.surfarray.array3d(surface), 0, 1))
 
@@ -296,7 +300,8 @@ def record_episode(env: gym.Env, act: Actor, path: str | os.PathLike, fps: float
     """Run one episode of ``env`` with ``act`` and write every 40 Hz frame of it to an MP4 file.
 
     The frame of the state after each simulation step is written (an episode of ``n`` steps gives
-    ``n`` frames), with the info panel of :func:`draw_panel` below highway-env's view. The file is
+    ``n`` frames), with the info panel of :func:`draw_panel` below the env's view, whose own status line is off
+    meanwhile (the panel's is the frame's one; config ``status_line`` is restored at the end). The file is
     written under a temporary name beside ``path`` and renamed to ``path`` when complete (replacing a
     file of that name); on an error the temporary file is removed.
 
@@ -333,6 +338,9 @@ def record_episode(env: gym.Env, act: Actor, path: str | os.PathLike, fps: float
         shown.append(None if current.maneuver is None else MANEUVERS[current.maneuver])
 
     hook = _FrameHook(capture)
+    sim = simulation_env(env)
+    status_line = sim.config["status_line"]
+    sim.config["status_line"] = False  # one status line per frame: the panel's
     try:
         obs, _ = env.reset(seed=seed)
         unwrapped.set_record_video_wrapper(hook)  # inner steps of options and hand-overs call the hook
@@ -370,6 +378,7 @@ def record_episode(env: gym.Env, act: Actor, path: str | os.PathLike, fps: float
         raise
     finally:
         hook.recording = False
+        sim.config["status_line"] = status_line
     return VideoInfo(path=path, frames=frames[0], width=size[1], height=size[0], fps=float(fps),
                      steps=int(simulation_env(env).steps), decisions=state.decisions,
                      outcome=_outcome(info, terminated, truncated), maneuvers=tuple(shown))

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-# rgb_array rendering is offscreen and needs no display; SDL_VIDEODRIVER=dummy must not be set,
-# since highway-env's viewer then skips drawing altogether.
+# rgb_array rendering is offscreen and needs no display. Without one, hrl_highway.envs selects SDL's dummy
+# drivers, and the envs' viewer draws under them (highway-env's own would skip drawing).
 
 try:  # keep torch to one thread: the machine has two cores and tests run beside each other
     import torch

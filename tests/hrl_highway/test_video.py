@@ -17,7 +17,7 @@ from hrl_highway.evaluation import policy_actor
 from hrl_highway.video import PANEL_HEIGHT, RuleBasedMaster, compose_frame, record_episode
 
 #: highway-env's view of the road in this project's envs [px]
-VIEW_WIDTH, VIEW_HEIGHT = 800, 200
+VIEW_WIDTH, VIEW_HEIGHT = 1280, 160
 
 
 class OptionLog(gym.Wrapper):
@@ -115,6 +115,26 @@ def test_failed_recording_leaves_no_file(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         record_episode(env, act, tmp_path / "broken.mp4", seed=0)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_frame_has_one_status_line_the_panels(tmp_path):
+    env = gym.make("hrl_highway/DrivingTask-v0", config={"duration": 5}, render_mode="rgb_array")
+    seen = []
+
+    def act(obs, env):
+        seen.append(list(env.unwrapped.overlay_texts))  # what the view drew on the frame before this step
+        return np.array([4, 4])
+
+    info = record_episode(env, act, tmp_path / "task.mp4", seed=0)
+    assert info.frames == 5 and len(seen) == 5
+    for texts in seen:  # lane limits and no status line in the view: the panel below it has the one line
+        assert [t for t in texts if "lane" in t and "km/h" in t and not t.startswith("V ")] == [
+            "left lane 100-120 km/h", "right lane 60-100 km/h"]
+        assert not any(t.startswith("V ") for t in texts)
+    assert env.unwrapped.config["status_line"] is True  # the env's own setting back after recording
+    env.render()
+    assert sum(t.startswith("V ") for t in env.unwrapped.overlay_texts) == 1
+    env.close()
 
 
 def test_compose_frame_pads_to_even_dimensions():
