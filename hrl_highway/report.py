@@ -20,6 +20,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, pretrained_folder
 from hrl_highway.evaluation import (
     MANEUVER_FAILURE_TABLE,
@@ -159,9 +161,56 @@ def _noise_table(rows: list[dict[str, Any]], scales: tuple[float, ...] = (0, 1, 
     return "\n".join(lines)
 
 
+def _run_seed(folder: Path) -> Any:
+    """The training seed of a run folder's stages (its master's ``config.yaml``), ``"?"`` if unknown."""
+    path = folder / "master" / "config.yaml"
+    if not path.is_file():
+        return "?"
+    return (yaml.safe_load(path.read_text()) or {}).get("seed", "?")
+
+
+def headline(evaluation: dict[str, Any]) -> dict[str, str]:
+    """One run's headline figures from its :func:`~hrl_highway.evaluation.evaluate` result: H-RL under its own
+    (first) mask and the flat baseline on each protocol, the paired time saving, and the maneuvers."""
+    first_mask = (evaluation["settings"].get("masks") or [None])[0]
+    tasks = {(s["policy"], s["protocol"]): s for s in evaluation.get("tasks", [])
+             if first_mask is None or s.get("mask") in (first_mask, "-")}
+    row: dict[str, str] = {}
+    for protocol in ("paper", "random"):
+        h, f = tasks.get(("hrl", protocol)), tasks.get(("flat", protocol))
+        if h:
+            row[f"H-RL {protocol}: reached / collisions"] = f"{_pct(h['reached_rate'])} / {_pct(h['collision_rate'])}"
+            row[f"H-RL {protocol}: fast lane / as in the paper"] = (
+                f"{_pct(h['high_speed_lane_share'])} / {_pct(h.get('overtook_rate', float('nan')))}")
+        if f:
+            row[f"flat {protocol}: reached / collisions"] = f"{_pct(f['reached_rate'])} / {_pct(f['collision_rate'])}"
+        pair = evaluation.get("hrl_vs_flat", {}).get(protocol)
+        if pair and pair.get("pairs"):
+            row[f"H-RL time saving ({protocol})"] = (f"{_pct(pair['time_saving'])} on {pair['pairs']} tasks"
+                                                     + (f"; {time_saving_interval(pair)}" if time_saving_interval(pair)
+                                                        else ""))
+    for m in evaluation.get("maneuvers", []):
+        if m["stage"].startswith("lane_keeping_"):
+            row[f"{m['stage']}: clean / offset"] = f"{_pct(m['clean_rate'])} / {m['mean_abs_offset_m']:.2f} m"
+        else:
+            row[f"{m['stage']}: success / courteous"] = (f"{_pct(m['success_rate'])} / "
+                                                         f"{_pct(m['courteous_success_rate'])}")
+    return row
+
+
+def _seeds_lines(runs: list[tuple[str, Any, dict[str, Any]]]) -> list[str]:
+    """The headline figures of every run (a column each) as Markdown lines."""
+    rows = [headline(evaluation) for _, _, evaluation in runs]
+    keys = list(dict.fromkeys(k for row in rows for k in row))
+    lines = ["| figure | " + " | ".join(f"seed {seed} (`{name}`)" for name, seed, _ in runs) + " |",
+             "|---|" + "---|" * len(runs)]
+    lines += [f"| {key} | " + " | ".join(row.get(key, "-") for row in rows) + " |" for key in keys]
+    return lines
+
+
 def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves_dir: Path = Path("runs/curves"),
                  tasks: int = 20, maneuver_episodes: int = 20, noise_episodes: int = 10, refresh: bool = False,
-                 workers: int | None = None, seed: int = 0) -> Path:
+                 workers: int | None = None, seed: int = 0, seed_runs: tuple[Path, ...] = ()) -> Path:
     """Evaluate what is missing, draw the figures and write ``out/REPORT.md``; return its path.
 
     :param run_dir: run folder; ``None``: the shipped policies
@@ -173,6 +222,8 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     :param refresh: redo the evaluations even if their files exist
     :param workers: worker processes of the evaluations
     :param seed: first seed of the evaluations
+    :param seed_runs: run folders of further training seeds: each evaluated like the main policies (into
+        ``out/data/<folder name>/``, unless there already) for the report's per-seed headline table
     """
     from hrl_highway import figures
 
@@ -194,6 +245,18 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
                                   f"--out {data}".replace("  ", " "))
     evaluation = read_json(data / "evaluation.json")
     noise_info = read_json(data / "noise.json")
+    runs = [("shipped" if run_dir is None else display_path(run_dir),
+             _run_seed(pretrained_folder() if run_dir is None else Path(run_dir)), evaluation)]
+    for extra in map(Path, seed_runs):
+        extra_data = data / extra.name
+        own = stage_env_config(extra, "master").get("mask", "lanes")
+        extra_masks = [own] + [m for m in ManeuverSelectionEnv.MASKS if m != own]
+        if refresh or not (extra_data / "evaluation.json").is_file():
+            evaluate(extra, extra_data, tasks=tasks, maneuver_episodes=maneuver_episodes, seed=seed, workers=workers,
+                     masks=extra_masks, traces=False,
+                     command=f"hrl-highway eval --run-dir {display_path(extra)} --tasks {tasks} --maneuver-episodes "
+                             f"{maneuver_episodes} --masks {','.join(extra_masks)} --seed {seed} --out {extra_data}")
+        runs.append((display_path(extra), _run_seed(extra), read_json(extra_data / "evaluation.json")))
     masks = evaluation["settings"].get("masks") or [None]
     all_task_rows = figures.read_csv(data / "tasks.csv")
     # the figures and claims: the flat baseline and the masters under the first (the master's own) mask
@@ -247,6 +310,11 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     ]
     claims = _claims(evaluation, noise_info["rows"], curves_summary, task_rows) + _maneuver_claims(evaluation)
     lines += [f"| {c} | {p} | {m} | `{cmd}` |" for c, p, m, cmd in claims]
+    lines += ["", "## Training seeds", "",
+              "The headline figures of every trained run on the same evaluation seeds (H-RL under its master's own "
+              "mask; fast lane = share of the driving time in the high-speed lane; as in the paper = tasks driven to "
+              "the high-speed lane and back, then reached). Commands: "
+              + "; ".join(f"`{e['command']}`" for _, _, e in runs) + ".", "", *_seeds_lines(runs)]
     lines += ["", "## Driving tasks", "",
               f"{evaluation['settings']['tasks']} tasks per protocol and policy, H-RL and flat on the same tasks "
               f"(seeds {evaluation['settings']['task_seeds']}), noise M = {evaluation['settings']['noise_scale']:g}. "
@@ -284,7 +352,7 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
 
 def _report_command(args: argparse.Namespace) -> int:
     path = build_report(args.run_dir, args.out, args.curves, args.tasks, args.maneuver_episodes, args.noise_episodes,
-                        args.refresh, args.workers, args.seed)
+                        args.refresh, args.workers, args.seed, tuple(args.seed_runs))
     print(path)
     return 0
 
@@ -301,6 +369,8 @@ def add_report_parser(subparsers: argparse._SubParsersAction) -> argparse.Argume
     parser.add_argument("--maneuver-episodes", type=int, default=20, help="episodes per maneuver (default 20)")
     parser.add_argument("--noise-episodes", type=int, default=10, help="episodes per network and M (default 10)")
     parser.add_argument("--refresh", action="store_true", help="re-run the evaluations even if their files exist")
+    parser.add_argument("--seed-runs", type=Path, nargs="*", default=[], metavar="RUN_DIR",
+                        help="run folders of further training seeds, evaluated alike for the per-seed table")
     parser.set_defaults(func=_report_command)
     return parser
 

@@ -120,3 +120,29 @@ def test_report_cli_refuses_an_unwritable_folder(smoke_run, tmp_path, capsys):
     blocker.write_text("keep me\n")
     assert main(["report", "--run-dir", str(smoke_run), "--out", str(blocker / "report")]) == 2
     assert "is a file" in capsys.readouterr().err and blocker.read_text() == "keep me\n"
+
+
+def test_report_tables_the_headline_figures_of_every_training_seed(smoke_run, tmp_path):
+    import shutil
+
+    import yaml
+
+    other = tmp_path / "runs_seed1"
+    shutil.copytree(smoke_run, other, ignore=shutil.ignore_patterns("tensorboard", "checkpoints", ".lock"))
+    config = yaml.safe_load((other / "master" / "config.yaml").read_text())
+    (other / "master" / "config.yaml").write_text(yaml.safe_dump({**config, "seed": 1}))
+    out = tmp_path / "report"
+    path = build_report(smoke_run, out, curves_dir=out / "no-curves", tasks=2, maneuver_episodes=1,
+                        noise_episodes=1, workers=1, seed_runs=(other,))
+    text = path.read_text()
+    assert "## Training seeds" in text
+    header = next(line for line in text.splitlines() if line.startswith("| figure |"))
+    assert "seed 0" in header and "seed 1 (`" in header and "runs_seed1" in header
+    seed1 = json.loads((out / "data" / "runs_seed1" / "evaluation.json").read_text())
+    hrl = next(s for s in seed1["tasks"] if s["policy"] == "hrl" and s["protocol"] == "paper")
+    row = next(line for line in text.splitlines() if line.startswith("| H-RL paper: reached / collisions |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    expected = f"{100 * hrl['reached_rate']:.0f} % / {100 * hrl['collision_rate']:.0f} %"
+    assert cells[2] == expected
+    assert cells[1] == cells[2]  # the same networks on the same evaluation seeds
+    assert any(line.startswith("| lane_change_left: success / courteous |") for line in text.splitlines())
