@@ -37,8 +37,10 @@ stages:
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}   # as the left lane
   lane_change_right:
-    total_timesteps: 1500000   # below the paper's 60 epochs (1.92M): to fit the budget
-    checkpoint_freq: 250000
+    # below the paper's 60 epochs (1.92M), to fit the budget: started in acceptable gaps (below), a seed-0 run at
+    # 1.5M steps had 10 of 10 selection episodes successful at 150k, 300k and 450k steps, when it was stopped
+    total_timesteps: 600000
+    checkpoint_freq: 200000
     select_freq: 150000        # model selection as driving in lane; lane changes are short episodes
     select_episodes: 10
     # beyond the paper: the scenario starts only where the master's safety mask (mask: safe below) would allow
@@ -49,8 +51,8 @@ stages:
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
   lane_change_left:
-    total_timesteps: 1500000   # as the right lane change
-    checkpoint_freq: 250000
+    total_timesteps: 600000    # as the right lane change
+    checkpoint_freq: 200000
     select_freq: 150000        # as the right lane change
     select_episodes: 10
     env_config: {start_in_acceptable_gap: true}   # as the right lane change
