@@ -666,7 +666,7 @@ def plot_curves(curves: Sequence[RunCurves], path: str | os.PathLike, dpi: int =
 
 
 def plot_iqm_curves(curves: Sequence[RunCurves], path: str | os.PathLike, dpi: int = 100,
-                    reps: int = BOOTSTRAP_REPS, seed: int = 0):
+                    reps: int = BOOTSTRAP_REPS, seed: int = 0, iqms: Sequence[IQMCurve] | None = None):
     """Plot the IQM curves of :func:`iqm_curves` as a PNG, laid out as :func:`plot_curves` (one row per stage,
     one column per role) with a last row for all networks of each role together.
 
@@ -675,10 +675,12 @@ def plot_iqm_curves(curves: Sequence[RunCurves], path: str | os.PathLike, dpi: i
     :param dpi: resolution
     :param reps: bootstrap replications
     :param seed: seed of the bootstrap
+    :param iqms: the IQM curves of ``curves`` if already computed (``None``: :func:`iqm_curves` with ``reps``
+        and ``seed``)
     :return: the matplotlib ``Figure``
     :raises hrl_highway.extras.MissingExtraError: without rliable (the ``stats`` extra)
     """
-    iqms = iqm_curves(curves, reps=reps, seed=seed)
+    iqms = iqm_curves(curves, reps=reps, seed=seed) if iqms is None else iqms
     rows = list(dict.fromkeys(curve.label.rsplit(" ", 2)[0] if curve.networks == 1 else "all" for curve in iqms))
     figure, axes = _figure(max(len(rows), 1), dpi)
     colours, epoch_label = _colours(curves), _epoch_label(curves)
@@ -777,19 +779,21 @@ def final_table(curves: Sequence[RunCurves]) -> str:
     return _table(settings, rows)
 
 
-def final_iqm_table(curves: Sequence[RunCurves], reps: int = BOOTSTRAP_REPS, seed: int = 0) -> str:
+def final_iqm_table(curves: Sequence[RunCurves], reps: int = BOOTSTRAP_REPS, seed: int = 0,
+                    iqms: Sequence[IQMCurve] | None = None) -> str:
     """A fixed-width table of every network's final normalised IQM per setting, with its 95 % stratified
     bootstrap interval, and of all networks of each role together.
 
     :param curves: runs, as :func:`load_curves` returns them
     :param reps: bootstrap replications
     :param seed: seed of the bootstrap
+    :param iqms: the IQM curves of ``curves`` if already computed (``None``: :func:`iqm_curves`)
     :return: the table; a column per setting, ``IQM [low, high]`` at the last epoch with a value
     :raises hrl_highway.extras.MissingExtraError: without rliable (the ``stats`` extra)
     """
     settings = sorted({run.n_envs for run in curves}, reverse=True)
     rows = []
-    for curve in iqm_curves(curves, reps=reps, seed=seed):
+    for curve in iqm_curves(curves, reps=reps, seed=seed) if iqms is None else iqms:
         cells = [curve.label, f"{curve.grid[-1]:.2f}"]
         for n_envs in settings:
             iqm = curve.iqm.get(n_envs)
@@ -838,10 +842,11 @@ def _curves_command(args: argparse.Namespace) -> int:
     print("final normalised reward (mean ± 95 % half-width [raw ep_rew_mean]):")
     print(final_table(curves))
     if with_iqm:
-        plot_iqm_curves(curves, iqm_figure_path(figure_path))
+        iqms = iqm_curves(curves)  # one bootstrap per network and setting, for the figure and the table
+        plot_iqm_curves(curves, iqm_figure_path(figure_path), iqms=iqms)
         print(iqm_figure_path(figure_path))
         print("final normalised reward, IQM over the seeds [95 % stratified bootstrap CI]:")
-        print(final_iqm_table(curves))
+        print(final_iqm_table(curves, iqms=iqms))
     return 0
 
 
