@@ -54,8 +54,9 @@ lane (320 steps, two selection evaluations) takes 1-2 s, of a lane change 1-2 s,
 1-5 s, the first of a process the longest (it loads the networks); the whole command 8-12 s for two trials with
 its start. On a local Ray the two trials ran at once in 4 s each, 27 s with Ray's start and the workers'
 imports. At the ``default`` profile's budgets a trial is one training of the stage, as long as ``train`` takes
-for it (the shipped stages' ``done.json``: driving in lane 1.2M steps 4-10 min, a lane change 1.5M steps
-15-17 min, the master 200k decisions 12 min, flat 2M steps 5 min), so 20 trials of driving in lane take 2-3
+for it (the shipped stages' ``done.json``: driving in lane 1.2M steps 4-10 min, the master 200k decisions
+12 min, flat 2M steps 5 min; a lane change took 15-17 min for 1.5M steps, so about 6-7 min for the profile's
+600k), so 20 trials of driving in lane take 2-3
 hours less what pruning saves, and on Ray two trials run at once (each slower: the machine has two cores).
 ``--timesteps`` shortens trials (rl-zoo's ``-n``).
 """
@@ -627,7 +628,7 @@ def add_tune_parser(subparsers: argparse._SubParsersAction) -> argparse.Argument
                     "median (default), and write the best as a profile fragment <run-dir>/tune/<stage>/best.yaml "
                     "for train --profile. The study is <run-dir>/tune/<stage>/study.db: running the command again "
                     "resumes it. Each trial trains the profile's budget of the stage (1-5 s at the smoke "
-                    "profile's; as long as `train` of the stage at the default profile's: 4-17 min).")
+                    "profile's; as long as `train` of the stage at the default profile's: 4-12 min).")
     parser.add_argument("stage", choices=list(STAGES))
     parser.add_argument("--profile", default="default", help="profile whose stage is tuned (name or YAML path)")
     parser.add_argument("--run-dir", type=Path, default=Path("runs"),
