@@ -465,7 +465,8 @@ def evaluate_stage(stage: StageConfig, run_dir: Path, seed: int) -> dict[str, fl
 
 # ---------------------------------------------------------------------- stages
 def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, force: bool = False,
-                progress: bool = True, command: str | None = None) -> dict[str, Any]:
+                progress: bool = True, command: str | None = None,
+                selection_class: type[BestModelSelection] | None = None) -> dict[str, Any]:
     """Train (or resume, or skip) one stage and evaluate it; return its ``done.json`` content.
 
     The run folder is locked for the stage's duration (:class:`~hrl_highway.run_folder.RunFolderLock`):
@@ -477,14 +478,16 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
     :param force: retrain a finished stage (its old folder is moved aside)
     :param progress: show a progress bar
     :param command: the command line to record
+    :param selection_class: the model selection's class (``None``: :class:`BestModelSelection`); a subclass
+        can watch the evaluations, as :mod:`hrl_highway.tune`'s pruning does
     """
     command = command or shlex.join(sys.argv)
     with RunFolderLock(run_dir, command):
-        return _train_stage(stage, pipeline, run_dir, force, progress, command)
+        return _train_stage(stage, pipeline, run_dir, force, progress, command, selection_class or BestModelSelection)
 
 
 def _train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, force: bool, progress: bool,
-                 command: str) -> dict[str, Any]:
+                 command: str, selection_class: type[BestModelSelection]) -> dict[str, Any]:
     folder = run_dir / stage.name
     if is_done(run_dir, stage.name):
         if not force:
@@ -506,7 +509,7 @@ def _train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, fo
     remaining = max(stage.total_timesteps - done_steps, 0)
     selection = None
     if stage.select_freq:
-        selection = BestModelSelection(stage, run_dir, folder, stage.select_freq, stage.select_episodes, pipeline.seed)
+        selection = selection_class(stage, run_dir, folder, stage.select_freq, stage.select_episodes, pipeline.seed)
         selection.restore(resume_from)
     checkpoint = AtomicCheckpoint(folder / "checkpoints", stage.checkpoint_freq, selection)
     # the selection first: a checkpoint at the same step carries that step's evaluation

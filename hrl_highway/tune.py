@@ -64,7 +64,6 @@ hours less what pruning saves, and on Ray two trials run at once (each slower: t
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import json
 import math
@@ -73,7 +72,7 @@ import shlex
 import sys
 import time
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -291,26 +290,16 @@ class PruningSelection:
         return self.pruned_at is None
 
 
-@contextlib.contextmanager
-def reporting_to(trial) -> Iterator[type]:
-    """Within the block, :func:`hrl_highway.pipeline.train_stage` selects models with a
-    :class:`~hrl_highway.pipeline.BestModelSelection` that is a :class:`PruningSelection` reporting to ``trial``
-    (one stage at a time in this process: ``train_stage`` has no argument for its selection's class, so the
-    pipeline's name is bound to the subclass for the block's duration).
+def reporting_to(trial) -> type:
+    """The model selection's class for :func:`hrl_highway.pipeline.train_stage`'s ``selection_class``: a
+    :class:`~hrl_highway.pipeline.BestModelSelection` that is a :class:`PruningSelection` reporting to ``trial``.
 
     :param trial: the ``optuna.Trial``
-    :return: the selection class in use (its ``instances`` record ``pruned_at``)
+    :return: the class (its ``instances`` record ``pruned_at``)
     """
     from hrl_highway import pipeline
 
-    selection = type("TrialSelection", (PruningSelection, pipeline.BestModelSelection),
-                     {"trial": trial, "instances": []})
-    original = pipeline.BestModelSelection
-    pipeline.BestModelSelection = selection
-    try:
-        yield selection
-    finally:
-        pipeline.BestModelSelection = original
+    return type("TrialSelection", (PruningSelection, pipeline.BestModelSelection), {"trial": trial, "instances": []})
 
 
 # ---------------------------------------------------------------------- one trial
@@ -406,8 +395,9 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
         stage, config = trial_config(load_config(spec.profile), spec.stage, spec.hyperparams, spec.timesteps,
                                      spec.select_freq, spec.seed)
         link_prerequisites(Path(spec.run_dir), folder, stage)
-        with reporting_to(trial) as selection:
-            record = train_stage(stage, config, folder, progress=spec.progress, command=spec.command)
+        selection = reporting_to(trial)
+        record = train_stage(stage, config, folder, progress=spec.progress, command=spec.command,
+                             selection_class=selection)
         pruned_at = next((s.pruned_at for s in selection.instances if s.pruned_at is not None), None)
         value = float(record["evaluation"].get("mean_return", math.nan))
         result.update(done=record, value=value, pruned_at=pruned_at,

@@ -96,16 +96,14 @@ def test_the_pruner_stops_a_trial_at_its_evaluation(tmp_path):
 
     trial = PruneAtOnce()
     config = load_config("smoke")
-    with reporting_to(trial) as selection:
-        record = train_stage(config.stages["lane_keeping_left"], config, tmp_path, progress=False)
+    selection = reporting_to(trial)
+    record = train_stage(config.stages["lane_keeping_left"], config, tmp_path, progress=False,
+                         selection_class=selection)
     # the first evaluation (at 160 of 320 steps) is reported and prunes: the training stops there, the stage
     # still ends with its selected model and evaluation
     assert [step for _, step in trial.reports] == [1]
     assert [s.pruned_at for s in selection.instances] == [1]
     assert 160 <= record["timesteps"] < 320 and record["evaluation"]["episodes"] == 2
-    from hrl_highway import pipeline
-
-    assert pipeline.BestModelSelection is not selection  # the pipeline's own class is back
 
 
 def test_bad_options_and_missing_prerequisites_are_named(tmp_path, capsys, monkeypatch):
