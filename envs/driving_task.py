@@ -21,6 +21,16 @@ high-speed lane until ``duration`` truncates the task (at 10 km/h the left lane'
 reaching a destination 900 m ahead at 110 km/h 30 s of lane rewards and the +200); per metre, the lane rewards
 of a task are bounded by its distance and speed only brings them sooner.
 
+Destination shaping (config ``destination_shaping`` = w, 0 by default, beyond the paper): the learners' reward
+parts (``info["rewards"]``, what :class:`~hrl_highway.agents.maneuver_a2c.ManeuverA2C` learns from) add
+potential-based shaping (Ng, Harada & Russell 1999) ``gamma * phi(s') - phi(s)`` with
+``phi = w * max(0, 1 - D_D / destination_shaping_range)`` in the destination's lane and 0 elsewhere or at the end
+(``gamma`` = config ``shaping_gamma``, the learner's discount). It rewards reaching the destination's lane in time
+without changing which policies are optimal; the scalar reward stays the task reward. Measured on the flat
+baseline, which drives the task at the actuator level: without it, the flat policy learned to drive at the
+high-speed lane's speeds but stayed in that lane and passed destinations in the low-speed lane (see the default
+profile).
+
 Both networks observe all 26 indicators and both learn from the task reward, so
 ``info["rewards"] = {"lateral": r, "longitudinal": r}``; the scalar reward is the task reward
 ``r`` itself (the one exception to "the scalar is the sum of the parts", which would count
@@ -45,6 +55,9 @@ class DrivingTaskEnv(TwoLaneHighwayEnv):
         config = super().default_config()
         config["lane_reward_interval"] = 1  # [steps] the lane rewards +1 / +0.5 are per this many 40 Hz steps
         config["lane_reward_distance"] = 0.0  # [m] if > 0, per this many metres driven instead (the interval unused)
+        config["destination_shaping"] = 0.0  # [-] w, the potential in the destination's lane at the destination; 0 = off
+        config["destination_shaping_range"] = 500.0  # [m] the potential grows from 0 this far before the destination
+        config["shaping_gamma"] = 0.99  # [-] per step, the discount of the shaping term (the learner's)
         return config
 
     @classmethod
@@ -52,16 +65,32 @@ class DrivingTaskEnv(TwoLaneHighwayEnv):
         rules = super().config_rules()
         rules["lane_reward_interval"] = check.integer(1)
         rules["lane_reward_distance"] = check.number(0.0)
+        rules["destination_shaping"] = check.number(0.0)
+        rules["destination_shaping_range"] = check.number(0.0, strict_minimum=True)
+        rules["shaping_gamma"] = check.number(0.0, 1.0)
         return rules
 
     def _reset(self) -> None:
         super()._reset()
         self.progress = 0.0  # [m] along the road in the last step
+        self.shaping = 0.0  # the last step's shaping term
+        self._potential = self.destination_potential()
+
+    def destination_potential(self) -> float:
+        """phi(s) of the destination shaping (module docstring); 0 when off, outside the lane or at the end."""
+        w = self.config["destination_shaping"]
+        if w == 0.0 or self.current_lane() != self.destination_lane or self._is_terminated():
+            return 0.0
+        distance = self.destination_x - self.vehicle.x
+        return w * max(0.0, 1.0 - distance / self.config["destination_shaping_range"])
 
     def _advance(self) -> None:
         x = self.vehicle.x
         super()._advance()
         self.progress = float(self.vehicle.x - x)
+        potential = self.destination_potential()
+        self.shaping = self.config["shaping_gamma"] * potential - self._potential
+        self._potential = potential
 
     def _outcome(self) -> tuple[bool, bool]:
         """``(passed, reached)``: whether the destination was passed, and in the right lane."""
@@ -81,7 +110,7 @@ class DrivingTaskEnv(TwoLaneHighwayEnv):
         return lane_reward / self.config["lane_reward_interval"]
 
     def _rewards(self, action) -> dict[str, float]:
-        r = self.task_reward()
+        r = self.task_reward() + self.shaping
         return {"lateral": r, "longitudinal": r}
 
     def _reward(self, action) -> float:

@@ -217,3 +217,35 @@ def test_a_courteous_success_is_required_only_when_configured():
         _, _, terminated, _, info = env.step(KEEP)
         outcomes[courteous] = (terminated, info["success"], info["courteous"])
     assert outcomes == {False: (True, True, False), True: (True, False, False)}
+
+
+def test_destination_shaping_is_potential_based_and_only_in_the_learners_parts():
+    w, reach, gamma = 100.0, 500.0, 0.999
+    env = make(DRIVING_TASK, noise_scale=0.0, lane_reward_distance=10.0, destination_shaping=w,
+               destination_shaping_range=reach, shaping_gamma=gamma)
+    sim = env.unwrapped
+    scene(env, FAR, ego_x=sim.destination_x - 300.0, ego_lane=sim.destination_lane, ego_speed=30.0)
+    sim._potential = sim.destination_potential()
+    assert sim._potential == pytest.approx(w * (1 - 300.0 / reach))
+    before = sim._potential
+    _, reward, _, _, info = env.step(KEEP)
+    after = w * (1 - (sim.destination_x - sim.vehicle.x) / reach)
+    task = (1.0 if sim.destination_lane == 0 else 0.5) * sim.progress / 10.0
+    assert reward == pytest.approx(task)  # the scalar stays the task reward
+    assert info["rewards"]["lateral"] == pytest.approx(task + gamma * after - before)
+    assert info["rewards"]["longitudinal"] == info["rewards"]["lateral"]
+    # in the other lane: no potential; at the destination the potential falls to 0 (the end of the episode)
+    scene(env, FAR, ego_x=sim.destination_x - 300.0, ego_lane=1 - sim.destination_lane, ego_speed=30.0)
+    assert sim.destination_potential() == 0.0
+    scene(env, [], ego_x=sim.destination_x - 0.3, ego_lane=sim.destination_lane, ego_speed=25.0)
+    sim._potential = sim.destination_potential()
+    _, reward, terminated, _, info = env.step(KEEP)
+    assert terminated and reward == 200.0
+    assert info["rewards"]["lateral"] == pytest.approx(200.0 - w * (1 - 0.3 / reach))
+
+
+def test_without_destination_shaping_the_parts_are_the_task_reward():
+    env = make(DRIVING_TASK, noise_scale=0.0)
+    scene(env, FAR, ego_lane=1, ego_speed=25.0)
+    _, reward, _, _, info = env.step(KEEP)
+    assert info["rewards"] == {"lateral": reward, "longitudinal": reward} and env.unwrapped.shaping == 0.0
