@@ -98,6 +98,15 @@ stages:
       # the time in the fast lane, random protocol 89 %; per 20 steps 99 %, 13 %, random 98 %; no collision in
       # either. The misses per 10 steps are the master still in the left lane at the destination (wrong_lane).
       lane_reward_interval: 10
+      # beyond the paper: within 600 m of the destination the master may only head for the destination's lane (a
+      # route planner's lane constraint, envs/maneuver_selection.py); the safety mask still decides when. Measured
+      # on seeds 7000-7099 (100 tasks per protocol) over the previous release's maneuvers: without it (above) the
+      # misses were the master changing left 270-310 m before the destination or declining gaps back; trained with
+      # 450 m, 93 % of the paper-protocol tasks reached, 40 % of the time in the fast lane, 82 % driven as in the
+      # paper (random protocol 93 %), every miss but one a right change masked for the whole approach (the ego car
+      # 20-25 km/h faster than the low-speed lane); the same master driven with 600 m: 97 %, 32 %, 79 % (96 %),
+      # with 750 m: 98 %, 20 %, 58 % (97 %); no collision in any.
+      destination_approach: 600.0
       reward_scale: 0.01       # option returns of order 1 for PPO's value and entropy weights
     hyperparams:
       gamma: 1.0               # undiscounted: tasks end (at the destination, at t_max at the latest)
