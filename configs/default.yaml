@@ -122,10 +122,20 @@ stages:
     select_freq: 250000        # model selection as H-RL's stages, so the comparison is fair
     select_episodes: 5
     env_config:
-      lane_reward_interval: 10 # the master's task reward (see the master), so the comparison is fair
+      # the task's lane rewards (+1 / +0.5) per 10 m driven instead of per time (envs/driving_task.py): per unit of
+      # time (per 10 steps, as the master), the flat policy, which sets its own speed, earns most by dawdling in
+      # the high-speed lane until t_max (125 s at 10 km/h earn 500, reaching a destination 900 m ahead at 110 km/h
+      # 260-320); the shipped flat policy trained so drove at 30 km/h, 85 % of the time in the high-speed lane,
+      # and reached 0 of 100 paper-protocol tasks. The master cannot set its speed (its maneuvers do), so it keeps
+      # the per-time rewards it was measured with.
+      lane_reward_distance: 10.0
     hyperparams:
-      # the paper's discount 0.99. Tried 0.999 (a 25 s horizon instead of 2.5 s, since the task's +200 lies 30-60 s
-      # ahead and the per-second lane rewards pay a slow car as much per second as a fast one): 0 of 100
-      # paper-protocol and 0 of 100 random tasks reached (seeds 5000-5099), 17 km/h, 25 % collisions, against
-      # 0 and 42 of 100, 30 km/h, 18 % collisions for the flat policy at 0.99 (the previous shipped one).
+      # a discount whose horizon covers the task: 0.999 per step (25 s, some 750 m at 110 km/h). Measured on seeds
+      # 7000-7099 (100 tasks per protocol), every variant with lane rewards per 10 m: at 0.99 108 km/h, 0 % of the
+      # paper-protocol tasks reached (88 passed the destination in the high-speed lane, 11 collisions), random
+      # protocol 42 %; at 0.999 107 km/h, 0 % (100 in the wrong lane, no collision), random 43 % (3 % collisions);
+      # at 0.999 with potential-based destination shaping (destination_shaping 100 within 500 m) 0 % (98 in the
+      # wrong lane, 2 collisions), random 43 %. None learned to change back to the low-speed lane before its
+      # destination.
+      gamma: 0.999
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
