@@ -1,6 +1,7 @@
 profile: default
 source: configs/default.yaml
 seed: 0
+overrides: []
 stage:
   name: flat
   env_id: hrl_highway/DrivingTask-v0
@@ -15,11 +16,11 @@ stage:
   log_interval: 10
   env_config:
     noise_scale: 1.0
-    lane_reward_interval: 10
+    lane_reward_distance: 10.0
   hyperparams:
     learning_rate: 0.0001
     n_steps: 10
-    gamma: 0.99
+    gamma: 0.999
     ent_coef: 0.01
     longitudinal_kwargs:
       ent_coef: 0.05

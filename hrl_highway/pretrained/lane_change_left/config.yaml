@@ -1,20 +1,22 @@
 profile: default
 source: configs/default.yaml
 seed: 0
+overrides: []
 stage:
   name: lane_change_left
   env_id: hrl_highway/LaneChangeLeft-v0
   learner: maneuver_a2c
-  total_timesteps: 1500000
+  total_timesteps: 600000
   n_envs: 32
   vec_env: multi
-  checkpoint_freq: 250000
+  checkpoint_freq: 200000
   eval_episodes: 20
   select_freq: 150000
   select_episodes: 10
   log_interval: 10
   env_config:
     noise_scale: 1.0
+    start_in_acceptable_gap: true
   hyperparams:
     learning_rate: 0.0001
     n_steps: 10

@@ -1,6 +1,7 @@
 profile: default
 source: configs/default.yaml
 seed: 0
+overrides: []
 stage:
   name: master
   env_id: hrl_highway/ManeuverSelection-v0
@@ -16,6 +17,7 @@ stage:
   env_config:
     mask: safe
     lane_reward_interval: 10
+    destination_approach: 600.0
     reward_scale: 0.01
   hyperparams:
     learning_rate: 0.0003
