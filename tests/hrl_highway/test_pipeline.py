@@ -129,8 +129,9 @@ def test_selection_evaluations_are_logged_at_their_steps_under_one_name(smoke_ru
 
 def test_summary_table_reads_records_written_before_the_renaming():
     shipped = json.loads((Path(hrl_highway.__file__).parent / "pretrained" / "flat" / "done.json").read_text())
-    assert shipped["evaluation"]["crashed_rate"] == 0.1  # the shipped record's old name
-    header, row = summary_table({"flat": shipped}, width=200).splitlines()[:2]
+    evaluation = {k: v for k, v in shipped["evaluation"].items() if k not in ("crash_rate", "crashed_rate")}
+    old = {**shipped, "evaluation": {**evaluation, "crashed_rate": 0.1}}  # a record with the old name
+    header, row = summary_table({"flat": old}, width=200).splitlines()[:2]
     end = header.index(" crash ") + len(" crash")  # the column's cells are right-aligned under its name
     assert row[:end].split()[-1] == "10%"
 
