@@ -177,13 +177,19 @@ class RunExecutor:
             if self.mode == "ray" and on_start is not None:
                 on_start(index)
             index_of[self.submit(function, *args)] = index
-        for _ in calls:
-            if self.mode == "serial" and on_start is not None:
-                on_start(index_of[self._pending[0].ticket])
-            ticket, result = self.next_done()
-            results[index_of[ticket]] = result
-            if on_result is not None:
-                on_result(index_of[ticket], result)
+        try:
+            for _ in calls:
+                if self.mode == "serial" and on_start is not None:
+                    on_start(index_of[self._pending[0].ticket])
+                ticket, result = self.next_done()
+                results[index_of[ticket]] = result
+                if on_result is not None:
+                    on_result(index_of[ticket], result)
+        except BaseException:
+            # a run failed (or the caller was interrupted): this map's other runs are dropped from the queue, so
+            # that a later map never receives their results
+            self._pending = type(self._pending)(p for p in self._pending if p.ticket not in index_of)
+            raise
         return results
 
 

@@ -73,6 +73,13 @@ def test_a_failing_ray_task_raises_its_own_error(local_ray):
         assert executor.map(parse_seeds, [("2",), ("0,1",)]) == [[2], [0, 1]]
 
 
+def test_after_a_failed_map_the_next_gets_its_own_results_only():
+    executor = RunExecutor(serial=True)
+    with pytest.raises(ValueError, match="--seeds"):
+        executor.map(parse_seeds, [("x",), ("0,1",)])  # the first fails, the second never runs
+    assert executor.map(parse_seeds, [("2",), ("3,4",)]) == [[2], [3, 4]]
+
+
 def test_without_ray_the_runs_are_serial_with_a_notice(monkeypatch, tmp_path, capsys):
     monkeypatch.setitem(sys.modules, "ray", None)  # what an install without the extra gives
     lines = []
