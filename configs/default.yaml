@@ -47,7 +47,13 @@ stages:
     # the change (envs/lane_change.py), the situations the hierarchy starts a lane change in. The previous
     # shipped networks (trained from any start), 100 episodes each, seeds 9000-9099: from any start 90 % (left)
     # and 81 % (right) successes, 53 % and 62 % courteous; from acceptable gaps 100 % and 100 %, 97 % and 100 %.
-    env_config: {start_in_acceptable_gap: true}
+    # beyond the paper, too: a success must also be courteous (envs/lane_change_safety.py: the new follower never brakes
+    # harder than 2 m/s^2 and no time gap falls under 0.5 s, else the episode is a failure, -100). Trained without it
+    # (seed 0, 600k steps from acceptable gaps), the left change succeeded in 98 of 100 episodes from acceptable gaps
+    # (seeds 9000-9099) but only 54 courteously (44 made the new follower brake harder than 2 m/s^2, up to 8); trained
+    # with it, 100 and 97. The right change, whose new follower is slower, was 100 / 99 either way (seed 1 without
+    # it: 97 % / 89 % on the report's seeds).
+    env_config: {start_in_acceptable_gap: true, courteous_success: true}
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
   lane_change_left:
@@ -55,7 +61,7 @@ stages:
     checkpoint_freq: 200000
     select_freq: 150000        # as the right lane change
     select_episodes: 10
-    env_config: {start_in_acceptable_gap: true}   # as the right lane change
+    env_config: {start_in_acceptable_gap: true, courteous_success: true}   # as the right lane change
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
   master:
@@ -106,7 +112,16 @@ stages:
       # paper (random protocol 93 %), every miss but one a right change masked for the whole approach (the ego car
       # 20-25 km/h faster than the low-speed lane); the same master driven with 600 m: 97 %, 32 %, 79 % (96 %),
       # with 750 m: 98 %, 20 %, 58 % (97 %); no collision in any.
-      destination_approach: 600.0
+      # Shortened to 450 m, with the ego car allowed to brake up to 4 m/s^2 behind its new leader on the way back
+      # (approach_ego_braking; the new follower's bound stays MOBIL's 2): at 600 m the shipped master (trained with
+      # 600) spent 16 % of the paper-protocol time in the fast lane (report seeds); driven at 450 m on seeds
+      # 7000-7099 it reached 96 % (4 wrong_lane) with 23 % in the fast lane, and with 4 m/s^2 on the way back 99 %
+      # (no collision). The decisions blocked in a 450 m approach (a master trained with 450 m over the previous
+      # release's maneuvers, same seeds): 112 by the time gap behind alone, 102 by the gap ahead and the ego car's
+      # braking, 94 by all three; accepting 0.5 s instead of 1 s behind a slower follower and ahead of a faster
+      # leader left the shipped master at 95 %.
+      destination_approach: 450.0
+      approach_ego_braking: 4.0   # [m/s^2] highway-env's IDM brakes up to 5 m/s^2 comfortably (COMFORT_ACC_MIN)
       reward_scale: 0.01       # option returns of order 1 for PPO's value and entropy weights
     hyperparams:
       gamma: 1.0               # undiscounted: tasks end (at the destination, at t_max at the latest)
@@ -136,6 +151,11 @@ stages:
       # protocol 42 %; at 0.999 107 km/h, 0 % (100 in the wrong lane, no collision), random 43 % (3 % collisions);
       # at 0.999 with potential-based destination shaping (destination_shaping 100 within 500 m) 0 % (98 in the
       # wrong lane, 2 collisions), random 43 %. None learned to change back to the low-speed lane before its
-      # destination.
+      # destination. Also tried, same seeds, none shipped: the potential growing with the lateral approach to the
+      # destination's lane (w 100 within 500 m) 1 % (93 in the wrong lane); training tasks whose destination is in the
+      # start lane (the paper protocol's kind) 0 % (100 in the wrong lane: from the low-speed lane it still changed
+      # to the high-speed one); straddling the middle line for more than 3 s as an irregularity (terminal, 0) with
+      # that lateral potential: 0 of 5 selection episodes reached at 500k steps, stopped. In the traces the flat
+      # policy drives about 1.4 m right of the high-speed lane's centre, its body over the middle line.
       gamma: 0.999
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane

@@ -80,9 +80,14 @@ def imposed_decelerations(world, lane: int, model=None) -> tuple[float, float]:
     return follower, ego_braking
 
 
-def gap_acceptable(world, lane: int, min_time_gap: float | None = None) -> bool:
+def gap_acceptable(world, lane: int, min_time_gap: float | None = None,
+                   ego_braking_bound: float = MAX_BRAKING_IMPOSED) -> bool:
     """MOBIL's safety criterion for a change into ``lane`` (module docstring), for the new follower and the
-    ego car; both time gaps must also be at least ``min_time_gap`` (default :data:`MASK_TIME_GAP`)."""
+    ego car; both time gaps must also be at least ``min_time_gap`` (default :data:`MASK_TIME_GAP`).
+
+    :param ego_braking_bound: [m/s^2] the strongest braking the ego car may need behind its new leader (the
+        new follower's bound is always :data:`MAX_BRAKING_IMPOSED`)
+    """
     ego, traffic = world.vehicle, world.traffic
     front, back, gap_ahead, gap_behind = _neighbour_gaps(world, lane)
     min_time_gap = MASK_TIME_GAP if min_time_gap is None else min_time_gap
@@ -91,7 +96,7 @@ def gap_acceptable(world, lane: int, min_time_gap: float | None = None) -> bool:
     if front >= 0 and gap_ahead < min_time_gap * max(ego.u, 0.1):
         return False
     follower, ego_braking = imposed_decelerations(world, lane)
-    return follower <= MAX_BRAKING_IMPOSED and ego_braking <= MAX_BRAKING_IMPOSED
+    return follower <= MAX_BRAKING_IMPOSED and ego_braking <= ego_braking_bound
 
 
 @dataclass

@@ -52,7 +52,8 @@ RL for lane changing masks actions (Mirchevska et al. 2018; Krasowski et al. 202
 default of the env and of ``configs/paper.yaml``) is the paper's. Destination approach (beyond the paper,
 config ``destination_approach``, 0 = off): within that many metres of the destination the master may only
 head for the destination's lane, as a route planner constrains the lanes before an exit; the safety mask still
-decides when the change back may start. Every lane-change option reports what
+decides when the change back may start, allowing the ego car, which comes from the faster lane, to brake up to
+config ``approach_ego_braking`` behind its new leader (the new follower's bound stays MOBIL's). Every lane-change option reports what
 it did to its new neighbours: ``info["follower_max_braking"]``, ``min_time_gap_behind_s``,
 ``min_time_gap_ahead_s`` and ``courteous``.
 
@@ -91,7 +92,7 @@ from hrl_highway.envs.driving_task import DrivingTaskEnv
 from hrl_highway.envs.highway import N_ACCELERATION, N_STEERING
 from hrl_highway.envs.indicators import NAMES, SUBSETS, box, from_network_input, network_input
 from hrl_highway.envs.lane_change import LaneChangeEnv
-from hrl_highway.envs.lane_change_safety import LaneChangeCourtesy, gap_acceptable
+from hrl_highway.envs.lane_change_safety import MAX_BRAKING_IMPOSED, LaneChangeCourtesy, gap_acceptable
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 #: master actions, the paper's maneuvers
@@ -336,7 +337,7 @@ class ManeuverSelectionEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 40}
     #: this env's own config keys; all others belong to the driving task
     OWN_KEYS = ("maneuver_policies", "lane_keeping_duration", "lane_change_timeout", "lane_change_handover_steps",
-                "gamma", "reward_scale", "mask", "destination_approach")
+                "gamma", "reward_scale", "mask", "destination_approach", "approach_ego_braking")
     #: values of config ``mask``: the paper's lane availability, or that and the gap-acceptance test
     MASKS = ("lanes", "safe")
 
@@ -377,6 +378,10 @@ class ManeuverSelectionEnv(gym.Env):
                 # lane: a change away from it is masked, and so is driving in lane while the change towards it is
                 # allowed (a route planner's lane constraint, beyond the paper); 0 = off (the paper)
                 "destination_approach": 0.0,
+                # [m/s^2] within the approach, the mask: safe bound on the ego car's own braking behind its new
+                # leader for the change towards the destination's lane (elsewhere MOBIL's 2; the new follower's
+                # bound stays 2): the ego car comes from the faster lane and may brake harder to get back
+                "approach_ego_braking": MAX_BRAKING_IMPOSED,
             }
         )
         return config
@@ -394,6 +399,7 @@ class ManeuverSelectionEnv(gym.Env):
                 "reward_scale": check.number(0.0, strict_minimum=True),
                 "mask": check.choice(*cls.MASKS),
                 "destination_approach": check.number(0.0),
+                "approach_ego_braking": check.number(0.0),
             }
         )
         return rules
@@ -455,15 +461,20 @@ class ManeuverSelectionEnv(gym.Env):
         a safety layer beside the master, as the lane availability itself is exact). Within config
         ``destination_approach`` metres of the destination, a change away from the destination's lane is
         masked, and driving in lane is masked whenever the change towards it is allowed: the master takes the
-        first gap back (at least one maneuver stays allowed)."""
+        first gap back (at least one maneuver stays allowed); for that change the ego car may need to brake up
+        to config ``approach_ego_braking`` behind its new leader."""
         task = self.task
         lane = task.current_lane()
+        target = LEFT if lane == RIGHT else RIGHT
         masks = np.array([True, lane == RIGHT, lane == LEFT], dtype=bool)
         towards_other = LEFT_LANE_CHANGE if lane == RIGHT else RIGHT_LANE_CHANGE
-        if self.config["mask"] == "safe":
-            masks[towards_other] &= gap_acceptable(task, LEFT if lane == RIGHT else RIGHT)
         approach = self.config["destination_approach"]
-        if approach > 0.0 and task.destination_x - task.vehicle.x <= approach:
+        in_approach = approach > 0.0 and task.destination_x - task.vehicle.x <= approach
+        if self.config["mask"] == "safe":
+            returning = in_approach and target == task.destination_lane
+            bound = self.config["approach_ego_braking"] if returning else MAX_BRAKING_IMPOSED
+            masks[towards_other] &= gap_acceptable(task, target, ego_braking_bound=bound)
+        if in_approach:
             if lane == task.destination_lane:
                 masks[towards_other] = False
             elif masks[towards_other]:

@@ -146,6 +146,31 @@ def test_within_the_destination_approach_driving_in_lane_stays_allowed_while_the
                                                             "destination_approach": -1.0})
 
 
+def test_within_the_approach_the_change_back_may_need_harder_braking_of_the_ego_car_only():
+    def masks(distance: float, bound: float, follower_gap: float = 150.0) -> list[bool]:
+        env = gym.make("hrl_highway/ManeuverSelection-v0", config={
+            "maneuver_policies": stand_in_policies(), "mask": "safe", "destination_approach": 450.0,
+            "approach_ego_braking": bound})
+        env.reset(seed=0)
+        task = env.unwrapped.task
+        task.destination_lane = RIGHT
+        x = task.destination_x - distance
+        # a slower car 38 m ahead in the destination's (right) lane: the ego car at 30 m/s would brake about 3 m/s^2
+        scene(task, [(RIGHT, x + 38.0 + CAR, 16.0), (RIGHT, x - follower_gap - CAR, 33.0)], ego_x=x,
+              ego_lane=LEFT, ego_speed=30.0)
+        assert MAX_BRAKING_IMPOSED < imposed_decelerations(task, RIGHT)[1] < 4.0
+        return env.unwrapped.action_masks().tolist()
+
+    assert masks(400.0, MAX_BRAKING_IMPOSED) == [True, False, False]  # MOBIL's bound: masked
+    assert masks(400.0, 4.0) == [False, False, True]  # the approach's bound: the change back, and only it
+    assert masks(500.0, 4.0) == [True, False, False]  # outside the approach MOBIL's bound holds
+    # only the ego car's bound is relaxed: a fast car 12 m behind still masks the change back
+    assert masks(400.0, 4.0, follower_gap=12.0) == [True, False, False]
+    with pytest.raises(ValueError, match="approach_ego_braking"):
+        gym.make("hrl_highway/ManeuverSelection-v0", config={"maneuver_policies": stand_in_policies(),
+                                                            "approach_ego_braking": -1.0})
+
+
 @pytest.mark.parametrize("env_id", ["hrl_highway/LaneChangeLeft-v0", "hrl_highway/LaneChangeRight-v0"])
 def test_a_lane_change_started_in_an_acceptable_gap_starts_where_the_safety_mask_allows_it(env_id):
     gated = gym.make(env_id, config={"start_in_acceptable_gap": True, "traffic_density": 20.0})
