@@ -1,5 +1,5 @@
-profile: default
-source: configs/default.yaml
+profile: lcr_court
+source: lcr_court.yaml
 seed: 0
 overrides: []
 stage:
@@ -17,6 +17,7 @@ stage:
   env_config:
     noise_scale: 1.0
     start_in_acceptable_gap: true
+    courteous_success: true
   hyperparams:
     learning_rate: 0.0001
     n_steps: 10

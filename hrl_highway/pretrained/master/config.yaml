@@ -17,7 +17,8 @@ stage:
   env_config:
     mask: safe
     lane_reward_interval: 10
-    destination_approach: 600.0
+    destination_approach: 450.0
+    approach_ego_braking: 4.0
     reward_scale: 0.01
   hyperparams:
     learning_rate: 0.0003
