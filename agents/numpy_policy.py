@@ -393,7 +393,15 @@ class NumpyPolicy:
         )
 
     def _forward(self, x: np.ndarray) -> np.ndarray:
-        """Logits of a flattened batch ``(b, prod(obs_shape))``."""
+        """Logits of a flattened batch ``(b, prod(obs_shape))``.
+
+        A batch of one row is evaluated as two copies of it: BLAS multiplies a single row by a matrix-vector
+        kernel that rounds differently from its matrix-matrix kernel, and with this each row's logits are the
+        same whatever the batch it comes in (so that envs batched over a worker act exactly as one env alone,
+        :mod:`hrl_highway.envs.policy_requests`).
+        """
+        if x.shape[0] == 1:
+            return self._forward(np.concatenate([x, x]))[:1]
         last = len(self._weights_t) - 1
         for i, (w, b) in enumerate(zip(self._weights_t, self._biases, strict=True)):
             x = x @ w

@@ -1,7 +1,7 @@
 """
 Vectorized-environment layouts for training the maneuver learners.
 
-Three layouts build the same ``VecEnv`` API (auto-reset, ``terminal_observation`` and
+Four layouts build the same ``VecEnv`` API (auto-reset, ``terminal_observation`` and
 ``TimeLimit.truncated`` in ``info``, ``reset_infos``) over ``n_envs`` copies of one environment:
 
 * ``"dummy"``: SB3's :class:`~stable_baselines3.common.vec_env.DummyVecEnv`, all envs in this process;
@@ -9,7 +9,12 @@ Three layouts build the same ``VecEnv`` API (auto-reset, ``terminal_observation`
 * ``"multi"``: :class:`MultiEnvSubprocVecEnv` (this module): ``n_workers`` blocks of envs stepped in
   parallel, one by this process and the others by worker subprocesses, each block's envs one after the
   other. On a machine with few cores this avoids the context switches and per-env pipe round trips of
-  one process per env.
+  one process per env;
+* ``"batched"``: :class:`MultiEnvSubprocVecEnv` with ``batch_policies``: each block's envs are stepped together
+  (:func:`prepare_steps`), and the frozen networks that drive inside a step (a lane change's 200-step hand-over,
+  every 40 Hz step of the options env's options) are evaluated once per 40 Hz step for all the block's envs that
+  need the same networks, as one matrix product. The physics is each env's own, and the trajectories are those
+  of ``"multi"``.
 
 :func:`make_maneuver_vec_env` builds any of them with SB3's :func:`~stable_baselines3.common.env_util.make_vec_env`
 (every env is wrapped in a ``Monitor``). ``python -m hrl_highway.agents.benchmark`` measures them.
@@ -26,6 +31,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import (
     CloudpickleWrapper,
@@ -35,6 +41,9 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 from stable_baselines3.common.vec_env.patch_gym import _patch_env
 from stable_baselines3.common.vec_env.subproc_vec_env import _stack_obs
+from threadpoolctl import ThreadpoolController
+
+from hrl_highway.envs.policy_requests import drive_lockstep
 
 #: Layout used by :func:`make_maneuver_vec_env` (and ``ManeuverA2C`` given an env id) by default: the fastest
 #: or tied for ManeuverA2C training with 32 envs on the shared 2-core machine in
@@ -43,7 +52,7 @@ from stable_baselines3.common.vec_env.subproc_vec_env import _stack_obs
 #: mostly wait for the 2 cores).
 DEFAULT_VEC_ENV = "multi"
 
-VEC_ENV_LAYOUTS = ("dummy", "subproc", "multi")
+VEC_ENV_LAYOUTS = ("dummy", "subproc", "multi", "batched")
 
 
 def default_n_workers(n_envs: int) -> int:
@@ -73,6 +82,61 @@ def _preload_in_forkserver(start_method: str) -> None:
         mp.get_context("forkserver").set_forkserver_preload([__name__])
 
 
+#: Wrappers that hand the action to the env unchanged and call its ``step`` once per step of their own, so that a
+#: result :func:`prepare_steps` computed on the unwrapped env is what their ``step`` would have produced
+TRANSPARENT_WRAPPERS: tuple[type[gym.Wrapper], ...] = (
+    Monitor, gym.wrappers.OrderEnforcing, gym.wrappers.PassiveEnvChecker, gym.wrappers.TimeLimit,
+    gym.wrappers.RecordEpisodeStatistics,
+)
+
+
+def _requests_env(env: gym.Env) -> Any:
+    """The unwrapped env if it writes its step as requests (``step_requests``, ``prepared_step``) and every wrapper
+    around it is transparent (:data:`TRANSPARENT_WRAPPERS`), else ``None``."""
+    while isinstance(env, gym.Wrapper):
+        if type(env) not in TRANSPARENT_WRAPPERS:
+            return None
+        env = env.env
+    return env if hasattr(env, "step_requests") and hasattr(env, "prepared_step") else None
+
+
+def prepare_steps(envs: Sequence[gym.Env], actions: Sequence[Any]) -> int:
+    """
+    Compute the next step of every env that writes its step as requests (the lane changes' hand-overs, the
+    options env's options) together, the frozen networks of all of them evaluated as one batch per 40 Hz step
+    (:func:`hrl_highway.envs.policy_requests.drive_lockstep`), and leave each result in the env's
+    ``prepared_step``, which its next ``step(action)`` (through the wrappers) returns. Other envs are left alone.
+
+    :param envs: The envs (wrapped as built)
+    :param actions: One action per env, the ones their ``step`` is called with next
+    :return: The number of envs prepared
+    """
+    generators = {}
+    for index, (env, action) in enumerate(zip(envs, actions, strict=True)):
+        base = _requests_env(env)
+        if base is not None:
+            generators[index] = base.step_requests(action)
+    if not generators:
+        return 0
+    # one BLAS thread: OpenBLAS splits a 16 x 256 x 256 product over threads, which on a loaded 2-core machine
+    # measured 950 us instead of 53 us; env blocks run one per core anyway
+    with _blas_controller().limit(limits=1, user_api="blas"):
+        results = drive_lockstep(generators)
+    for index, result in results.items():
+        _requests_env(envs[index]).prepared_step = result
+    return len(generators)
+
+
+_BLAS_CONTROLLER: list[ThreadpoolController] = []
+
+
+def _blas_controller() -> ThreadpoolController:
+    """threadpoolctl's view of this process's thread pools, made once (its ``limit`` is then cheap, about 8 us)."""
+    if not _BLAS_CONTROLLER:
+        _BLAS_CONTROLLER.append(ThreadpoolController())
+    return _BLAS_CONTROLLER[0]
+
+
 class _EnvBlock:
     """
     A block of envs and the commands of the worker protocol on them (SB3's ``SubprocVecEnv`` worker
@@ -81,10 +145,13 @@ class _EnvBlock:
     The envs are built at the first command, so that a failing constructor is reported like any error.
 
     :param env_fns: Functions that create the envs of the block
+    :param batch_policies: Step the block's envs together (:func:`prepare_steps`), the frozen networks inside
+        their steps evaluated for all of them at once; the same results as one env after the other
     """
 
-    def __init__(self, env_fns: list[Callable[[], gym.Env]]):
+    def __init__(self, env_fns: list[Callable[[], gym.Env]], batch_policies: bool = False):
         self.env_fns = env_fns
+        self.batch_policies = batch_policies
         self.envs: list[gym.Env] = []
 
     def handle(self, cmd: str, data: Any) -> Any:  # noqa: C901
@@ -102,6 +169,8 @@ class _EnvBlock:
             self.envs = [_patch_env(env_fn()) for env_fn in self.env_fns]
         envs = self.envs
         if cmd == "step":
+            if self.batch_policies:
+                prepare_steps(envs, data)
             observations, rewards, dones, infos, reset_infos = [], [], [], [], {}
             for local_idx, (env, action) in enumerate(zip(envs, data, strict=True)):
                 observation, reward, terminated, truncated, info = env.step(action)
@@ -175,13 +244,14 @@ def _worker(
     remote: mp.connection.Connection,
     parent_remote: mp.connection.Connection,
     env_fns_wrapper: CloudpickleWrapper,
+    batch_policies: bool = False,
 ) -> None:
     """
     Loop of one worker process of :class:`MultiEnvSubprocVecEnv`. Every command gets one answer
     ``(ok, payload)`` (see :meth:`_EnvBlock.answer`), so that the parent can re-raise a worker's exception.
     """
     parent_remote.close()
-    block = _EnvBlock(env_fns_wrapper.var)
+    block = _EnvBlock(env_fns_wrapper.var, batch_policies)
     while True:
         try:
             cmd, data = remote.recv()
@@ -207,10 +277,11 @@ class _InProcessConnection:
     worker processes execute theirs.
 
     :param env_fns: Functions that create the envs of the block
+    :param batch_policies: As for :class:`_EnvBlock`
     """
 
-    def __init__(self, env_fns: list[Callable[[], gym.Env]]):
-        self.block = _EnvBlock(env_fns)
+    def __init__(self, env_fns: list[Callable[[], gym.Env]], batch_policies: bool = False):
+        self.block = _EnvBlock(env_fns, batch_policies)
         self._pending: tuple[str, Any] | None = None
 
     def send(self, message: tuple[str, Any]) -> None:
@@ -245,6 +316,9 @@ class MultiEnvSubprocVecEnv(VecEnv):
     :param start_method: Start method of the subprocesses, as for ``SubprocVecEnv``:
         ``None`` means ``"forkserver"`` where available, else ``"spawn"``
     :param step_in_process: Step block 0 in this process rather than in a subprocess
+    :param batch_policies: Step each block's envs together, the frozen networks that drive inside their steps (a
+        lane change's hand-over, the options env's options) evaluated as one batch per 40 Hz step for the block's
+        envs (:func:`prepare_steps`); the results are the same as without
     """
 
     def __init__(
@@ -253,6 +327,7 @@ class MultiEnvSubprocVecEnv(VecEnv):
         n_workers: int | None = None,
         start_method: str | None = None,
         step_in_process: bool = True,
+        batch_policies: bool = False,
     ):
         self.waiting = False
         self.closed = False
@@ -265,6 +340,7 @@ class MultiEnvSubprocVecEnv(VecEnv):
             raise ValueError(f"n_workers must be between 1 and the number of envs ({n_envs}), got {n_workers}")
         self.n_workers = n_workers
         self.step_in_process = step_in_process
+        self.batch_policies = batch_policies
 
         if start_method is None:
             # Fork is not a thread safe method (see SB3 issue #217)
@@ -284,10 +360,10 @@ class MultiEnvSubprocVecEnv(VecEnv):
         for worker, block in enumerate(self._blocks):
             block_fns = [env_fns[i] for i in block]
             if worker == 0 and step_in_process:
-                self.remotes.append(_InProcessConnection(block_fns))
+                self.remotes.append(_InProcessConnection(block_fns, batch_policies))
                 continue
             remote, work_remote = ctx.Pipe()
-            args = (work_remote, remote, CloudpickleWrapper(block_fns))
+            args = (work_remote, remote, CloudpickleWrapper(block_fns), batch_policies)
             # daemon=True: if the main process crashes, we should not cause things to hang
             process = ctx.Process(target=_worker, args=args, daemon=True)  # type: ignore[attr-defined]
             process.start()
@@ -512,11 +588,13 @@ def make_maneuver_vec_env(
     :param env_id: A registered gymnasium env id (``"module:EnvId"`` imports ``module`` first),
         or a callable returning an env (e.g. the env class)
     :param n_envs: Number of environments
-    :param n_workers: Parallel blocks of the ``"multi"`` layout (``None``: one per usable core); ignored otherwise
+    :param n_workers: Parallel blocks of the ``"multi"`` and ``"batched"`` layouts (``None``: one per usable core);
+        ignored otherwise
     :param env_kwargs: Keyword arguments of the env constructor (e.g. ``{"lane": "right"}``)
     :param seed: Seed of the first reset of env 0 (env ``i`` gets ``seed + i``); ``None`` for random
-    :param vec_env: ``"multi"`` (:class:`MultiEnvSubprocVecEnv`), ``"subproc"`` (SB3's ``SubprocVecEnv``,
-        one process per env) or ``"dummy"`` (SB3's ``DummyVecEnv``, no subprocess)
+    :param vec_env: ``"multi"`` (:class:`MultiEnvSubprocVecEnv`), ``"batched"`` (the same, each block's envs
+        stepped together with their frozen networks batched: ``batch_policies``), ``"subproc"`` (SB3's
+        ``SubprocVecEnv``, one process per env) or ``"dummy"`` (SB3's ``DummyVecEnv``, no subprocess)
     :param start_method: Start method of the subprocesses (``None``: ``"forkserver"`` where available)
     :param monitor_dir: Folder for the ``Monitor`` CSV files (``None``: no files)
     :param step_in_process: ``"multi"`` layout: this process steps the first block of envs itself
@@ -532,9 +610,10 @@ def make_maneuver_vec_env(
         _preload_in_forkserver(start_method or ("forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"))
         vec_env_cls = SubprocVecEnv
         vec_env_kwargs = {"start_method": start_method}
-    elif vec_env == "multi":
+    elif vec_env in ("multi", "batched"):
         vec_env_cls = MultiEnvSubprocVecEnv
-        vec_env_kwargs = {"n_workers": n_workers, "start_method": start_method, "step_in_process": step_in_process}
+        vec_env_kwargs = {"n_workers": n_workers, "start_method": start_method, "step_in_process": step_in_process,
+                          "batch_policies": vec_env == "batched"}
     else:
         raise ValueError(f"vec_env must be one of {VEC_ENV_LAYOUTS}, got {vec_env!r}")
     return make_vec_env(

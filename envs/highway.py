@@ -34,6 +34,7 @@ from highway_env.vehicle.objects import Landmark
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.ego import ACCELERATION_INCREMENTS, STEERING_INCREMENTS_DEG, EgoCar
 from hrl_highway.envs.indicators import INDEX, NAMES, SUBSETS, IndicatorNoise, box, network_input, true_bounds
+from hrl_highway.envs.policy_requests import StepRequests, drive
 from hrl_highway.envs.road import KMH, LANE_NAMES, LEFT, RIGHT, TwoLaneHighway
 from hrl_highway.envs.traffic import CAR_LENGTH, CAR_WIDTH, TRAFFIC_MODELS, TrafficFlow
 
@@ -322,10 +323,52 @@ class TwoLaneHighwayEnv(AbstractEnv):
         self._scan()
 
     # ------------------------------------------------------------------ dynamics
+    #: a step's result computed ahead with other envs' requests batched (:func:`hrl_highway.agents.vec_env.prepare_steps`),
+    #: returned by the next ``step``
+    prepared_step: tuple | None = None
+
+    def step(self, action) -> tuple[dict[str, np.ndarray], float, bool, bool, dict]:
+        """highway-env's ``AbstractEnv.step``, written as :meth:`step_requests` and driven here one request at a
+        time (:func:`~hrl_highway.envs.policy_requests.drive`); or the result :func:`~hrl_highway.agents.vec_env.prepare_steps` computed for
+        this action with the requests of other envs batched.
+
+        :param action: ``[steering index, acceleration index]``
+        :return: observation, reward, terminated, truncated, info
+        """
+        prepared, self.prepared_step = self.prepared_step, None
+        if prepared is not None:
+            return prepared
+        return drive(self.step_requests(action))
+
+    def step_requests(self, action) -> StepRequests:
+        """One step (highway-env's ``AbstractEnv.step``) as a generator: it yields a
+        :class:`~hrl_highway.envs.policy_requests.PolicyRequest` wherever a frozen policy drives inside the step
+        (a lane change's hand-over), is sent that policy's action, and returns the step's result.
+
+        :param action: ``[steering index, acceleration index]``
+        """
+        if self.road is None or self.vehicle is None:
+            raise NotImplementedError("The road and vehicle must be initialized in the environment implementation")
+        self.time += 1 / self.config["policy_frequency"]
+        yield from self._simulation(action)
+        obs = self.observation_type.observe()
+        reward = self._reward(action)
+        terminated = self._is_terminated()
+        truncated = self._is_truncated()
+        info = self._info(obs, action)
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, truncated, info
+
     def _simulate(self, action=None) -> None:
         """Apply the action's increments and advance traffic and ego car by one 40 Hz step."""
         self.action_type.act(action)
         self._advance()
+
+    def _simulation(self, action) -> StepRequests:
+        """:meth:`_simulate` as a generator of requests (scenarios whose step drives frozen policies override it)."""
+        self._simulate(action)
+        yield from ()
 
     def _advance(self) -> None:
         """One simulation step of the world with the ego car's current actuator states."""

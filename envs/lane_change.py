@@ -18,12 +18,15 @@ networks observe the lane change's 17 indicators.
 from __future__ import annotations
 
 import os
+from collections.abc import Generator
 from pathlib import Path
+from typing import Any
 
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.controllers import LaneKeepingController
 from hrl_highway.envs.highway import IndicatorObservation, TwoLaneHighwayEnv
 from hrl_highway.envs.lane_change_safety import LaneChangeCourtesy, gap_acceptable
+from hrl_highway.envs.policy_requests import PolicyRequest, StepRequests, drive
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 RUNNING, SUCCESS, FAILURE = "running", "success", "failure"
@@ -133,6 +136,9 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         self.courtesy.update(self)  # every step of the change and of its hand-over
 
     def _simulate(self, action=None) -> None:
+        drive(self._simulation(action))
+
+    def _simulation(self, action) -> StepRequests:
         super()._simulate(action)
         if self.status != RUNNING:
             return
@@ -143,15 +149,17 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
             self.status = FAILURE
         elif self._crossed_middle():
             self.completed = True
-            safe = self._hand_over()
+            safe = yield from self._hand_over()
             courteous = self.courtesy.courteous or not self.config["courteous_success"]
             self.status = SUCCESS if safe and courteous else FAILURE
 
-    def _hand_over(self) -> bool:
-        """Let the driving-in-lane policy of the new lane drive; True if it stays safe."""
+    def _hand_over(self) -> Generator[PolicyRequest, Any, bool]:
+        """Let the driving-in-lane policy of the new lane drive, asking for its actions
+        (:class:`~hrl_highway.envs.policy_requests.PolicyRequest`); return True if it stays safe."""
         for _ in range(self.config["handover_steps"]):
             self._automatic_rendering()  # the state before this step; the caller renders the last one
-            self.action_type.act(self.handover_policy(self._handover_observation.observe()))
+            action = yield PolicyRequest(self.handover_policy, self._handover_observation.observe())
+            self.action_type.act(action)
             self._advance()
             self.handover_steps_driven += 1
             if self.vehicle.crashed or self.crossed_lane_lines(self.TARGET_LANE):

@@ -75,7 +75,7 @@ with ``.npz`` exports).
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -92,6 +92,7 @@ from hrl_highway.envs.highway import N_ACCELERATION, N_STEERING
 from hrl_highway.envs.indicators import NAMES, SUBSETS, box, from_network_input, network_input
 from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.lane_change_safety import LaneChangeCourtesy, gap_acceptable
+from hrl_highway.envs.policy_requests import PolicyRequest, StepRequests, drive
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 #: master actions, the paper's maneuvers
@@ -138,6 +139,22 @@ class ManeuverNetworks:
             [int(self.lateral.predict(observation["lateral"])), int(self.longitudinal.predict(observation["longitudinal"]))],
             dtype=np.int64,
         )
+
+    @property
+    def batch_key(self) -> tuple[int, int]:
+        """The two networks' identities: pairs of the same networks (shared by :func:`load_network`'s cache) batch
+        together (:func:`~hrl_highway.envs.policy_requests.drive_lockstep`)."""
+        return id(self.lateral), id(self.longitudinal)
+
+    def predict_batch(self, observations: Sequence[dict[str, np.ndarray]]) -> np.ndarray:
+        """``[steer, accel]`` for each observation dict, one forward pass per network: ``(len(observations), 2)``,
+        row ``i`` equal to ``self(observations[i])``.
+
+        :param observations: observation dicts with ``"lateral"`` and ``"longitudinal"`` arrays
+        """
+        lateral = self.lateral.predict(np.stack([o["lateral"] for o in observations]))
+        longitudinal = self.longitudinal.predict(np.stack([o["longitudinal"] for o in observations]))
+        return np.stack([lateral, longitudinal], axis=1).astype(np.int64, copy=False)
 
 
 #: the subsets of every stage whose networks :func:`load_network` loads: the maneuvers and the flat baseline
@@ -188,10 +205,14 @@ def load_network(folder: str | os.PathLike, stage: str, role: str) -> tuple[Nump
             f"maneuver policy file {zip_file} not found (nor {npz_file.name} beside it): the {role} network "
             f"of stage {stage!r} is expected there"
         )
-    try:
-        policy = NumpyPolicy.load_npz(path) if use_npz else NumpyPolicy.from_zip(path)
-    except (ValueError, KeyError, OSError) as error:
-        raise ValueError(f"cannot load the {role} network of stage {stage!r} from {path}: {error}") from error
+    stat = path.stat()
+    cache_key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    policy = _LOADED_NETWORKS.get(cache_key)
+    if policy is None:
+        try:
+            policy = NumpyPolicy.load_npz(path) if use_npz else NumpyPolicy.from_zip(path)
+        except (ValueError, KeyError, OSError) as error:
+            raise ValueError(f"cannot load the {role} network of stage {stage!r} from {path}: {error}") from error
     n_obs, n_actions = stage_spaces(stage, role)
     if policy.obs_shape != (n_obs,) or not policy.discrete or int(policy.nvec[0]) != n_actions:
         got_obs, got_action = _describe(policy)
@@ -199,7 +220,13 @@ def load_network(folder: str | os.PathLike, stage: str, role: str) -> tuple[Nump
             f"{path}: the {role} network of stage {stage!r} must take Box(shape=({n_obs},)) and output "
             f"Discrete({n_actions}), but this model takes {got_obs} and outputs {got_action}"
         )
+    _LOADED_NETWORKS[cache_key] = policy
     return policy, path
+
+
+#: networks loaded in this process, by (file, modification time, size): the envs of a worker share one object per
+#: file, so that their requests batch together (:class:`ManeuverNetworks.batch_key`); a rewritten file is reloaded
+_LOADED_NETWORKS: dict[tuple[str, int, int], NumpyPolicy] = {}
 
 
 def load_maneuver_policies(folder: str | os.PathLike) -> dict[str, ManeuverNetworks]:
@@ -492,8 +519,28 @@ class ManeuverSelectionEnv(gym.Env):
         self._noisy = self.task.noisy_indicators()
         return self._observation(), info
 
+    #: a step's result computed ahead with other envs' requests batched (:func:`hrl_highway.agents.vec_env.prepare_steps`),
+    #: returned by the next ``step``
+    prepared_step: tuple | None = None
+
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
-        """Run the chosen maneuver's option to its end.
+        """Run the chosen maneuver's option to its end: :meth:`step_requests` driven here, each network action
+        computed when asked (:func:`~hrl_highway.envs.policy_requests.drive`); or the result
+        :func:`~hrl_highway.agents.vec_env.prepare_steps` computed for this action with the requests of other
+        envs batched.
+
+        :param action: the master's choice, an integer in 0..2
+        :return: as :meth:`step_requests`
+        """
+        prepared, self.prepared_step = self.prepared_step, None
+        if prepared is not None:
+            return prepared
+        return drive(self.step_requests(action))
+
+    def step_requests(self, action) -> StepRequests:
+        """Run the chosen maneuver's option to its end, as a generator that yields a
+        :class:`~hrl_highway.envs.policy_requests.PolicyRequest` for every 40 Hz step's maneuver action and is sent
+        that action.
 
         :param action: the master's choice, an integer in 0..2
         :return: observation after the option, its discounted return (times ``reward_scale``), terminated, truncated, info: the driving
@@ -532,8 +579,9 @@ class ManeuverSelectionEnv(gym.Env):
         handover = self.config["lane_change_handover_steps"]
         courtesy = LaneChangeCourtesy(target) if maneuver != DRIVING_IN_LANE else None
         while end is None:
-            inner_action = policy(
-                {"lateral": network_input(noisy, lateral_index), "longitudinal": network_input(noisy, longitudinal_index)}
+            inner_action = yield PolicyRequest(
+                policy,
+                {"lateral": network_input(noisy, lateral_index), "longitudinal": network_input(noisy, longitudinal_index)},
             )
             task.time += dt
             task._simulate(inner_action)

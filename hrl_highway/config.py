@@ -59,7 +59,7 @@ STAGE_ENVS = {
     "flat": ("hrl_highway/DrivingTask-v0", "maneuver_a2c"),
 }
 MASTER_LEARNERS = ("maskable_a2c", "maskable_ppo")
-VEC_ENVS = ("multi", "subproc", "dummy")
+VEC_ENVS = ("multi", "batched", "subproc", "dummy")
 #: Stage keys with their rules; ``env_config`` and ``hyperparams`` are checked separately.
 STAGE_RULES: dict[str, check.Rule] = {
     "total_timesteps": check.integer(1),
