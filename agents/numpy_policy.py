@@ -411,24 +411,101 @@ class NumpyPolicy:
         return x
 
     def _activate(self, x: np.ndarray) -> np.ndarray:
-        if self.activation == "tanh":
-            return np.tanh(x, out=x)
-        if self.activation == "relu":
-            return np.maximum(x, 0, out=x)
-        # ELU(x) = x if x > 0 else alpha * expm1(x), computed as max(x, 0) + alpha * expm1(min(x, 0)):
-        # bit-identical on each branch (one of the two terms is exactly 0) and no overflow in expm1
-        neg = np.minimum(x, 0)
-        np.expm1(neg, out=neg)
-        if self.elu_alpha != 1.0:
-            neg *= self.elu_alpha
-        np.maximum(x, 0, out=x)
-        x += neg
-        return x
+        return _activate(x, self.activation, self.elu_alpha)
 
     def __repr__(self) -> str:
         sizes = [w.shape[0] for w in self._weights_t] + [self._weights_t[-1].shape[1]]
         space = f"Discrete({self.nvec[0]})" if self.discrete else f"MultiDiscrete({self.nvec.tolist()})"
         return f"NumpyPolicy(layers={sizes}, activation={self.activation!r}, actions={space}, dtype={self.dtype})"
+
+
+def _activate(x: np.ndarray, activation: str, elu_alpha: float) -> np.ndarray:
+    """Apply ``activation`` to ``x`` in place and return it."""
+    if activation == "tanh":
+        return np.tanh(x, out=x)
+    if activation == "relu":
+        return np.maximum(x, 0, out=x)
+    # ELU(x) = x if x > 0 else alpha * expm1(x), computed as max(x, 0) + alpha * expm1(min(x, 0)):
+    # bit-identical on each branch (one of the two terms is exactly 0) and no overflow in expm1
+    neg = np.minimum(x, 0)
+    np.expm1(neg, out=neg)
+    if elu_alpha != 1.0:
+        neg *= elu_alpha
+    np.maximum(x, 0, out=x)
+    x += neg
+    return x
+
+
+class StackedPolicies:
+    """
+    Several :class:`NumpyPolicy` actors of one shape evaluated together: each layer is one stacked matrix product
+    (``np.matmul`` of ``(k, b, in) @ (k, in, out)``) for the ``k`` networks and the ``b`` observations, instead of one
+    product per network. The networks must have the same hidden sizes, activation, action space and dtype; their
+    inputs may differ in size (the first layer's weights are padded with zero rows, and so are the inputs).
+
+    As in :meth:`NumpyPolicy._forward`, one observation is evaluated as two copies of it, so that a row's actions
+    are the same whatever the batch it comes in.
+
+    :param policies: the networks
+    :raises ValueError: naming what differs if the networks cannot be stacked (see :meth:`incompatibility`)
+    """
+
+    def __init__(self, policies: Sequence[NumpyPolicy]) -> None:
+        reason = self.incompatibility(policies)
+        if reason:
+            raise ValueError(f"cannot stack these networks: {reason}")
+        first = policies[0]
+        self.policies = list(policies)
+        self.dtype = first.dtype
+        self.activation, self.elu_alpha = first.activation, first.elu_alpha
+        self.n_inputs = [int(np.prod(p.obs_shape)) for p in policies]
+        width = max(self.n_inputs)
+        first_layer = np.zeros((len(policies), width, first._weights_t[0].shape[1]), dtype=self.dtype)
+        for i, p in enumerate(policies):
+            first_layer[i, : self.n_inputs[i]] = p._weights_t[0]
+        self._weights = [first_layer] + [np.stack([p._weights_t[j] for p in policies]) for j in range(1, len(first._weights_t))]
+        self._biases = [np.stack([p._biases[j] for p in policies])[:, None, :] for j in range(len(first._biases))]
+        self._width = width
+        self._n_actions = int(first.nvec[0])
+
+    @staticmethod
+    def incompatibility(policies: Sequence[NumpyPolicy]) -> str:
+        """Why ``policies`` cannot be stacked ("" if they can): they must be at least one, all ``Discrete`` with
+        the same number of actions, with the same hidden sizes, activation and dtype."""
+        if not policies:
+            return "no networks"
+        first = policies[0]
+        for p in policies:
+            if not p.discrete or p.nvec.tolist() != first.nvec.tolist():
+                return f"action spaces differ or are not Discrete: {first.nvec.tolist()} and {p.nvec.tolist()}"
+            if [w.shape[1] for w in p._weights_t] != [w.shape[1] for w in first._weights_t]:
+                return "layer sizes differ"
+            if (p.activation, p.elu_alpha, p.dtype) != (first.activation, first.elu_alpha, first.dtype):
+                return "activations or dtypes differ"
+        return ""
+
+    def predict(self, observations: Sequence[np.ndarray]) -> np.ndarray:
+        """
+        Deterministic actions of every network for its batch of observations.
+
+        :param observations: one ``(b, *obs_shape)`` batch per network (the same ``b`` for all)
+        :return: ``(number of networks, b)`` int64 actions, row ``i`` equal to ``policies[i].predict(observations[i])``
+            computed alone up to the rounding of the stacked product
+        """
+        batch = len(observations[0])
+        rows = max(batch, 2)
+        x = np.zeros((len(self.policies), rows, self._width), dtype=self.dtype)
+        for i, obs in enumerate(observations):
+            x[i, :batch, : self.n_inputs[i]] = np.asarray(obs).reshape(batch, -1)
+        if batch == 1:
+            x[:, 1] = x[:, 0]
+        last = len(self._weights) - 1
+        for j, (w, b) in enumerate(zip(self._weights, self._biases, strict=True)):
+            x = np.matmul(x, w)
+            x += b
+            if j < last:
+                x = _activate(x, self.activation, self.elu_alpha)
+        return x[:, :batch].argmax(axis=2).astype(np.int64, copy=False)
 
 
 def _check_spaces(observation_space: Any, action_space: Any) -> None:

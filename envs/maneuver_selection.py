@@ -84,7 +84,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from hrl_highway.agents.numpy_policy import NumpyPolicy
+from hrl_highway.agents.numpy_policy import NumpyPolicy, StackedPolicies
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.controllers import LaneChangeController, LaneKeepingController
 from hrl_highway.envs.driving_task import DrivingTaskEnv
@@ -124,6 +124,9 @@ ManeuverPolicy = Callable[[dict[str, np.ndarray]], Any]
 class ManeuverNetworks:
     """The frozen SP-Net and AP-Net of one stage as a policy: observation dict -> ``[steer, accel]``.
 
+    Networks of the same hidden sizes (the paper's) are evaluated together, one stacked matrix product per layer
+    (:class:`~hrl_highway.agents.numpy_policy.StackedPolicies`).
+
     :param lateral: the SP-Net, on ``observation["lateral"]``, answering the steering-increment index
     :param longitudinal: the AP-Net, on ``observation["longitudinal"]``, answering the acceleration-increment index
     :param files: where each network was loaded from (for messages and inspection)
@@ -133,8 +136,11 @@ class ManeuverNetworks:
         self.lateral = lateral
         self.longitudinal = longitudinal
         self.files = dict(files or {})
+        self._stacked = _stacked_pair(lateral, longitudinal)
 
     def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        if self._stacked is not None:
+            return self._stacked.predict([observation["lateral"][None], observation["longitudinal"][None]])[:, 0]
         return np.array(
             [int(self.lateral.predict(observation["lateral"])), int(self.longitudinal.predict(observation["longitudinal"]))],
             dtype=np.int64,
@@ -152,9 +158,26 @@ class ManeuverNetworks:
 
         :param observations: observation dicts with ``"lateral"`` and ``"longitudinal"`` arrays
         """
-        lateral = self.lateral.predict(np.stack([o["lateral"] for o in observations]))
-        longitudinal = self.longitudinal.predict(np.stack([o["longitudinal"] for o in observations]))
-        return np.stack([lateral, longitudinal], axis=1).astype(np.int64, copy=False)
+        lateral = np.stack([o["lateral"] for o in observations])
+        longitudinal = np.stack([o["longitudinal"] for o in observations])
+        if self._stacked is not None:
+            return self._stacked.predict([lateral, longitudinal]).T
+        return np.stack([self.lateral.predict(lateral), self.longitudinal.predict(longitudinal)], axis=1)
+
+
+#: the stacked evaluation of each pair of networks (:class:`StackedPolicies`), shared by the pairs of a process
+_STACKED_PAIRS: dict[tuple[int, int], StackedPolicies] = {}
+
+
+def _stacked_pair(lateral: NumpyPolicy, longitudinal: NumpyPolicy) -> StackedPolicies | None:
+    """Both networks as one :class:`StackedPolicies` (one matrix product per layer for the two), or ``None`` if their
+    shapes differ; made once per pair of network objects."""
+    key = (id(lateral), id(longitudinal))
+    if key not in _STACKED_PAIRS:
+        if StackedPolicies.incompatibility([lateral, longitudinal]):
+            return None
+        _STACKED_PAIRS[key] = StackedPolicies([lateral, longitudinal])  # holds both: their ids stay theirs
+    return _STACKED_PAIRS[key]
 
 
 #: the subsets of every stage whose networks :func:`load_network` loads: the maneuvers and the flat baseline
@@ -519,6 +542,8 @@ class ManeuverSelectionEnv(gym.Env):
         self._noisy = self.task.noisy_indicators()
         return self._observation(), info
 
+    #: every step asks the maneuvers' networks for its 40 Hz actions (:meth:`step_requests`)
+    MAKES_REQUESTS = True
     #: a step's result computed ahead with other envs' requests batched (:func:`hrl_highway.agents.vec_env.prepare_steps`),
     #: returned by the next ``step``
     prepared_step: tuple | None = None

@@ -308,3 +308,25 @@ def test_unsupported_models_are_rejected() -> None:
     leaky = make_model(A2C, spaces.Discrete(3), th.nn.LeakyReLU)
     with pytest.raises(ValueError, match="Unsupported layer"):
         NumpyPolicy.from_model(leaky)
+
+
+def test_stacked_policies_answer_each_network_alone() -> None:
+    from hrl_highway.agents.numpy_policy import StackedPolicies
+
+    lateral = NumpyPolicy.from_model(make_model(action_space=spaces.Discrete(9), obs_shape=(6,), seed=3))
+    longitudinal = NumpyPolicy.from_model(make_model(action_space=spaces.Discrete(9), obs_shape=(7,), seed=4))
+    stacked = StackedPolicies([lateral, longitudinal])
+    obs_lat, obs_lon = random_obs(200, (6,), seed=5), random_obs(200, (7,), seed=6)
+    actions = stacked.predict([obs_lat, obs_lon])
+    assert actions.shape == (2, 200) and actions.dtype == np.int64
+    # the stacked product rounds like the batch of each network, so the actions agree (logits within rounding)
+    np.testing.assert_array_equal(actions[0], lateral.predict(obs_lat))
+    np.testing.assert_array_equal(actions[1], longitudinal.predict(obs_lon))
+    assert len(set(actions[0].tolist())) > 3  # the networks' actions vary
+    # a row's answer does not depend on its batch
+    for i in (0, 17, 199):
+        np.testing.assert_array_equal(stacked.predict([obs_lat[i : i + 1], obs_lon[i : i + 1]])[:, 0], actions[:, i])
+    other = NumpyPolicy.from_model(make_model(action_space=spaces.Discrete(9), net_arch=(32, 64)))
+    assert StackedPolicies.incompatibility([lateral, other]) == "layer sizes differ"
+    with pytest.raises(ValueError, match="cannot stack these networks: action spaces differ"):
+        StackedPolicies([lateral, NumpyPolicy.from_model(make_model())])
