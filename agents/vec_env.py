@@ -91,13 +91,15 @@ TRANSPARENT_WRAPPERS: tuple[type[gym.Wrapper], ...] = (
 
 
 def _requests_env(env: gym.Env) -> Any:
-    """The unwrapped env if it writes its step as requests (``step_requests``, ``prepared_step``) and every wrapper
-    around it is transparent (:data:`TRANSPARENT_WRAPPERS`), else ``None``."""
+    """The unwrapped env if its steps may ask frozen policies for actions (``MAKES_REQUESTS``, ``step_requests``,
+    ``prepared_step``) and every wrapper around it is transparent (:data:`TRANSPARENT_WRAPPERS`), else ``None``."""
     while isinstance(env, gym.Wrapper):
         if type(env) not in TRANSPARENT_WRAPPERS:
             return None
         env = env.env
-    return env if hasattr(env, "step_requests") and hasattr(env, "prepared_step") else None
+    if getattr(env, "MAKES_REQUESTS", False) and hasattr(env, "step_requests") and hasattr(env, "prepared_step"):
+        return env
+    return None
 
 
 def prepare_steps(envs: Sequence[gym.Env], actions: Sequence[Any]) -> int:
@@ -111,11 +113,13 @@ def prepare_steps(envs: Sequence[gym.Env], actions: Sequence[Any]) -> int:
     :param actions: One action per env, the ones their ``step`` is called with next
     :return: The number of envs prepared
     """
-    generators = {}
-    for index, (env, action) in enumerate(zip(envs, actions, strict=True)):
-        base = _requests_env(env)
-        if base is not None:
-            generators[index] = base.step_requests(action)
+    return _prepare([_requests_env(env) for env in envs], actions)
+
+
+def _prepare(bases: Sequence[Any], actions: Sequence[Any]) -> int:
+    """:func:`prepare_steps` with each env's :func:`_requests_env` given (``None``: not prepared)."""
+    generators = {index: base.step_requests(action)
+                  for index, (base, action) in enumerate(zip(bases, actions, strict=True)) if base is not None}
     if not generators:
         return 0
     # one BLAS thread: OpenBLAS splits a 16 x 256 x 256 product over threads, which on a loaded 2-core machine
@@ -123,7 +127,7 @@ def prepare_steps(envs: Sequence[gym.Env], actions: Sequence[Any]) -> int:
     with _blas_controller().limit(limits=1, user_api="blas"):
         results = drive_lockstep(generators)
     for index, result in results.items():
-        _requests_env(envs[index]).prepared_step = result
+        bases[index].prepared_step = result
     return len(generators)
 
 
@@ -153,6 +157,7 @@ class _EnvBlock:
         self.env_fns = env_fns
         self.batch_policies = batch_policies
         self.envs: list[gym.Env] = []
+        self._request_bases: list[Any] = []  # each env's _requests_env, found once
 
     def handle(self, cmd: str, data: Any) -> Any:  # noqa: C901
         """
@@ -167,10 +172,11 @@ class _EnvBlock:
 
         if not self.envs and cmd != "close":
             self.envs = [_patch_env(env_fn()) for env_fn in self.env_fns]
+            self._request_bases = [_requests_env(env) for env in self.envs]
         envs = self.envs
         if cmd == "step":
             if self.batch_policies:
-                prepare_steps(envs, data)
+                _prepare(self._request_bases, data)
             observations, rewards, dones, infos, reset_infos = [], [], [], [], {}
             for local_idx, (env, action) in enumerate(zip(envs, data, strict=True)):
                 observation, reward, terminated, truncated, info = env.step(action)
@@ -251,6 +257,8 @@ def _worker(
     ``(ok, payload)`` (see :meth:`_EnvBlock.answer`), so that the parent can re-raise a worker's exception.
     """
     parent_remote.close()
+    # this process only steps envs, one worker per core: one BLAS thread for the frozen networks inside their steps
+    _blas_controller().limit(limits=1, user_api="blas")
     block = _EnvBlock(env_fns_wrapper.var, batch_policies)
     while True:
         try:

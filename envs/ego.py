@@ -102,6 +102,7 @@ class EgoCar(Vehicle):
             p.front_cornering_stiffness, p.rear_cornering_stiffness, p.front_axle_to_cg, p.rear_axle_to_cg,
         )
         self._m, self._iz = p.mass, p.yaw_inertia
+        self._extents: tuple[float, tuple[float, float]] | None = None  # (heading, footprint_half_extents())
         self._sync()
 
     @property
@@ -148,9 +149,14 @@ class EgoCar(Vehicle):
         self.action = {"steering": self.steering, "acceleration": self.acceleration}
 
     def footprint_half_extents(self) -> tuple[float, float]:
-        """Half extents of the car's rotated rectangle along x and y [m]."""
+        """Half extents of the car's rotated rectangle along x and y [m] (computed once per heading)."""
+        cached = self._extents
+        if cached is not None and cached[0] == self.psi:
+            return cached[1]
         c, s = abs(math.cos(self.psi)), abs(math.sin(self.psi))
-        return 0.5 * (self.LENGTH * c + self.WIDTH * s), 0.5 * (self.LENGTH * s + self.WIDTH * c)
+        extents = 0.5 * (self.LENGTH * c + self.WIDTH * s), 0.5 * (self.LENGTH * s + self.WIDTH * c)
+        self._extents = (self.psi, extents)
+        return extents
 
     def overlaps(self, x: float, y: float, length: float, width: float) -> bool:
         """Whether the car's rectangle intersects an axis-aligned car at ``(x, y)``.

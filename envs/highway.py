@@ -323,6 +323,9 @@ class TwoLaneHighwayEnv(AbstractEnv):
         self._scan()
 
     # ------------------------------------------------------------------ dynamics
+    #: whether a step may ask frozen policies for actions (:meth:`step_requests` yields): a batched vec env steps
+    #: the envs that may together (:func:`hrl_highway.agents.vec_env.prepare_steps`) and the others as usual
+    MAKES_REQUESTS: bool = False
     #: a step's result computed ahead with other envs' requests batched (:func:`hrl_highway.agents.vec_env.prepare_steps`),
     #: returned by the next ``step``
     prepared_step: tuple | None = None

@@ -79,9 +79,18 @@ def network_input(values: np.ndarray, indices: np.ndarray) -> np.ndarray:
     """The float32 network input of an indicator subset: ``(values - INPUT_OFFSET) / INPUT_SCALE`` on ``indices``.
 
     :param values: all 26 (noisy) indicators in the paper's units
-    :param indices: the subset (a value of :data:`SUBSETS`)
+    :param indices: the subset (a value of :data:`SUBSETS`: their offsets and scales are looked up once)
     """
-    return ((values[indices] - INPUT_OFFSET[indices]) / INPUT_SCALE[indices]).astype(np.float32)
+    constants = _SUBSET_CONSTANTS.get(id(indices))
+    if constants is not None and constants[0] is indices:
+        offset, scale = constants[1], constants[2]
+    else:
+        offset, scale = INPUT_OFFSET[indices], INPUT_SCALE[indices]
+    return ((values[indices] - offset) / scale).astype(np.float32)
+
+
+#: each subset of :data:`SUBSETS` (by identity) with its offsets and scales, for :func:`network_input`
+_SUBSET_CONSTANTS = {id(ix): (ix, INPUT_OFFSET[ix], INPUT_SCALE[ix]) for ix in SUBSETS.values()}
 
 
 def from_network_input(observation: np.ndarray, indices: np.ndarray) -> np.ndarray:

@@ -46,6 +46,7 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
 
     SOURCE_LANE: int = RIGHT
     TARGET_LANE: int = LEFT
+    MAKES_REQUESTS = True  # the hand-over's driving-in-lane networks
 
     @classmethod
     def default_config(cls) -> dict:

@@ -218,6 +218,7 @@ class TrafficFlow:
         """Recompute lane boundaries and the leader mask after cars were added or removed."""
         n = len(self.x)
         self.lane_start = np.array([0, int(np.searchsorted(self.lane, 1)), n])
+        self._lane_slices = (slice(0, int(self.lane_start[1])), slice(int(self.lane_start[1]), n))
         has_leader = np.zeros(n, dtype=bool)
         if n > 1:
             has_leader[:-1] = self.lane[1:] == self.lane[:-1]
@@ -226,7 +227,7 @@ class TrafficFlow:
 
     def lane_slice(self, lane: int) -> slice:
         """Index range of the cars of ``lane`` in the arrays."""
-        return slice(int(self.lane_start[lane]), int(self.lane_start[lane + 1]))
+        return self._lane_slices[lane]
 
     def safe_gap(self, v_follower: float, v_leader: float) -> float:
         """Smallest bumper-to-bumper gap at which a car may be placed [m].
@@ -444,8 +445,8 @@ class TrafficFlow:
     # ------------------------------------------------------------------ queries
     def neighbours(self, lane: int, x: float) -> tuple[int, int]:
         """Indices of the nearest car ahead of and behind position ``x`` in ``lane`` (-1 if none)."""
-        sl = self.lane_slice(lane)
-        k = sl.start + int(np.searchsorted(self.x[sl], x))
+        sl = self._lane_slices[lane]
+        k = sl.start + int(self.x[sl].searchsorted(x))
         front = k if k < sl.stop else -1
         back = k - 1 if k - 1 >= sl.start else -1
         return front, back
