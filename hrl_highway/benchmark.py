@@ -1,16 +1,35 @@
-"""Simulation speed benchmark: steps/s of every scenario against stock highway-env.
+"""Simulation and training speed benchmarks: ``hrl-highway bench-env`` (``make bench``) and ``bench-train``.
 
-The reference is highway-env's ``highway-v0`` configured like our world (2 lanes, 20 cars,
-40 Hz simulation and 40 Hz policy steps). Every env runs the same number of steps with random
-actions, resets included, in this one process (one core), and the table gives each
-scenario's steps/s and its ratio to the reference measured in the same run.
+``bench-env`` (:func:`run`) prints two tables measured in one run, in this one process (one core):
+
+1. every scenario with uniformly random actions, resets included, against stock highway-env's ``highway-v0``
+   configured like our world (2 lanes, 20 cars, 40 Hz simulation and 40 Hz policy steps): steps/s and the
+   ratio to the stock configuration;
+2. every stage's training env (the ``default`` profile's env config, the shipped networks where a stage
+   hands over to or drives earlier stages' networks) as its learner sees it: learner-visible steps/s (for the
+   master: decisions/s and the 40 Hz inner steps/s they drive), hand-overs and options included, for one env
+   alone (``single``) and for a block of ``n_envs`` envs stepped by one worker, one env after the other
+   (``multi``, the shipped layout) and together with their frozen networks batched (``batched``,
+   :func:`hrl_highway.agents.vec_env.prepare_steps`). The envs are driven by the shipped policies of their
+   stage (a lane change's own networks complete their changes, so that the hand-overs are driven as in
+   training); the master's decisions are random among the allowed maneuvers. Only the env's step is timed,
+   not the choice of the action.
+
+``bench-train`` (:func:`run_training`) prints each stage's training throughput: its learner (``ManeuverA2C``, the
+master's ``MaskablePPO`` or ``SemiMDPMaskableA2C``) with the profile's hyperparameters on its training vec env (32
+envs, each layout asked for), beside SB3's plain ``A2C`` on the same vec env as the ceiling (``MultiInputPolicy``
+for the maneuvers, ``MlpPolicy`` for the master), in learner steps/s (the master's: decisions/s).
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import gymnasium as gym
+import numpy as np
+from threadpoolctl import ThreadpoolController
 
 import hrl_highway.envs  # noqa: F401  (registration)
 
@@ -27,6 +46,14 @@ STOCK_CONFIG = {
     "simulation_frequency": 40,  # [Hz]
     "policy_frequency": 40,  # [Hz]
 }
+#: the stages whose training envs ``bench-env`` measures (the master last)
+BENCH_STAGES = ("lane_keeping_left", "lane_keeping_right", "lane_change_right", "lane_change_left", "flat", "master")
+#: the stages whose training ``bench-train`` measures by default
+TRAIN_BENCH_STAGES = ("lane_keeping_left", "lane_change_left", "lane_change_right", "master")
+#: layouts of the stage table: one env alone, and a worker's block of envs without and with batched networks
+ENV_LAYOUTS = ("single", "multi", "batched")
+
+Actor = Callable[[Any, Any], np.ndarray]
 
 
 def steps_per_second(env: gym.Env, steps: int, seed: int = 0) -> float:
@@ -42,8 +69,96 @@ def steps_per_second(env: gym.Env, steps: int, seed: int = 0) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def run(steps: int = 20_000, stock_steps: int = 2_000, noise_scale: float = 1.0) -> list[tuple[str, float]]:
-    """Measure every scenario and the stock configuration; print and return ``(name, steps/s)``."""
+def stage_env(stage_name: str, profile: str = "default") -> tuple[str, dict[str, Any]]:
+    """A stage's training env id and config under ``profile``, with the shipped networks of earlier stages.
+
+    :param stage_name: a stage of :data:`hrl_highway.config.STAGES`
+    :param profile: the profile whose env config is used
+    :return: ``(env_id, config)``
+    """
+    from hrl_highway.config import load_config
+    from hrl_highway.envs.maneuver_selection import pretrained_folder
+    from hrl_highway.pipeline import stage_env_config
+
+    stage = load_config(profile).stages[stage_name]
+    return stage.env_id, stage_env_config(stage, pretrained_folder())
+
+
+def stage_actor(stage_name: str, seed: int) -> Actor:
+    """How ``bench-env`` drives a stage's env: ``actor(observations, masks) -> actions`` for a batch of
+    observations (a dict of arrays, or an array for the master) and the master's action masks.
+
+    :param stage_name: the stage
+    :param seed: seed of the master's random choices
+    """
+    if stage_name == "master":
+        rng = np.random.default_rng(seed)
+        return lambda obs, masks: np.array([rng.choice(np.flatnonzero(m)) for m in masks])
+    from hrl_highway.envs.maneuver_selection import load_network, pretrained_folder
+
+    lateral, longitudinal = (load_network(pretrained_folder(), stage_name, role)[0] for role in ("lateral", "longitudinal"))
+    return lambda obs, masks: np.stack([lateral.predict(obs["lateral"]), longitudinal.predict(obs["longitudinal"])], 1)
+
+
+def env_throughput(stage_name: str, layout: str, n_envs: int, steps: int, seed: int = 0,
+                   profile: str = "default") -> dict[str, float]:
+    """Learner-visible steps/s of a stage's training env (for the master also inner 40 Hz steps/s).
+
+    :param stage_name: the stage
+    :param layout: one of :data:`ENV_LAYOUTS`
+    :param n_envs: envs of the block (``multi``, ``batched``; ``single`` steps one env)
+    :param steps: learner steps timed, all envs together
+    :param seed: seed of the envs (env ``i`` gets ``seed + i``) and of the master's choices
+    :param profile: the profile whose env config is used
+    :return: ``steps_per_s``, ``inner_steps_per_s`` (= ``steps_per_s`` but for the master) and ``episodes``
+    """
+    from hrl_highway.agents.vec_env import make_maneuver_vec_env
+
+    if layout not in ENV_LAYOUTS:
+        raise ValueError(f"layout: got {layout!r}, allowed: {', '.join(ENV_LAYOUTS)}")
+    env_id, config = stage_env(stage_name, profile)
+    actor = stage_actor(stage_name, seed)
+    master = stage_name == "master"
+    n = 1 if layout == "single" else n_envs
+    venv = make_maneuver_vec_env(env_id, n_envs=n, n_workers=1, env_kwargs={"config": config}, seed=seed,
+                                 vec_env="batched" if layout == "batched" else "multi")
+    # one BLAS thread, as in an env worker: OpenBLAS would split the actor's batched products over threads whose
+    # spinning then slows the timed steps (measured: a block of 16 lane changes at half the steps/s of one env)
+    limit = ThreadpoolController().limit(limits=1, user_api="blas")
+    try:
+        obs = venv.reset()
+        elapsed, done_steps, inner, episodes = 0.0, 0, 0, 0
+        while done_steps < steps:
+            masks = np.array(venv.env_method("action_masks")) if master else None
+            actions = actor(obs, masks)
+            start = time.perf_counter()
+            obs, _, dones, infos = venv.step(actions)
+            elapsed += time.perf_counter() - start
+            done_steps += n
+            episodes += int(dones.sum())
+            inner += sum(info["option_steps"] for info in infos) if master else n
+    finally:
+        limit.restore_original_limits()
+        venv.close()
+    return {"steps_per_s": done_steps / elapsed, "inner_steps_per_s": inner / elapsed, "episodes": episodes}
+
+
+def run(steps: int = 20_000, stock_steps: int = 2_000, noise_scale: float = 1.0, stage_steps: int = 4_000,
+        master_decisions: int = 400, n_envs: int = 16, stages: Sequence[str] = BENCH_STAGES,
+        layouts: Sequence[str] = ENV_LAYOUTS, seed: int = 0) -> dict[str, Any]:
+    """Measure and print both tables of ``bench-env`` (module docstring).
+
+    :param steps: random-action steps per scenario (first table)
+    :param stock_steps: steps of stock ``highway-v0``
+    :param noise_scale: M of the scenarios of the first table
+    :param stage_steps: learner steps per stage and layout (second table), all envs together
+    :param master_decisions: the master's decisions per layout
+    :param n_envs: envs of a worker's block (the training layouts' 32 envs over 2 workers: 16)
+    :param stages: stages of the second table
+    :param layouts: layouts of the second table
+    :param seed: seed of the envs and of the master's choices
+    :return: ``scenarios``: ``[(name, steps/s)]``; ``stages``: ``{stage: {layout: env_throughput(...)}}``
+    """
     import highway_env  # noqa: F401  (registers highway-v0)
 
     results = []
@@ -59,8 +174,137 @@ def run(steps: int = 20_000, stock_steps: int = 2_000, noise_scale: float = 1.0)
         print(f"{name:<{width}}  {rate:9.0f}  {rate / reference:8.1f}")
     slowest = min(rate for _, rate in results[1:])
     print(f"slowest scenario: {slowest / reference:.1f}x stock (noise_scale={noise_scale}, "
-          f"{steps} steps per scenario, {stock_steps} for stock, one process)")
-    return results
+          f"{steps} steps per scenario, {stock_steps} for stock, one process, random actions)")
+    measured: dict[str, dict[str, dict[str, float]]] = {}
+    for stage in stages:
+        count = master_decisions if stage == "master" else stage_steps
+        measured[stage] = {layout: env_throughput(stage, layout, n_envs, count, seed) for layout in layouts}
+    print()
+    print(format_stage_table(measured, reference, n_envs))
+    return {"scenarios": results, "stages": measured, "stock": reference}
+
+
+def format_stage_table(measured: dict[str, dict[str, dict[str, float]]], stock: float, n_envs: int) -> str:
+    """The stage table of ``bench-env`` (Markdown).
+
+    :param measured: ``{stage: {layout: env_throughput(...)}}``
+    :param stock: stock ``highway-v0`` steps/s of the same run
+    :param n_envs: envs of a block
+    """
+    layouts = list(next(iter(measured.values())))
+    lines = [
+        f"Training envs, learner-visible steps/s (master: decisions/s, inner 40 Hz steps/s); one process; "
+        f"single = 1 env, multi/batched = a block of {n_envs} envs (batched: frozen networks batched); stock "
+        f"highway-v0 {stock:.0f} steps/s",
+        "",
+        "| stage | " + " | ".join(layouts) + " | batched / multi | x stock (batched) |",
+        "|---|" + "---:|" * (len(layouts) + 2),
+    ]
+    lk = measured.get("lane_keeping_left", {}).get("batched", {}).get("steps_per_s")
+    for stage, rows in measured.items():
+        cells = []
+        for layout in layouts:
+            row = rows[layout]
+            cell = f"{row['steps_per_s']:.0f}"
+            if stage == "master":
+                cell += f" ({row['inner_steps_per_s']:.0f} inner)"
+            cells.append(cell)
+        ratio = (rows["batched"]["steps_per_s"] / rows["multi"]["steps_per_s"]
+                 if "batched" in rows and "multi" in rows else float("nan"))
+        best = rows.get("batched", rows[layouts[-1]])
+        cells += [f"{ratio:.2f}", f"{best['inner_steps_per_s'] / stock:.1f}"]
+        lines.append(f"| {stage} | " + " | ".join(cells) + " |")
+    if lk:
+        lines.append("")
+        lines.append("lane changes / driving in lane (left), batched: " + ", ".join(
+            f"{stage} {rows['batched']['steps_per_s'] / lk:.2f}" for stage, rows in measured.items()
+            if stage.startswith("lane_change") and "batched" in rows))
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- training throughput
+def training_throughput(stage_name: str, layout: str, total_timesteps: int, warmup_timesteps: int,
+                        n_envs: int = 32, seed: int = 0, profile: str = "default") -> dict[str, float]:
+    """Learner steps/s of a stage's learner and of plain SB3 ``A2C`` on the same vec env (layout ``layout``).
+
+    :param stage_name: the stage
+    :param layout: a layout of :data:`hrl_highway.agents.vec_env.VEC_ENV_LAYOUTS`
+    :param total_timesteps: timed learner steps (the master's: decisions), all envs together
+    :param warmup_timesteps: untimed steps before (process start-up, first rollout)
+    :param n_envs: envs of the vec env
+    :param seed: seed of envs and learners
+    :param profile: the profile whose env config and hyperparameters are used
+    :return: ``learner_fps``, ``a2c_fps``, ``ratio``
+    """
+    import torch as th
+    from stable_baselines3 import A2C
+
+    from hrl_highway.agents.benchmark import _timed_learn
+    from hrl_highway.agents.maneuver_a2c import ManeuverA2C, paper_policy_kwargs
+    from hrl_highway.agents.vec_env import make_maneuver_vec_env
+    from hrl_highway.config import load_config
+    from hrl_highway.pipeline import learner_kwargs, master_class
+
+    th.set_num_threads(1)
+    stage = load_config(profile).stages[stage_name]
+    env_id, config = stage_env(stage_name, profile)
+    venv = make_maneuver_vec_env(env_id, n_envs=n_envs, env_kwargs={"config": config}, seed=seed, vec_env=layout)
+    try:
+        if stage.learner == "maneuver_a2c":
+            learner = ManeuverA2C(venv, seed=seed, **learner_kwargs(stage))
+            plain = A2C("MultiInputPolicy", venv, learning_rate=1e-4, n_steps=10, gamma=0.99, gae_lambda=1.0,
+                        ent_coef=0.01, policy_kwargs=paper_policy_kwargs(), seed=seed)
+        else:
+            learner = master_class(stage.learner)("MlpPolicy", venv, seed=seed, **learner_kwargs(stage))
+            plain = A2C("MlpPolicy", venv, learning_rate=1e-4, n_steps=10, gamma=0.99, gae_lambda=1.0, ent_coef=0.01,
+                        policy_kwargs=paper_policy_kwargs(), seed=seed)
+        learner_fps = _timed_learn(learner, total_timesteps, warmup_timesteps)
+        plain_fps = _timed_learn(plain, total_timesteps, warmup_timesteps)
+    finally:
+        venv.close()
+    return {"learner_fps": learner_fps, "a2c_fps": plain_fps, "ratio": learner_fps / plain_fps}
+
+
+def run_training(stages: Sequence[str] = TRAIN_BENCH_STAGES,
+                 layouts: Sequence[str] = ("multi", "batched"), total_timesteps: int = 16_000,
+                 master_timesteps: int = 4_096, n_envs: int = 32, seed: int = 0) -> list[dict[str, Any]]:
+    """Measure and print the training-throughput table of ``bench-train`` (module docstring).
+
+    :param stages: stages to measure
+    :param layouts: vec-env layouts to measure each on
+    :param total_timesteps: timed learner steps of the maneuver stages (a quarter more run untimed first)
+    :param master_timesteps: timed decisions of the master (one rollout of 2048 runs untimed first)
+    :param n_envs: envs of the vec env (the profiles' 32)
+    :param seed: seed of envs and learners
+    :return: one row per stage and layout
+    """
+    rows = []
+    for stage in stages:
+        for layout in layouts:
+            timed = master_timesteps if stage == "master" else total_timesteps
+            warmup = 2_048 if stage == "master" else total_timesteps // 4
+            row = {"stage": stage, "layout": layout,
+                   **training_throughput(stage, layout, timed, warmup, n_envs=n_envs, seed=seed)}
+            rows.append(row)
+            print(f"  measured {stage} on {layout}: {row['learner_fps']:.0f} learner steps/s, plain A2C "
+                  f"{row['a2c_fps']:.0f}", flush=True)
+    print(format_training_table(rows, n_envs))
+    return rows
+
+
+def format_training_table(rows: list[dict[str, Any]], n_envs: int) -> str:
+    """The table of ``bench-train`` (Markdown).
+
+    :param rows: rows of :func:`run_training`
+    :param n_envs: envs of the vec env
+    """
+    lines = [f"Training throughput, learner steps/s over {n_envs} envs (master: decisions/s), plain SB3 A2C on the "
+             "same vec env as the ceiling", "",
+             "| stage | layout | stage learner | plain A2C | learner / A2C |", "|---|---|---:|---:|---:|"]
+    for row in rows:
+        lines.append(f"| {row['stage']} | {row['layout']} | {row['learner_fps']:.0f} | {row['a2c_fps']:.0f} | "
+                     f"{row['ratio']:.2f} |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

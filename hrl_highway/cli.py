@@ -69,12 +69,23 @@ def _export_pretrained(args: argparse.Namespace) -> int:
 def _bench_env(args: argparse.Namespace) -> int:
     from hrl_highway.benchmark import run
 
-    run(steps=args.steps, stock_steps=args.stock_steps, noise_scale=args.noise_scale)
+    run(steps=args.steps, stock_steps=args.stock_steps, noise_scale=args.noise_scale, stage_steps=args.stage_steps,
+        master_decisions=args.master_decisions, n_envs=args.n_envs, stages=args.stages)
+    return 0
+
+
+def _bench_train(args: argparse.Namespace) -> int:
+    from hrl_highway.benchmark import run_training
+
+    run_training(stages=args.stages, layouts=args.layouts, total_timesteps=args.timesteps,
+                 master_timesteps=args.master_timesteps)
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
     from hrl_highway import __version__
+    from hrl_highway.agents.vec_env import VEC_ENV_LAYOUTS
+    from hrl_highway.benchmark import BENCH_STAGES, TRAIN_BENCH_STAGES
     from hrl_highway.config import STAGES, available_profiles, profiles_dir
     from hrl_highway.run_folder import display_path
 
@@ -100,7 +111,24 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--steps", type=int, default=20_000, help="steps per scenario (default 20000)")
     bench.add_argument("--stock-steps", type=int, default=2_000, help="steps of stock highway-v0 (default 2000)")
     bench.add_argument("--noise-scale", type=float, default=1.0, help="M of the scenarios (default 1)")
+    bench.add_argument("--stage-steps", type=int, default=4_000,
+                       help="learner steps per training env and layout (default 4000)")
+    bench.add_argument("--master-decisions", type=int, default=400, help="master decisions per layout (default 400)")
+    bench.add_argument("--n-envs", type=int, default=16, help="envs of a worker's block (default 16)")
+    bench.add_argument("--stages", nargs="+", default=list(BENCH_STAGES), choices=list(BENCH_STAGES),
+                       help="training envs to measure (default: all)")
     bench.set_defaults(func=_bench_env)
+    bench_train = commands.add_parser("bench-train", help="training throughput of each stage's learner beside plain "
+                                                          "SB3 A2C on the same vec env")
+    bench_train.add_argument("--stages", nargs="+", default=list(TRAIN_BENCH_STAGES), choices=list(BENCH_STAGES),
+                             help=f"stages (default: {' '.join(TRAIN_BENCH_STAGES)})")
+    bench_train.add_argument("--layouts", nargs="+", default=["multi", "batched"], choices=list(VEC_ENV_LAYOUTS),
+                             help="vec-env layouts (default: multi batched)")
+    bench_train.add_argument("--timesteps", type=int, default=16_000,
+                             help="timed learner steps of a maneuver stage (default 16000)")
+    bench_train.add_argument("--master-timesteps", type=int, default=4_096,
+                             help="timed decisions of the master (default 4096)")
+    bench_train.set_defaults(func=_bench_train)
     from hrl_highway.curves import add_curves_parser
     from hrl_highway.evaluation import add_eval_parser, add_noise_parser
     from hrl_highway.report import add_report_parser
