@@ -175,23 +175,15 @@ class _EnvBlock:
             self._request_bases = [_requests_env(env) for env in self.envs]
         envs = self.envs
         if cmd == "step":
-            if self.batch_policies:
-                _prepare(self._request_bases, data)
-            observations, rewards, dones, infos, reset_infos = [], [], [], [], {}
-            for local_idx, (env, action) in enumerate(zip(envs, data, strict=True)):
-                observation, reward, terminated, truncated, info = env.step(action)
-                # convert to SB3 VecEnv api
-                done = terminated or truncated
-                info["TimeLimit.truncated"] = truncated and not terminated
-                if done:
-                    # save final observation where user can get it, then reset
-                    info["terminal_observation"] = observation
-                    observation, reset_infos[local_idx] = env.reset()
-                observations.append(observation)
-                rewards.append(reward)
-                dones.append(done)
-                infos.append(info)
-            return _stack_obs(observations, envs[0].observation_space), np.stack(rewards), np.stack(dones), infos, reset_infos
+            if not self.batch_policies:
+                return self._step(data)
+            _prepare(self._request_bases, data)
+            try:
+                return self._step(data)
+            finally:  # an env that raised leaves no result of this step for the next one
+                for base in self._request_bases:
+                    if base is not None:
+                        base.prepared_step = None
         if cmd == "reset":
             observations, reset_infos_list = [], []
             for env, (seed, options) in zip(envs, data, strict=True):
@@ -231,6 +223,26 @@ class _EnvBlock:
             indices, wrapper_class = data
             return [is_wrapped(envs[i], wrapper_class) for i in indices]
         raise NotImplementedError(f"`{cmd}` is not implemented in the worker")
+
+    def _step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, list[dict], dict[int, dict]]:
+        """Step every env of the block (each returns its prepared result if :func:`prepare_steps` made one), with
+        SB3's auto-reset, ``terminal_observation`` and ``TimeLimit.truncated``."""
+        envs = self.envs
+        observations, rewards, dones, infos, reset_infos = [], [], [], [], {}
+        for local_idx, (env, action) in enumerate(zip(envs, actions, strict=True)):
+            observation, reward, terminated, truncated, info = env.step(action)
+            # convert to SB3 VecEnv api
+            done = terminated or truncated
+            info["TimeLimit.truncated"] = truncated and not terminated
+            if done:
+                # save final observation where user can get it, then reset
+                info["terminal_observation"] = observation
+                observation, reset_infos[local_idx] = env.reset()
+            observations.append(observation)
+            rewards.append(reward)
+            dones.append(done)
+            infos.append(info)
+        return _stack_obs(observations, envs[0].observation_space), np.stack(rewards), np.stack(dones), infos, reset_infos
 
     def answer(self, cmd: str, data: Any) -> tuple[bool, Any]:
         """

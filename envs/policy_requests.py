@@ -72,7 +72,8 @@ def drive_lockstep(generators: Mapping[Any, StepRequests]) -> dict[Any, Any]:
     """Run many generators of requests together, one request of each per round, batching equal policies.
 
     At each round, the pending requests whose policies are :class:`BatchablePolicy` with equal ``batch_key``
-    are answered by one ``predict_batch``; any other policy is called on its observation alone. A generator
+    are answered by one ``predict_batch`` (a single one by calling the policy, which answers alike); any other
+    policy is called on its observation alone. A generator
     that returns leaves the rounds; the others continue until all have returned.
 
     :param generators: key (e.g. the env's index) -> generator
@@ -96,6 +97,9 @@ def drive_lockstep(generators: Mapping[Any, StepRequests]) -> dict[Any, Any]:
                 answers[key] = request.policy(request.observation)
         for keys in groups.values():
             policy = pending[keys[0]].policy
+            if len(keys) == 1:  # the same answer as a batch of one, without stacking it
+                answers[keys[0]] = policy(pending[keys[0]].observation)
+                continue
             actions = policy.predict_batch([pending[key].observation for key in keys])
             for key, action in zip(keys, actions, strict=True):
                 answers[key] = action

@@ -184,7 +184,7 @@ def test_drive_lockstep_batches_equal_keys_and_calls_the_others_alone():
                   3: _requests(batchable, 0, 0)}
     expected = {0: 300 + 0 + 1 + 2, 1: 110, 2: 2000 + 20 + 21, 3: 0}
     assert drive_lockstep(generators) == expected
-    assert batchable.batches == [2, 1, 1] and alone.calls == 2
+    assert batchable.batches == [2] and batchable.calls == 2 and alone.calls == 2  # a batch of one: called
     assert drive(_requests(alone, 2, 20)) == expected[2]
 
 
@@ -234,3 +234,27 @@ def test_maskable_ppo_trains_on_the_batched_options_env():
         assert model.num_timesteps == 16
     finally:
         venv.close()
+
+
+def test_an_env_that_raises_leaves_no_prepared_step_behind():
+    from hrl_highway.agents.vec_env import _InProcessConnection
+
+    def wrapped():  # behind a wrapper not known to be transparent: stepped as usual, after the other was prepared
+        return gym.wrappers.ClipReward(gym.make("hrl_highway/LaneChangeLeft-v0"), -200.0, 200.0)
+
+    def lane_change():
+        return gym.make("hrl_highway/LaneChangeLeft-v0")
+
+    block = _InProcessConnection([wrapped, lane_change], batch_policies=True)
+    block.send(("reset", [(0, None), (1, None)]))
+    assert block.recv()[0]
+    assert [base is not None for base in block.block._request_bases] == [False, True]
+    # the first env's action is invalid: its step raises before the second env's step returns its prepared result
+    block.send(("step", [np.array([4, 99]), np.array([4, 4])]))
+    ok, (error, _) = block.recv()
+    assert not ok and isinstance(error, ValueError) and "outside MultiDiscrete" in str(error)
+    assert block.block.envs[1].unwrapped.prepared_step is None
+    steps = block.block.envs[1].unwrapped.steps
+    block.send(("step", [np.array([4, 4]), np.array([4, 4])]))
+    ok, (_, rewards, _, _, _) = block.recv()
+    assert ok and rewards.shape == (2,) and block.block.envs[1].unwrapped.steps == steps + 1
