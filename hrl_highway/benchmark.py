@@ -224,7 +224,8 @@ def format_stage_table(measured: dict[str, dict[str, dict[str, float]]], stock: 
 
 # ---------------------------------------------------------------------- training throughput
 def training_throughput(stage_name: str, layout: str, total_timesteps: int, warmup_timesteps: int,
-                        n_envs: int = 32, seed: int = 0, profile: str = "default") -> dict[str, float]:
+                        n_envs: int = 32, seed: int = 0, profile: str = "default",
+                        start: str = "fresh", n_workers: int | None = None) -> dict[str, float]:
     """Learner steps/s of a stage's learner and of plain SB3 ``A2C`` on the same vec env (layout ``layout``).
 
     :param stage_name: the stage
@@ -234,8 +235,15 @@ def training_throughput(stage_name: str, layout: str, total_timesteps: int, warm
     :param n_envs: envs of the vec env
     :param seed: seed of envs and learners
     :param profile: the profile whose env config and hyperparameters are used
-    :return: ``learner_fps``, ``a2c_fps``, ``ratio``
+    :param start: ``"fresh"``: new learners (the start of a training); ``"shipped"``: a maneuver stage's
+        ``ManeuverA2C`` continues from the shipped networks of the stage, so that its envs meet what late training
+        meets (a lane change completes every 30 or so steps and drives its 200-step hand-over); no plain A2C then,
+        since a fresh one would meet another env load
+    :param n_workers: blocks of the ``multi`` and ``batched`` layouts (``None``: one per core)
+    :return: ``learner_fps``, ``a2c_fps`` (nan with ``start="shipped"``), ``ratio``
     """
+    if start not in ("fresh", "shipped"):
+        raise ValueError(f"start: got {start!r}, allowed: fresh, shipped")
     import torch as th
     from stable_baselines3 import A2C
 
@@ -248,8 +256,17 @@ def training_throughput(stage_name: str, layout: str, total_timesteps: int, warm
     th.set_num_threads(1)
     stage = load_config(profile).stages[stage_name]
     env_id, config = stage_env(stage_name, profile)
-    venv = make_maneuver_vec_env(env_id, n_envs=n_envs, env_kwargs={"config": config}, seed=seed, vec_env=layout)
+    venv = make_maneuver_vec_env(env_id, n_envs=n_envs, env_kwargs={"config": config}, seed=seed, vec_env=layout,
+                                 n_workers=n_workers)
     try:
+        if start == "shipped":
+            if stage.learner != "maneuver_a2c":
+                raise ValueError(f"start: 'shipped' is for the maneuver stages, not {stage_name!r}")
+            from hrl_highway.envs.maneuver_selection import pretrained_folder
+
+            learner = ManeuverA2C.load(pretrained_folder() / stage_name, env=venv, seed=seed)
+            return {"learner_fps": _timed_learn(learner, total_timesteps, warmup_timesteps), "a2c_fps": float("nan"),
+                    "ratio": float("nan")}
         if stage.learner == "maneuver_a2c":
             learner = ManeuverA2C(venv, seed=seed, **learner_kwargs(stage))
             plain = A2C("MultiInputPolicy", venv, learning_rate=1e-4, n_steps=10, gamma=0.99, gae_lambda=1.0,
@@ -267,27 +284,38 @@ def training_throughput(stage_name: str, layout: str, total_timesteps: int, warm
 
 def run_training(stages: Sequence[str] = TRAIN_BENCH_STAGES,
                  layouts: Sequence[str] = ("multi", "batched"), total_timesteps: int = 16_000,
-                 master_timesteps: int = 4_096, n_envs: int = 32, seed: int = 0) -> list[dict[str, Any]]:
+                 master_timesteps: int = 4_096, n_envs: int = 32, seed: int = 0,
+                 shipped_start: bool = True, warmup_timesteps: int | None = None,
+                 n_workers: int | None = None) -> list[dict[str, Any]]:
     """Measure and print the training-throughput table of ``bench-train`` (module docstring).
 
     :param stages: stages to measure
     :param layouts: vec-env layouts to measure each on
-    :param total_timesteps: timed learner steps of the maneuver stages (a quarter more run untimed first)
-    :param master_timesteps: timed decisions of the master (one rollout of 2048 runs untimed first)
+    :param total_timesteps: timed learner steps of the maneuver stages
+    :param master_timesteps: timed decisions of the master
     :param n_envs: envs of the vec env (the profiles' 32)
     :param seed: seed of envs and learners
-    :return: one row per stage and layout
+    :param shipped_start: also measure the lane changes continuing from their shipped networks (late training's
+        hand-over load, :func:`training_throughput`'s ``start="shipped"``)
+    :param warmup_timesteps: untimed steps before each measurement (default: a quarter of the maneuvers' timed
+        steps, one 2048-decision rollout of the master)
+    :param n_workers: blocks of the ``multi`` and ``batched`` layouts (``None``: one per core)
+    :return: one row per stage, start and layout
     """
     rows = []
     for stage in stages:
-        for layout in layouts:
-            timed = master_timesteps if stage == "master" else total_timesteps
-            warmup = 2_048 if stage == "master" else total_timesteps // 4
-            row = {"stage": stage, "layout": layout,
-                   **training_throughput(stage, layout, timed, warmup, n_envs=n_envs, seed=seed)}
-            rows.append(row)
-            print(f"  measured {stage} on {layout}: {row['learner_fps']:.0f} learner steps/s, plain A2C "
-                  f"{row['a2c_fps']:.0f}", flush=True)
+        starts = ("fresh", "shipped") if shipped_start and stage.startswith("lane_change") else ("fresh",)
+        for start in starts:
+            for layout in layouts:
+                timed = master_timesteps if stage == "master" else total_timesteps
+                warmup = warmup_timesteps if warmup_timesteps is not None else (
+                    2_048 if stage == "master" else total_timesteps // 4)
+                row = {"stage": stage, "start": start, "layout": layout,
+                       **training_throughput(stage, layout, timed, warmup, n_envs=n_envs, seed=seed, start=start,
+                                             n_workers=n_workers)}
+                rows.append(row)
+                print(f"  measured {stage} ({start}) on {layout}: {row['learner_fps']:.0f} learner steps/s, plain A2C "
+                      f"{row['a2c_fps']:.0f}", flush=True)
     print(format_training_table(rows, n_envs))
     return rows
 
@@ -300,10 +328,15 @@ def format_training_table(rows: list[dict[str, Any]], n_envs: int) -> str:
     """
     lines = [f"Training throughput, learner steps/s over {n_envs} envs (master: decisions/s), plain SB3 A2C on the "
              "same vec env as the ceiling", "",
-             "| stage | layout | stage learner | plain A2C | learner / A2C |", "|---|---|---:|---:|---:|"]
+             "| stage | start | layout | stage learner | plain A2C | learner / A2C |", "|---|---|---|---:|---:|---:|"]
     for row in rows:
-        lines.append(f"| {row['stage']} | {row['layout']} | {row['learner_fps']:.0f} | {row['a2c_fps']:.0f} | "
-                     f"{row['ratio']:.2f} |")
+        plain = "-" if row["a2c_fps"] != row["a2c_fps"] else f"{row['a2c_fps']:.0f}"  # nan: not measured
+        ratio = "-" if row["ratio"] != row["ratio"] else f"{row['ratio']:.2f}"
+        lines.append(f"| {row['stage']} | {row.get('start', 'fresh')} | {row['layout']} | {row['learner_fps']:.0f} | "
+                     f"{plain} | {ratio} |")
+    lines.append("")
+    lines.append("fresh: new learners (the start of a training); shipped: ManeuverA2C continuing from the shipped "
+                 "networks (late training: a lane change completes every 30 or so steps and drives its hand-over)")
     return "\n".join(lines)
 
 

@@ -78,7 +78,8 @@ def _bench_train(args: argparse.Namespace) -> int:
     from hrl_highway.benchmark import run_training
 
     run_training(stages=args.stages, layouts=args.layouts, total_timesteps=args.timesteps,
-                 master_timesteps=args.master_timesteps)
+                 master_timesteps=args.master_timesteps, shipped_start=not args.no_shipped_start,
+                 n_workers=args.n_workers)
     return 0
 
 
@@ -128,6 +129,10 @@ def build_parser() -> argparse.ArgumentParser:
                              help="timed learner steps of a maneuver stage (default 16000)")
     bench_train.add_argument("--master-timesteps", type=int, default=4_096,
                              help="timed decisions of the master (default 4096)")
+    bench_train.add_argument("--n-workers", type=int, default=None,
+                             help="blocks of the multi and batched layouts (default: one per core)")
+    bench_train.add_argument("--no-shipped-start", action="store_true",
+                             help="skip the lane changes continuing from their shipped networks (late training's load)")
     bench_train.set_defaults(func=_bench_train)
     from hrl_highway.curves import add_curves_parser
     from hrl_highway.evaluation import add_eval_parser, add_noise_parser

@@ -40,4 +40,15 @@ def test_stage_table_names_the_ratios():
 def test_training_table_has_the_plain_a2c_ceiling(capsys):
     rows = run_training(stages=("lane_keeping_left",), layouts=("batched",), total_timesteps=40, n_envs=2)
     assert rows[0]["stage"] == "lane_keeping_left" and rows[0]["learner_fps"] > 0 and rows[0]["a2c_fps"] > 0
-    assert "| lane_keeping_left | batched |" in capsys.readouterr().out
+    assert "| lane_keeping_left | fresh | batched |" in capsys.readouterr().out
+
+
+def test_training_from_the_shipped_networks_of_a_lane_change():
+    from hrl_highway.benchmark import training_throughput
+
+    row = training_throughput("lane_change_left", "batched", 40, 0, n_envs=2, start="shipped")
+    assert row["learner_fps"] > 0 and row["a2c_fps"] != row["a2c_fps"]  # nan: no plain A2C then
+    with pytest.raises(ValueError, match="start: 'shipped' is for the maneuver stages, not 'master'"):
+        training_throughput("master", "batched", 4, 0, n_envs=2, start="shipped")
+    with pytest.raises(ValueError, match="start: got 'warm', allowed: fresh, shipped"):
+        training_throughput("master", "batched", 4, 0, n_envs=2, start="warm")
