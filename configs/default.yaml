@@ -74,6 +74,11 @@ stages:
     # lanes 14-20 times in many tasks and reached 70 % of the paper-protocol tasks with 10 % collisions; with
     # the hand-over, 200k decisions, 98 % with 2 %.
     learner: maskable_ppo
+    # each worker's 16 options envs stepped together, their maneuver networks evaluated as one batch per 40 Hz step
+    # (agents/vec_env.py): the same trajectories as "multi"; measured (hrl-highway bench-train, 32 envs, 2-core
+    # machine shared with a training): MaskablePPO 231 decisions/s against 199 on "multi" (168 before the networks
+    # were stacked and shared); the lane changes, whose hand-overs rarely coincide, gained nothing and keep "multi"
+    vec_env: batched
     total_timesteps: 200000    # 6 epochs of master decisions: the paper's curve plateaus after about 10
     checkpoint_freq: 25000
     select_freq: 25000         # model selection as the maneuvers

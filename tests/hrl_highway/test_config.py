@@ -39,6 +39,12 @@ def test_shipped_profiles_load_and_cover_every_stage():
     assert paper.stages["master"].learner == "maskable_a2c"
 
 
+def test_the_default_profile_batches_the_masters_options_envs():
+    stages = load_config("default").stages
+    assert stages["master"].vec_env == "batched"  # the same trajectories as multi, more decisions per second
+    assert {stages[name].vec_env for name in stages if name != "master"} == {"multi"}
+
+
 def test_base_profile_is_deep_merged(tmp_path):
     path = write(tmp_path, {"base": "paper", "stages": {"flat": {"total_timesteps": 123, "hyperparams": {"ent_coef": 0.02}}}})
     config = load_config(path)
@@ -53,7 +59,7 @@ def test_base_profile_is_deep_merged(tmp_path):
         ({"flat": {"total_timesteps": 10, "bogus": 1}}, r"stages\.flat.*unknown config key.*bogus"),
         ({"flat": {"total_timesteps": "many"}}, r"stages\.flat.*total_timesteps.*integer"),
         ({"flat": {"total_timesteps": 0}}, r"total_timesteps.*integer >= 1"),
-        ({"flat": {"total_timesteps": 10, "vec_env": "threads"}}, r"vec_env.*'multi'"),
+        ({"flat": {"total_timesteps": 10, "vec_env": "threads"}}, r"vec_env.*'multi' \| 'batched'"),
         ({"flat": {"total_timesteps": 10, "hyperparams": {"lr": 0.1}}}, r"hyperparams: unknown key 'lr'.*learning_rate"),
         ({"flat": {"total_timesteps": 10, "hyperparams": {"gamma": "high"}}}, r"hyperparams\.gamma"),
         ({"flat": {"total_timesteps": 10, "env_config": {"noise_scale": -1}}}, r"stages\.flat\.env_config.*noise_scale"),
