@@ -385,8 +385,11 @@ class TwoLaneHighwayEnv(AbstractEnv):
         ego, traffic = self.vehicle, self.traffic
         self._neighbours = (traffic.neighbours(LEFT, ego.x), traffic.neighbours(RIGHT, ego.x))
         crashed = False
+        reach = ego.footprint_half_extents()[1] + 0.5 * CAR_WIDTH
         for lane, (front, back) in enumerate(self._neighbours):
             y = self.road.lane_center(lane)
+            if abs(y - ego.y) >= reach:  # EgoCar.overlaps' first test, failed by both cars of the lane
+                continue
             for k in (front, back):
                 if k >= 0 and ego.overlaps(float(traffic.x[k]), y, CAR_LENGTH, CAR_WIDTH):
                     if not (crashed or ego.crashed):
@@ -430,14 +433,15 @@ class TwoLaneHighwayEnv(AbstractEnv):
         ]
         half = 0.5 * (ego.LENGTH + CAR_LENGTH)
         x, v, a = traffic.x, traffic.v, traffic.a
+        ego_x = ego.x
         for lane_index, (front, back) in enumerate(self._neighbours):
             upper = self.lane_limits_kmh[lane_index][1]
             for k, sign in ((front, 1.0), (back, -1.0)):
-                gap = sign * (x[k] - ego.x) - half if k >= 0 else rng
+                gap = sign * (x.item(k) - ego_x) - half if k >= 0 else rng  # Python floats: the same arithmetic
                 if gap >= rng:
                     values += [rng, upper, 0.0]
                 else:
-                    values += [float(gap), float(v[k]) * 3.6, float(a[k])]
+                    values += [gap, v.item(k) * 3.6, a.item(k)]
         values += [float(self.destination_lane), self.destination_x - ego.x]
         self._indicators = np.minimum(np.maximum(np.array(values), self.bounds_low), self.bounds_high)
         self._indicator_step = self.steps
