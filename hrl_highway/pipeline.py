@@ -419,6 +419,14 @@ def build_model(stage: StageConfig, run_dir: Path, seed: int, resume_from: Path 
         if resume_from is not None:
             return ManeuverA2C.load(resume_from, env=stage.env_id, tensorboard_log=tensorboard, **common)
         return ManeuverA2C(stage.env_id, tensorboard_log=tensorboard, seed=seed, **common, **learner_kwargs(stage))
+    # one torch thread, as ManeuverA2C's (torch_threads=1) for the maneuvers: with torch's default of one per core
+    # the master's forward passes and updates competed with the env worker for the 2 cores (MaskablePPO, 32 envs,
+    # another training on the machine: 56 decisions/s against 172 on multi, 72 against 224 on batched), and a master
+    # trained in a process of its own (`hrl-highway train master`) would compute with other threads than one trained
+    # after the maneuvers in the same process
+    import torch
+
+    torch.set_num_threads(1)
     venv = make_maneuver_vec_env(stage.env_id, n_envs=stage.n_envs, vec_env=stage.vec_env, env_kwargs=env_kwargs,
                                  seed=seed)
     learner_class = master_class(stage.learner)

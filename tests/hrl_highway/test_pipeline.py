@@ -330,6 +330,22 @@ def test_maskable_ppo_is_selectable_as_the_master_learner(smoke_run, tmp_path):
     np.testing.assert_allclose(logits[0], trained_logits, atol=1e-2)
 
 
+def test_the_master_learns_with_one_torch_thread_even_in_a_process_of_its_own(smoke_run, tmp_path):
+    from hrl_highway.pipeline import build_model
+
+    run_dir = tmp_path / "runs"
+    for stage in ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right"):
+        shutil.copytree(smoke_run / stage, run_dir / stage)
+    threads = th.get_num_threads()
+    th.set_num_threads(2)  # torch's default on a 2-core machine, before any ManeuverA2C set it
+    try:
+        model = build_model(load_config("smoke").stages["master"], run_dir, seed=0)
+        assert th.get_num_threads() == 1
+        model.env.close()
+    finally:
+        th.set_num_threads(threads)
+
+
 def test_lane_change_env_hands_over_to_the_runs_driving_in_lane_networks(smoke_run):
     from hrl_highway.envs.maneuver_selection import ManeuverNetworks
 
