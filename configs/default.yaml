@@ -76,8 +76,9 @@ stages:
     learner: maskable_ppo
     # each worker's 16 options envs stepped together, their maneuver networks evaluated as one batch per 40 Hz step
     # (agents/vec_env.py): the same trajectories as "multi"; measured (hrl-highway bench-train, 32 envs, 2-core
-    # machine shared with a training): MaskablePPO 231 decisions/s against 199 on "multi" (168 before the networks
-    # were stacked and shared); the lane changes, whose hand-overs rarely coincide, gained nothing and keep "multi"
+    # machine shared with a training, three runs): MaskablePPO 204-231 decisions/s against 193-199 on "multi" (168
+    # before the networks were stacked and shared); the lane changes, whose hand-overs rarely coincide, gained nothing
+    # and keep "multi"
     vec_env: batched
     total_timesteps: 200000    # 6 epochs of master decisions: the paper's curve plateaus after about 10
     checkpoint_freq: 25000
