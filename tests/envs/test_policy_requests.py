@@ -82,8 +82,10 @@ def test_batched_lane_change_hand_overs_give_the_single_env_trajectories(env_id,
         rng = np.random.default_rng(0)
         for _ in range(150):
             actions = lane_change_actions(driver, obs)
-            wild = rng.random(N_ENVS) < 0.3  # hard steering at times, for failures too
+            wild = rng.random(N_ENVS) < 0.3  # hard steering at times
             actions[wild, 0] = 8 * rng.integers(0, 2, int(wild.sum()))
+            actions[:2, 0] = (0, 8)  # two envs always steer hard, one of them to the far side: failures, whatever
+            # the shipped networks do
             obs, rewards, dones, infos = batched.step(actions)
             for i, env in enumerate(singles):
                 o, r, terminated, truncated, info = env.step(actions[i])
