@@ -30,7 +30,10 @@ def pretrained_dir() -> Path:
 
 
 def _for_shipping(model) -> None:
-    """Weights in float16 (loading casts them back to float32) and a fresh optimizer without state."""
+    """Weights in float16 (loading casts them back to float32), a fresh optimizer without state, and no
+    TensorBoard folder: the run's, relative to where it trained, means nothing in the package (a user who goes on
+    training a shipped model would find its logs in a folder of that name under the working directory)."""
+    model.tensorboard_log = None
     policy = model.policy.half()
     policy.optimizer = policy.optimizer_class(policy.parameters(), lr=model.lr_schedule(1), **policy.optimizer_kwargs)
 

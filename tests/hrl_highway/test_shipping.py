@@ -29,6 +29,7 @@ def test_export_rounds_the_weights_to_float16_keeps_records_and_quarters_the_fil
         with th.no_grad():
             th.testing.assert_close(shipped.policy.get_distribution(batch).distribution.logits,
                                     trained.policy.get_distribution(batch).distribution.logits, rtol=0, atol=1e-2)
+        assert trained.tensorboard_log and shipped.tensorboard_log is None  # no folder of the run's machine
         size = (destination / "lane_keeping_right" / f"{role}.zip").stat().st_size
         assert size < 0.3 * (smoke_run / "lane_keeping_right" / f"{role}.zip").stat().st_size
     master = MaskableA2C.load(destination / "master" / "master.zip", device="cpu")
