@@ -72,6 +72,7 @@ STAGE_RULES: dict[str, check.Rule] = {
     "select_episodes": check.integer(1),
     "log_interval": check.integer(1),
     "env_config": check.optional(check.mapping("a mapping of the env's config keys"), "the env's defaults"),
+    "eval_env_config": check.optional(check.mapping("a mapping of the env's config keys"), "env_config as it is"),
     "hyperparams": check.optional(check.mapping("a mapping of the learner's arguments"), "the learner's defaults"),
 }
 TOP_RULES: dict[str, check.Rule] = {"seed": check.integer(0), "base": check.anything(), "stages": check.anything()}
@@ -138,6 +139,9 @@ class StageConfig:
     :param log_interval: learner iterations (updates) between two log dumps to TensorBoard
     :param env_config: config of the env
     :param hyperparams: learner constructor arguments
+    :param eval_env_config: env config keys over ``env_config`` for every evaluation of the stage (model
+        selection, its short evaluation, ``hrl-highway eval``, videos): what rl-baselines3-zoo's ``eval_env_kwargs``
+        are to its ``env_kwargs``; training uses ``env_config`` alone
     """
 
     name: str
@@ -153,6 +157,7 @@ class StageConfig:
     log_interval: int = 10
     env_config: dict[str, Any] = field(default_factory=dict)
     hyperparams: dict[str, Any] = field(default_factory=dict)
+    eval_env_config: dict[str, Any] = field(default_factory=dict)
 
     @property
     def prerequisites(self) -> tuple[str, ...]:
@@ -441,11 +446,12 @@ def _env_class(env_id: str) -> type:
     return getattr(__import__(module, fromlist=[name]), name)
 
 
-def _check_env_config(label: str, keys: str, env_id: str, env_config: Mapping[str, Any]) -> None:
+def _check_env_config(label: str, keys: str, env_id: str, env_config: Mapping[str, Any],
+                      section: str = "env_config") -> None:
     env_class = _env_class(env_id)
     merged = env_class.default_config()
     merged.update(env_config)
-    with _reworded(label, f"{keys}.env_config"):
+    with _reworded(label, f"{keys}.{section}"):
         check.validate(merged, env_class.config_rules(), env_class.__name__)
 
 
@@ -557,6 +563,8 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
         hyperparams = _mapping_or_empty(section, "hyperparams")
         _check_hyperparams(label, keys, learner, hyperparams)
         _check_env_config(label, keys, env_id, env_config)
+        eval_env_config = _mapping_or_empty(section, "eval_env_config")
+        _check_env_config(label, keys, env_id, {**env_config, **eval_env_config}, "eval_env_config")
         if name == "master" and "gamma" not in env_config and "gamma" in hyperparams:
             # the pipeline gives the options env the learner's gamma (pipeline.stage_env_config)
             with _reworded(label, f"{keys}.hyperparams.gamma", " (the pipeline gives the options env this gamma)"):
@@ -567,6 +575,7 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
             learner=learner,
             env_config=env_config,
             hyperparams=hyperparams,
+            eval_env_config=eval_env_config,
             **{k: section[k] for k in ("total_timesteps", "n_envs", "vec_env", "checkpoint_freq", "eval_episodes",
                                   "select_freq", "select_episodes", "log_interval")
                if k in section},

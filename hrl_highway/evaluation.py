@@ -201,14 +201,15 @@ def simulation_env(env: gym.Env):
 
 # ---------------------------------------------------------------------- policies from a run folder
 def stage_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
-    """The env config a stage was trained with (its ``config.yaml``), or ``{}`` without one."""
+    """The env config a stage is evaluated with (its ``config.yaml``: ``env_config`` updated by
+    ``eval_env_config``), or ``{}`` without one."""
     import yaml
 
     path = Path(run_dir) / stage / "config.yaml"
     if not path.is_file():
         return {}
-    data = yaml.safe_load(path.read_text()) or {}
-    return dict((data.get("stage") or {}).get("env_config") or {})
+    section = (yaml.safe_load(path.read_text()) or {}).get("stage") or {}
+    return {**(section.get("env_config") or {}), **(section.get("eval_env_config") or {})}
 
 
 def _stage_files(stage: str) -> tuple[tuple[str, ...], ...]:

@@ -254,8 +254,8 @@ class BestModelSelection(PeriodicCallback):
             actor = policy_actor(ManeuverNetworks(*(NumpyPolicy.from_model(self.model.learners[r]) for r in ROLES)))
         else:
             actor = masked_model_actor(NumpyPolicy.from_model(self.model))
-        records = run_episodes(self.stage.env_id, stage_env_config(self.stage, self.run_dir), actor, self.episodes,
-                               seed=20_000 + self.seed)
+        config = stage_env_config(self.stage, self.run_dir, evaluation=True)
+        records = run_episodes(self.stage.env_id, config, actor, self.episodes, seed=20_000 + self.seed)
         entry = {"step": step, "weights": weights, **canonical_statistics(summarize(records))}
         self.history.append(entry)
         if self.best is None or entry["mean_return"] > self.best["mean_return"]:
@@ -374,9 +374,12 @@ def save_model(model, folder: Path) -> None:
         os.replace(tmp, folder / "master.zip")
 
 
-def stage_env_config(stage: StageConfig, run_dir: Path) -> dict[str, Any]:
-    """The env config of a stage, with the trained networks its env needs from earlier stages."""
-    config = dict(stage.env_config)
+def stage_env_config(stage: StageConfig, run_dir: Path, evaluation: bool = False) -> dict[str, Any]:
+    """The env config of a stage, with the trained networks its env needs from earlier stages.
+
+    :param evaluation: the config the stage is evaluated with: ``env_config`` updated by ``eval_env_config``
+    """
+    config = {**stage.env_config, **stage.eval_env_config} if evaluation else dict(stage.env_config)
     if stage.name.startswith("lane_change_"):
         config["handover_policy"] = str(run_dir)  # the run's lane_keeping_<lane> networks
     if stage.name == "master":
@@ -465,7 +468,7 @@ def load_stage_policy(run_dir: Path, stage: str):
 def evaluate_stage(stage: StageConfig, run_dir: Path, seed: int) -> dict[str, float]:
     """The stage's short evaluation on its own env (seeds apart from training's)."""
     policy = load_stage_policy(run_dir, stage.name)
-    config = stage_env_config(stage, run_dir)
+    config = stage_env_config(stage, run_dir, evaluation=True)
     actor = masked_model_actor(policy) if stage.name == "master" else policy_actor(policy)
     records = run_episodes(stage.env_id, config, actor, stage.eval_episodes, seed=10_000 + seed)
     return canonical_statistics(summarize(records))

@@ -64,6 +64,10 @@ def test_base_profile_is_deep_merged(tmp_path):
         ({"flat": {"total_timesteps": 10, "hyperparams": {"gamma": "high"}}}, r"hyperparams\.gamma"),
         ({"flat": {"total_timesteps": 10, "env_config": {"noise_scale": -1}}}, r"stages\.flat\.env_config.*noise_scale"),
         ({"lane_keeping_left": {"total_timesteps": 10, "env_config": {"lane": "right"}}}, r"env_config\.lane.*'left'"),
+        ({"master": {"total_timesteps": 10, "eval_env_config": {"destination_approach": -1}}},
+         r"stages\.master\.eval_env_config.*destination_approach"),
+        ({"master": {"total_timesteps": 10, "eval_env_config": {"bogus": 1}}}, r"stages\.master\.eval_env_config.*bogus"),
+        ({"flat": {"total_timesteps": 10, "eval_env_config": [1]}}, r"stages\.flat.*eval_env_config.*mapping"),
         ({"flat": {"total_timesteps": 10, "learner": "maskable_ppo"}}, r"only the master's learner"),
         ({"master": {"total_timesteps": 10, "learner": "dqn"}}, r"learner.*maskable_a2c"),
         ({"takeover": {"total_timesteps": 10}}, r"unknown stage.*takeover"),
@@ -321,3 +325,20 @@ def test_a_bad_seed_fails_at_load_naming_it():
         load_config("smoke", seed=-1)
     with pytest.raises(TypeError, match="a sequence of STAGE.KEY=VALUE strings"):
         load_config("smoke", overrides="master.total_timesteps=10")
+
+
+def test_eval_env_config_is_evaluated_with_and_not_trained_with(tmp_path):
+    from hrl_highway.pipeline import stage_env_config
+
+    path = write(tmp_path, {"base": "paper", "stages": {"master": {
+        "total_timesteps": 10, "env_config": {"mask": "safe", "destination_approach": 450.0},
+        "eval_env_config": {"destination_approach": 600.0}}}})
+    master = load_config(path).stages["master"]
+    assert master.eval_env_config == {"destination_approach": 600.0}
+    trained = stage_env_config(master, tmp_path)
+    evaluated = stage_env_config(master, tmp_path, evaluation=True)
+    assert trained["destination_approach"] == 450.0 and evaluated["destination_approach"] == 600.0
+    assert trained["mask"] == evaluated["mask"] == "safe"
+    assert {k: v for k, v in evaluated.items() if k != "destination_approach"} == {
+        k: v for k, v in trained.items() if k != "destination_approach"}
+    assert load_config("default").stages["master"].eval_env_config == {}  # no profile uses it yet

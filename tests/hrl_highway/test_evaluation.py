@@ -274,3 +274,18 @@ def test_printed_tables_fit_the_width_repeating_the_key_columns(evaluated):
     assert len(report_tables(result).splitlines()[0]) > 100  # without a width: one line per row
     table = layout_table([["a", "bb", "c"], ["x", "1", "22"]], width=7, keys=1)
     assert table == "a  bb\nx   1\n\na   c\nx  22"
+
+
+def test_a_stage_is_evaluated_with_its_eval_env_config_over_its_env_config(tmp_path):
+    import yaml
+
+    from hrl_highway.evaluation import stage_env_config
+
+    (tmp_path / "master").mkdir()
+    (tmp_path / "master" / "config.yaml").write_text(yaml.safe_dump({"stage": {
+        "env_config": {"mask": "safe", "destination_approach": 450.0},
+        "eval_env_config": {"destination_approach": 600.0}}}))
+    assert stage_env_config(tmp_path, "master") == {"mask": "safe", "destination_approach": 600.0}
+    # a stage folder written before the key existed: its env_config as it is
+    (tmp_path / "master" / "config.yaml").write_text(yaml.safe_dump({"stage": {"env_config": {"mask": "lanes"}}}))
+    assert stage_env_config(tmp_path, "master") == {"mask": "lanes"}
