@@ -31,6 +31,12 @@ baseline, which drives the task at the actuator level: without it, the flat poli
 high-speed lane's speeds but stayed in that lane and passed destinations in the low-speed lane (see the default
 profile).
 
+Lane centring (config ``centring`` = c, 0 by default, beyond the paper): the lateral network's reward part adds
+``-c * (offset / half lane width)^2`` per 40 Hz step, the offset from the centre of the lane the car is in. The
+task reward pays the high-speed lane by where the car's centre is, so without it a policy that straddles the
+middle line with its centre just left of it earns the high-speed lane's reward while it hedges; measured on the
+flat baseline (see the default profile).
+
 Both networks observe all 26 indicators and both learn from the task reward, so
 ``info["rewards"] = {"lateral": r, "longitudinal": r}``; the scalar reward is the task reward
 ``r`` itself (the one exception to "the scalar is the sum of the parts", which would count
@@ -58,6 +64,7 @@ class DrivingTaskEnv(TwoLaneHighwayEnv):
         config["destination_shaping"] = 0.0  # [-] w, the potential in the destination's lane at the destination; 0 = off
         config["destination_shaping_range"] = 500.0  # [m] the potential grows from 0 this far before the destination
         config["shaping_gamma"] = 0.99  # [-] per step, the discount of the shaping term (the learner's)
+        config["centring"] = 0.0  # [-] per step, weight of the lateral part's lane-centring penalty; 0 = off
         return config
 
     @classmethod
@@ -68,6 +75,7 @@ class DrivingTaskEnv(TwoLaneHighwayEnv):
         rules["destination_shaping"] = check.number(0.0)
         rules["destination_shaping_range"] = check.number(0.0, strict_minimum=True)
         rules["shaping_gamma"] = check.number(0.0, 1.0)
+        rules["centring"] = check.number(0.0)
         return rules
 
     def _reset(self) -> None:
@@ -109,9 +117,17 @@ class DrivingTaskEnv(TwoLaneHighwayEnv):
             return lane_reward * max(self.progress, 0.0) / distance
         return lane_reward / self.config["lane_reward_interval"]
 
+    def centring_penalty(self) -> float:
+        """The lateral part's lane-centring term (module docstring): ``-c * (offset / half lane width)^2``."""
+        c = self.config["centring"]
+        if c == 0.0:
+            return 0.0
+        offset = (self.vehicle.y - self.road.lane_center(self.current_lane())) / (0.5 * self.road.lane_width)
+        return -c * offset * offset
+
     def _rewards(self, action) -> dict[str, float]:
         r = self.task_reward() + self.shaping
-        return {"lateral": r, "longitudinal": r}
+        return {"lateral": r + self.centring_penalty(), "longitudinal": r}
 
     def _reward(self, action) -> float:
         return self.task_reward()

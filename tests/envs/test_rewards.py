@@ -249,3 +249,19 @@ def test_without_destination_shaping_the_parts_are_the_task_reward():
     scene(env, FAR, ego_lane=1, ego_speed=25.0)
     _, reward, _, _, info = env.step(KEEP)
     assert info["rewards"] == {"lateral": reward, "longitudinal": reward} and env.unwrapped.shaping == 0.0
+
+
+@pytest.mark.parametrize(("offset", "expected"), [(0.0, 0.0), (0.5 * W * 0.5, -0.1 * 0.25), (-0.5 * W * 0.9, -0.1 * 0.81)])
+def test_driving_task_centring_penalises_the_lateral_part_only(offset, expected):
+    """Off the centre of the lane it is in (the right lane's centre at y = W, its left half towards the middle
+    line), the lateral network pays c (offset / half lane width)^2; the acceleration network and the task
+    reward do not."""
+    env = make(DRIVING_TASK, noise_scale=0.0, lane_reward_distance=10.0, centring=0.1)
+    scene(env, FAR, ego_y=W + offset, ego_speed=25.0)
+    _, reward, _, _, info = env.step(KEEP)
+    assert info["rewards"]["longitudinal"] == reward > 0.0
+    assert info["rewards"]["lateral"] - reward == pytest.approx(expected, abs=0.005)  # one step of drift at most
+    paper = make(DRIVING_TASK, noise_scale=0.0, lane_reward_distance=10.0)
+    scene(paper, FAR, ego_y=W + offset, ego_speed=25.0)
+    _, reward, _, _, info = paper.step(KEEP)
+    assert info["rewards"]["lateral"] == reward
