@@ -109,7 +109,9 @@ stages:
       # 7000-7099, used for nothing else): per 10 steps (shipped) 86 % of the paper-protocol tasks reached, 37 % of
       # the time in the fast lane, random protocol 89 %; per 20 steps 99 %, 13 %, random 98 %; no collision in
       # either. The misses per 10 steps are the master still in the left lane at the destination (wrong_lane).
-      lane_reward_interval: 10
+      # Per 5 steps (8 per second in the left lane, 4 in the right) with the 600 m approach below, which keeps the
+      # destination reachable whatever the lane rewards: see destination_approach.
+      lane_reward_interval: 5
       # beyond the paper: within 600 m of the destination the master may only head for the destination's lane (a
       # route planner's lane constraint, envs/maneuver_selection.py); the safety mask still decides when. Measured
       # on seeds 7000-7099 (100 tasks per protocol) over the previous release's maneuvers: without it (above) the
@@ -126,7 +128,14 @@ stages:
       # release's maneuvers, same seeds): 112 by the time gap behind alone, 102 by the gap ahead and the ego car's
       # braking, 94 by all three; accepting 0.5 s instead of 1 s behind a slower follower and ahead of a faster
       # leader left the shipped master at 95 %.
-      destination_approach: 450.0
+      # Now 600 m again, with per-5-step lane rewards (above) so that the fast lane still pays up to the approach:
+      # the master trained with 450 m and per-10-step rewards reached 92 % of the paper-protocol tasks on the report's
+      # seeds (8 still in the left lane at the destination); on seeds 7000-7099 it reached 95 % at 450 m, 96 % at
+      # 525 m and 99 % at 600 m (30 % of the time in the fast lane), and a second master trained alike (after the
+      # batched vec env) 99 % at 525 m and 100 % at 600 m but only 22 % and 19 % in the fast lane. Trained with 600 m
+      # and per 5 steps (seed 0, same maneuvers, same seeds): 99 % reached, no collision, 32 % in the fast lane, 85 %
+      # driven as in the paper; random protocol 98 %.
+      destination_approach: 600.0
       approach_ego_braking: 4.0   # [m/s^2] highway-env's IDM brakes up to 5 m/s^2 comfortably (COMFORT_ACC_MIN)
       reward_scale: 0.01       # option returns of order 1 for PPO's value and entropy weights
     hyperparams:
@@ -162,6 +171,9 @@ stages:
       # start lane (the paper protocol's kind) 0 % (100 in the wrong lane: from the low-speed lane it still changed
       # to the high-speed one); straddling the middle line for more than 3 s as an irregularity (terminal, 0) with
       # that lateral potential: 0 of 5 selection episodes reached at 500k steps, stopped. In the traces the flat
-      # policy drives about 1.4 m right of the high-speed lane's centre, its body over the middle line.
+      # policy drives about 1.4 m right of the high-speed lane's centre, its body over the middle line. With a
+      # lane-centring penalty on the lateral network (env config centring 0.1, envs/driving_task.py) 0 % (98 in the
+      # wrong lane), random 44 %, 1.1 m right of the centre; with it and the destination shaping above 0 % (99),
+      # random 43 %, 0.4 m left of the centre at 68 km/h: centred, but still never back in the low-speed lane.
       gamma: 0.999
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
