@@ -24,3 +24,4 @@ stage:
     ent_coef: 0.01
     longitudinal_kwargs:
       ent_coef: 0.05
+  eval_env_config: {}

@@ -1,5 +1,5 @@
-profile: lcl_court
-source: lcl_court.yaml
+profile: default
+source: configs/default.yaml
 seed: 0
 overrides: []
 stage:
@@ -25,3 +25,4 @@ stage:
     ent_coef: 0.01
     longitudinal_kwargs:
       ent_coef: 0.05
+  eval_env_config: {}

@@ -1,6 +1,7 @@
 profile: default
 source: configs/default.yaml
 seed: 0
+overrides: []
 stage:
   name: lane_keeping_right
   env_id: hrl_highway/LaneKeeping-v0
@@ -25,3 +26,4 @@ stage:
     longitudinal_kwargs:
       ent_coef: 0.05
       gamma: 0.995
+  eval_env_config: {}

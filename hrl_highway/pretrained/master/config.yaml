@@ -8,7 +8,7 @@ stage:
   learner: maskable_ppo
   total_timesteps: 200000
   n_envs: 32
-  vec_env: multi
+  vec_env: batched
   checkpoint_freq: 25000
   eval_episodes: 20
   select_freq: 25000
@@ -16,8 +16,8 @@ stage:
   log_interval: 10
   env_config:
     mask: safe
-    lane_reward_interval: 10
-    destination_approach: 450.0
+    lane_reward_interval: 5
+    destination_approach: 600.0
     approach_ego_braking: 4.0
     reward_scale: 0.01
   hyperparams:
@@ -28,3 +28,4 @@ stage:
     batch_size: 256
     n_epochs: 10
     gae_lambda: 0.95
+  eval_env_config: {}
