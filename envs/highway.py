@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 
-import gymnasium as gym
 import numpy as np
 import pygame
 from gymnasium import spaces
@@ -318,7 +317,6 @@ class TwoLaneHighwayEnv(AbstractEnv):
         self.road.objects = [Landmark(self.road, [self.destination_x, self.road.lane_center(self.destination_lane)])]
         self.noise = IndicatorNoise(c["noise_scale"], self.np_random)
         self._indicator_step = -1
-        self._outcome_step = -1
         self.collision_kind: str | None = None
         self._scan()
 
@@ -561,10 +559,3 @@ class TwoLaneHighwayEnv(AbstractEnv):
         if self.config["status_line"]:
             _, y_pix = surface.pos2pix(self.vehicle.x, y_right)
             draw(self.status_text(), (surface.get_width() - 5, y_pix + 3), align="right")
-
-
-def make_env(env_id: str, **kwargs) -> gym.Env:
-    """``gymnasium.make`` after registering this project's ids (for subprocess workers)."""
-    import hrl_highway.envs  # noqa: F401  (registration)
-
-    return gym.make(env_id, **kwargs)

@@ -467,7 +467,7 @@ class ManeuverSelectionEnv(gym.Env):
         check.validate(merged, self.config_rules(), type(self).__name__)
         task_config = {key: value for key, value in merged.items() if key not in self.OWN_KEYS}
         task = DrivingTaskEnv(config=task_config, render_mode=self.render_mode)  # validates the task's keys
-        self.policies = self._load_policies(merged["maneuver_policies"], merged["lane_width"])
+        self.policies = self._load_policies(merged["maneuver_policies"])
         if self.task is not None:
             self.task.close()
         self.task, self.config = task, merged
@@ -477,7 +477,7 @@ class ManeuverSelectionEnv(gym.Env):
         self.observation_space = box(SUBSETS["master"], task.bounds_low, task.bounds_high, merged["noise_scale"])
         self.action_space = spaces.Discrete(len(MANEUVERS))
 
-    def _load_policies(self, source: Any, lane_width: float) -> dict[str, ManeuverPolicy]:
+    def _load_policies(self, source: Any) -> dict[str, ManeuverPolicy]:
         if source is self._policies_source or (isinstance(source, (str, os.PathLike)) and source == self._policies_source):
             return self.policies
         if source is None:

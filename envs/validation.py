@@ -171,14 +171,6 @@ def speed_limits() -> Rule:
     return check
 
 
-def callable_or_none() -> Rule:
-    def check(key: str, value: Any) -> None:
-        if value is not None and not callable(value):
-            _fail(key, value, "None or a callable from observation to action")
-
-    return check
-
-
 def text() -> Rule:
     """A non-empty string."""
 

@@ -181,18 +181,6 @@ class PipelineConfig:
     stages: dict[str, StageConfig]
     overrides: tuple[str, ...] = ()
 
-    def as_dict(self) -> dict[str, Any]:
-        """Plain data for writing the resolved config next to a run."""
-        return {
-            "profile": self.profile,
-            "source": self.source,
-            "seed": self.seed,
-            "overrides": list(self.overrides),
-            "stages": {
-                name: {k: v for k, v in stage.__dict__.items() if k != "name"} for name, stage in self.stages.items()
-            },
-        }
-
 
 def profiles_dir() -> Path:
     """The folder of the shipped profiles: ``configs/`` of the repository, which a wheel installs inside the

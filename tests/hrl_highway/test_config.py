@@ -264,7 +264,7 @@ def test_overrides_and_seed_reach_the_stages_and_are_recorded():
     assert flat.hyperparams == {**smoke.stages["flat"].hyperparams, "gamma": 0.995}
     assert flat.env_config["destination_distance"] == [150.0, 200.0]
     assert config.stages["lane_keeping_left"] == smoke.stages["lane_keeping_left"]
-    assert config.as_dict()["overrides"] == overrides and smoke.as_dict()["overrides"] == []
+    assert smoke.overrides == ()
 
 
 def test_an_override_of_a_mapping_replaces_it_and_later_overrides_win():
