@@ -5,7 +5,7 @@ Training-throughput benchmark of :class:`~hrl_highway.agents.maneuver_a2c.Maneuv
 
 Run::
 
-    python -m hrl_highway.agents.benchmark --env-id hrl_highway/LaneKeeping-v0 --env-kwargs '{"lane": "right"}'
+    python -m hrl_highway.agents.benchmark --env-id hrl_highway/LaneKeeping-v0 --env-kwargs '{"config": {"lane": "right"}}'
 
 ``--env-id`` also takes gymnasium's ``module:EnvId`` form, e.g. the toy env of the tests (from the repository
 root): ``--env-id tests.agents.toy_envs:hrl_highway_toy/ToyManeuver-v0 --env-kwargs '{"step_cost_us": 175}'``.

@@ -610,7 +610,7 @@ def make_maneuver_vec_env(
     :param n_envs: Number of environments
     :param n_workers: Parallel blocks of the ``"multi"`` and ``"batched"`` layouts (``None``: one per usable core);
         ignored otherwise
-    :param env_kwargs: Keyword arguments of the env constructor (e.g. ``{"lane": "right"}``)
+    :param env_kwargs: Keyword arguments of the env constructor (e.g. ``{"config": {"lane": "right"}}``)
     :param seed: Seed of the first reset of env 0 (env ``i`` gets ``seed + i``); ``None`` for random
     :param vec_env: ``"multi"`` (:class:`MultiEnvSubprocVecEnv`), ``"batched"`` (the same, each block's envs
         stepped together with their frozen networks batched: ``batch_policies``), ``"subproc"`` (SB3's

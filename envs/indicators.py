@@ -64,14 +64,16 @@ SUBSETS: dict[str, np.ndarray] = {
     net: np.array([i for i, row in enumerate(TABLE) if row[net] == "1"], dtype=np.intp) for net in NETWORKS
 }
 NEIGHBOUR_SLOTS = (("L", "F"), ("L", "B"), ("R", "F"), ("R", "B"))
-#: what each indicator is divided by in a network's input (in the indicator's unit)
-#: network inputs: each indicator minus its offset, divided by its scale (in the indicator's unit)
+# the divisors by indicator name (an indicator not named is divided by 1)
 _INPUT_SCALES = {
     "D_D": 1000.0,
     **{name: 30.0 for name in NAMES if UNITS[name] == "km/h"},
     **{f"D_{lane}{side}": 10.0 for lane, side in NEIGHBOUR_SLOTS},
 }
+#: per indicator (table order), what a network's input divides it by after subtracting :data:`INPUT_OFFSET`
+#: (in the indicator's unit)
 INPUT_SCALE = np.array([_INPUT_SCALES.get(name, 1.0) for name in NAMES])
+#: per indicator (table order), what a network's input subtracts from it (in the indicator's unit)
 INPUT_OFFSET = np.array([90.0 if UNITS[name] == "km/h" else 0.0 for name in NAMES])
 
 
