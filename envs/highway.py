@@ -1,7 +1,7 @@
 """The shared world of every scenario: road, traffic, ego car, indicators, rendering.
 
 :class:`TwoLaneHighwayEnv` is a highway-env ``AbstractEnv``; the scenarios subclass it and
-define which indicator subsets the two networks observe (``NETWORKS``), their rewards
+define which indicator subsets the two networks observe (``networks``), their rewards
 (``_rewards``, named parts ``lateral`` and ``longitudinal``), ``_is_terminated`` and the
 start state. One policy step is one 40 Hz simulation step.
 
@@ -127,12 +127,14 @@ class IndicatorObservation(ObservationType):
 class TwoLaneHighwayEnv(AbstractEnv):
     """Base class of the scenarios on the paper's two-lane highway.
 
-    Scenario classes set ``NETWORKS = (lateral_subset, longitudinal_subset)`` (keys of
+    Scenario classes set ``networks = (lateral_subset, longitudinal_subset)`` (keys of
     :data:`hrl_highway.envs.indicators.SUBSETS`) and implement ``_rewards``, ``_is_terminated``
     and, where the start differs, ``_start_lane``.
     """
 
-    NETWORKS: tuple[str, str] = ("master", "master")
+    #: the indicator subsets (keys of :data:`~hrl_highway.envs.indicators.SUBSETS`) the lateral and the longitudinal
+    #: network observe; a property where the config chooses them
+    networks: tuple[str, str] = ("master", "master")
     #: lowest D_D [m] when the episode ends at the destination (None: it may be passed by the road's length)
     DESTINATION_PASSED_BOUND: float | None = None
     #: highway-env keys we keep, checked only loosely (rendering)
@@ -252,7 +254,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
         )
 
     def define_spaces(self) -> None:
-        self.observation_type = IndicatorObservation(self, *self.NETWORKS)
+        self.observation_type = IndicatorObservation(self, *self.networks)
         self.action_type = IncrementAction(self)
         self.observation_space = self.observation_type.space()
         self.action_space = self.action_type.space()

@@ -77,7 +77,7 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         return rules
 
     @property
-    def NETWORKS(self) -> tuple[str, str]:
+    def networks(self) -> tuple[str, str]:
         name = f"lane_change_{LANE_NAMES[self.TARGET_LANE]}"
         return name, name
 

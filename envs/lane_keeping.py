@@ -36,7 +36,7 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
         return rules
 
     @property
-    def NETWORKS(self) -> tuple[str, str]:
+    def networks(self) -> tuple[str, str]:
         lane = self.config["lane"]
         return f"lk_{lane}_sp", f"lk_{lane}_ap"
 

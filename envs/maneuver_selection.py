@@ -64,7 +64,7 @@ Each 40 Hz step draws one noisy sensor reading: the maneuver networks observe th
 and the reading after an option's last step is the master's observation.
 
 Maneuver policies (config ``maneuver_policies``): a run folder with one sub-folder per stage
-(:data:`STAGES`) holding ``lateral.zip`` and ``longitudinal.zip`` (plain SB3 ``A2C`` files, as
+(:data:`MANEUVER_STAGES`) holding ``lateral.zip`` and ``longitudinal.zip`` (plain SB3 ``A2C`` files, as
 :class:`~hrl_highway.agents.maneuver_a2c.ManeuverA2C` saves them; ``lateral.npz`` /
 ``longitudinal.npz`` exports of :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` beside them
 are used instead when they are not older than the zip), a dict stage -> callable(observation dict)
@@ -100,7 +100,7 @@ from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 DRIVING_IN_LANE, LEFT_LANE_CHANGE, RIGHT_LANE_CHANGE = 0, 1, 2
 MANEUVERS = ("driving_in_lane", "left_lane_change", "right_lane_change")
 #: maneuver-policy stages: driving in lane on each lane, lane change into each lane
-STAGES = ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right")
+MANEUVER_STAGES = ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right")
 #: indicator subsets (:data:`~hrl_highway.envs.indicators.SUBSETS` keys) the lateral and the
 #: longitudinal network of each stage observe
 STAGE_SUBSETS: dict[str, tuple[str, str]] = {
@@ -206,7 +206,7 @@ def load_network(folder: str | os.PathLike, stage: str, role: str) -> tuple[Nump
     otherwise ``<role>.zip`` (an SB3 file) is read once with :meth:`NumpyPolicy.from_zip`.
 
     :param folder: the run folder
-    :param stage: a key of :data:`NETWORK_SUBSETS` (one of :data:`STAGES`, or ``"flat"``)
+    :param stage: a key of :data:`NETWORK_SUBSETS` (one of :data:`MANEUVER_STAGES`, or ``"flat"``)
     :param role: ``"lateral"`` or ``"longitudinal"``
     :return: the policy and the file it came from
     :raises FileNotFoundError: naming the file when neither exists
@@ -256,15 +256,15 @@ _LOADED_NETWORKS: dict[tuple[str, int, int], NumpyPolicy] = {}
 def load_maneuver_policies(folder: str | os.PathLike) -> dict[str, ManeuverNetworks]:
     """All four stages' networks from a run folder (see :func:`load_network`).
 
-    :param folder: folder with the sub-folders of :data:`STAGES`
+    :param folder: folder with the sub-folders of :data:`MANEUVER_STAGES`
     :return: stage -> :class:`ManeuverNetworks`
     :raises FileNotFoundError: naming the missing folder or file
     """
     folder = Path(folder)
     if not folder.is_dir():
-        raise FileNotFoundError(f"maneuver policy folder {folder} not found (expected sub-folders {list(STAGES)})")
+        raise FileNotFoundError(f"maneuver policy folder {folder} not found (expected sub-folders {list(MANEUVER_STAGES)})")
     policies = {}
-    for stage in STAGES:
+    for stage in MANEUVER_STAGES:
         if not (folder / stage).is_dir():
             raise FileNotFoundError(
                 f"maneuver policy folder {folder / stage} not found: stage {stage!r} needs lateral.zip and "
@@ -304,16 +304,16 @@ def _maneuver_policies_rule() -> check.Rule:
         if not isinstance(value, Mapping):
             raise ValueError(
                 f"config key {key!r}: got {value!r}, allowed: None (shipped policies), a run folder (str or "
-                f"Path) or a dict stage -> callable(observation) -> action with the stages {list(STAGES)}"
+                f"Path) or a dict stage -> callable(observation) -> action with the stages {list(MANEUVER_STAGES)}"
             )
-        missing = [s for s in STAGES if s not in value]
-        unknown = sorted(str(s) for s in value if s not in STAGES)
+        missing = [s for s in MANEUVER_STAGES if s not in value]
+        unknown = sorted(str(s) for s in value if s not in MANEUVER_STAGES)
         if missing or unknown:
             raise ValueError(
-                f"config key {key!r}: the dict must have exactly the stages {list(STAGES)}; "
+                f"config key {key!r}: the dict must have exactly the stages {list(MANEUVER_STAGES)}; "
                 f"missing {missing}, unknown {unknown}"
             )
-        for stage in STAGES:
+        for stage in MANEUVER_STAGES:
             if not callable(value[stage]):
                 raise ValueError(
                     f"config key {key!r}: stage {stage!r} got {value[stage]!r}, allowed: a callable from the "
@@ -482,9 +482,9 @@ class ManeuverSelectionEnv(gym.Env):
             return self.policies
         if source is None:
             folder = pretrained_folder()
-            if not all((folder / stage).is_dir() for stage in STAGES):
+            if not all((folder / stage).is_dir() for stage in MANEUVER_STAGES):
                 raise FileNotFoundError(
-                    f"no shipped maneuver policies in {folder} (expected sub-folders {list(STAGES)}): train them "
+                    f"no shipped maneuver policies in {folder} (expected sub-folders {list(MANEUVER_STAGES)}): train them "
                     "with `make train-all` or `hrl-highway train STAGE`, pass a run folder as "
                     "config['maneuver_policies'], or use stand-ins: "
                     "config={'maneuver_policies': hrl_highway.envs.maneuver_selection.stand_in_policies()}"
@@ -493,7 +493,7 @@ class ManeuverSelectionEnv(gym.Env):
         elif isinstance(source, (str, os.PathLike)):
             policies = dict(load_maneuver_policies(source))
         else:
-            policies = {stage: source[stage] for stage in STAGES}
+            policies = {stage: source[stage] for stage in MANEUVER_STAGES}
         self._policies_source = source
         return policies
 
@@ -757,7 +757,7 @@ def benchmark_inference(n_inner_steps: int = 20_000, seed: int = 0, torch_thread
     kwargs = dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=th.nn.ELU)
     with tempfile.TemporaryDirectory() as folder:
         models = {}
-        for stage in STAGES:
+        for stage in MANEUVER_STAGES:
             os.makedirs(os.path.join(folder, stage))
             for role in ROLES:
                 models[stage, role] = A2C("MlpPolicy", _SpacesEnv(*stage_spaces(stage, role)), seed=seed,
@@ -765,7 +765,7 @@ def benchmark_inference(n_inner_steps: int = 20_000, seed: int = 0, torch_thread
                 models[stage, role].save(os.path.join(folder, stage, f"{role}.zip"))
         return {
             "numpy": run(folder),
-            "torch": run({stage: sb3_pair(models[stage, "lateral"], models[stage, "longitudinal"]) for stage in STAGES}),
+            "torch": run({stage: sb3_pair(models[stage, "lateral"], models[stage, "longitudinal"]) for stage in MANEUVER_STAGES}),
             "stand_in": run(stand_in_policies()),
         }
 

@@ -79,7 +79,7 @@ TASK_POLICIES: dict[str, tuple[str, tuple[str, ...]]] = {
 #: at least 15 m (plus 2 s of closing speed) in the target lane
 RULE_MASTER = {"approach": 450.0, "gap": 15.0, "margin": 300.0}
 #: the maneuvers evaluated on their own: env id, extra env config and the stages each needs
-MANEUVERS: dict[str, tuple[str, dict[str, Any], tuple[str, ...]]] = {
+MANEUVER_EVALUATIONS: dict[str, tuple[str, dict[str, Any], tuple[str, ...]]] = {
     "lane_keeping_left": ("hrl_highway/LaneKeeping-v0", {"lane": "left"}, ("lane_keeping_left",)),
     "lane_keeping_right": ("hrl_highway/LaneKeeping-v0", {"lane": "right"}, ("lane_keeping_right",)),
     "lane_change_left": ("hrl_highway/LaneChangeLeft-v0", {}, ("lane_keeping_left", "lane_change_left")),
@@ -518,7 +518,7 @@ def _maneuver_env_and_policy(run_dir: str, stage: str, noise_scale: float,
     key = ("maneuver", run_dir, stage, noise_scale, json.dumps(overrides, sort_keys=True))
     if key not in _CACHE:
         folder = Path(run_dir)
-        env_id, extra, stages = MANEUVERS[stage]
+        env_id, extra, stages = MANEUVER_EVALUATIONS[stage]
         config = stage_env_config(folder, stage)
         config.update(extra)
         config.update(overrides)
@@ -702,7 +702,7 @@ def _write_csv(path: Path, rows: list[dict[str, Any]], columns: Sequence[str]) -
 
 def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int = 20,
              protocols: Sequence[str] = ("paper", "random"), policies: Sequence[str] = tuple(TASK_POLICIES),
-             maneuver_episodes: int = 20, maneuvers: Sequence[str] = tuple(MANEUVERS), noise_scale: float = 1.0,
+             maneuver_episodes: int = 20, maneuvers: Sequence[str] = tuple(MANEUVER_EVALUATIONS), noise_scale: float = 1.0,
              seed: int = 0, workers: int | None = None, traces: bool = True,
              overrides: dict[str, Any] | None = None, command: str | None = None,
              masks: Sequence[str | None] = (None,)) -> dict[str, Any]:
@@ -718,7 +718,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     :param protocols: keys of :data:`PROTOCOLS`
     :param policies: keys of :data:`TASK_POLICIES`
     :param maneuver_episodes: episodes per maneuver (0: none)
-    :param maneuvers: keys of :data:`MANEUVERS`
+    :param maneuvers: keys of :data:`MANEUVER_EVALUATIONS`
     :param noise_scale: M, the sensing noise relative to training's
     :param seed: first seed
     :param workers: worker processes (default: the available cores)
@@ -733,7 +733,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     from hrl_highway.pipeline import git_revision
 
     for name, values, allowed in (("protocol", protocols, PROTOCOLS), ("policy", policies, TASK_POLICIES),
-                                  ("maneuver", maneuvers, MANEUVERS),
+                                  ("maneuver", maneuvers, MANEUVER_EVALUATIONS),
                                   ("mask", [m for m in masks if m is not None], ManeuverSelectionEnv.MASKS)):
         unknown = [v for v in values if v not in allowed]
         if unknown:
@@ -745,7 +745,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     shipped = run_dir is None
     folder = pretrained_folder() if shipped else Path(run_dir)
     needed = [s for p in policies for s in TASK_POLICIES[p][1]] if tasks else []
-    needed += [s for m in maneuvers for s in MANEUVERS[m][2]] if maneuver_episodes else []
+    needed += [s for m in maneuvers for s in MANEUVER_EVALUATIONS[m][2]] if maneuver_episodes else []
     check_stages(folder, dict.fromkeys(needed), "this evaluation", shipped=shipped)
     out = Path(out)
     check_writable(out)
@@ -834,7 +834,7 @@ def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), sca
     overrides = dict(overrides or {})
     jobs: list[tuple] = []
     for m in scales:
-        for stage in MANEUVERS:
+        for stage in MANEUVER_EVALUATIONS:
             jobs += [("maneuver", str(folder), stage, i, seed + 200_000 + i, m, overrides) for i in range(episodes)]
         jobs += [("task", str(folder), TaskSetting("hrl", "paper", i, seed + 300_000 + i, m), overrides)
                  for i in range(episodes)]
@@ -850,7 +850,7 @@ def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), sca
             samples.setdefault(("master", row["noise_scale"]), []).append(
                 (row["total_reward"], not row["reached_destination"]))
     rows = []
-    for network in (*MANEUVERS, "master"):
+    for network in (*MANEUVER_EVALUATIONS, "master"):
         reference = np.mean([r for r, _ in samples[(network, 0.0)]])
         for m in scales:
             returns = [r for r, _ in samples[(network, m)]]
@@ -970,8 +970,8 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.Argument
     parser.add_argument("--maneuver-episodes", type=int, default=20,
                         help="episodes of each maneuver on its own scenario (default 20; driving in lane runs "
                              "5000 steps)")
-    parser.add_argument("--maneuvers", type=_names(MANEUVERS), default=list(MANEUVERS),
-                        help=f"comma-separated, default all: {','.join(MANEUVERS)}")
+    parser.add_argument("--maneuvers", type=_names(MANEUVER_EVALUATIONS), default=list(MANEUVER_EVALUATIONS),
+                        help=f"comma-separated, default all: {','.join(MANEUVER_EVALUATIONS)}")
     parser.add_argument("--noise-scale", type=float, default=1.0, help="M, sensing noise relative to training (default 1)")
     parser.add_argument("--masks", type=_names(("lanes", "safe")), default=None,
                         help="comma-separated master masks to drive hrl and rule with: lanes (the paper's), safe (also "

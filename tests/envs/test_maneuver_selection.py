@@ -33,7 +33,7 @@ from hrl_highway.envs.indicators import (
     from_network_input,
     network_input,
 )
-from hrl_highway.envs.maneuver_selection import STAGES, ManeuverSelectionEnv, stand_in_policies
+from hrl_highway.envs.maneuver_selection import MANEUVER_STAGES, ManeuverSelectionEnv, stand_in_policies
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 th.set_num_threads(1)
@@ -334,7 +334,7 @@ def run_folder(tmp_path_factory):
     """A run folder of random A2C pairs for the four stages, and the models."""
     folder = tmp_path_factory.mktemp("run")
     models = {}
-    for s, stage in enumerate(STAGES):
+    for s, stage in enumerate(MANEUVER_STAGES):
         (folder / stage).mkdir()
         for r, role in enumerate(ms.ROLES):
             n_obs, n_actions = ms.stage_spaces(stage, role)
@@ -352,7 +352,7 @@ def stage_obs(stage: str, role: str, n: int, seed: int) -> np.ndarray:
 def test_loaded_networks_act_as_sb3_predict(run_folder):
     folder, models = run_folder
     env = make(maneuver_policies=str(folder), start_lane="right")
-    for stage in STAGES:
+    for stage in MANEUVER_STAGES:
         networks = env.policies[stage]
         assert isinstance(networks, ms.ManeuverNetworks)
         for role in ms.ROLES:
@@ -422,7 +422,7 @@ def test_missing_files_and_folders_are_named(run_folder, tmp_path):
 
 def test_env_with_npz_exports_runs_without_torch(run_folder, tmp_path):
     folder, _ = run_folder
-    for stage in STAGES:
+    for stage in MANEUVER_STAGES:
         (tmp_path / stage).mkdir()
         for role in ms.ROLES:
             NumpyPolicy.from_zip(folder / stage / f"{role}.zip").save_npz(tmp_path / stage / f"{role}.npz")
