@@ -734,11 +734,11 @@ def benchmark_inference(n_inner_steps: int = 20_000, seed: int = 0, torch_thread
             self.action_space = spaces.Discrete(n_actions)
 
     def sb3_pair(lateral: A2C, longitudinal: A2C) -> ManeuverPolicy:
-        def act(observation: dict[str, np.ndarray]) -> np.ndarray:
+        def policy(observation: dict[str, np.ndarray]) -> np.ndarray:
             return np.array([int(lateral.predict(observation["lateral"], deterministic=True)[0]),
                              int(longitudinal.predict(observation["longitudinal"], deterministic=True)[0])])
 
-        return act
+        return policy
 
     def run(policies: Any) -> float:
         env = ManeuverSelectionEnv({"maneuver_policies": policies})

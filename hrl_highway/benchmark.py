@@ -53,7 +53,8 @@ TRAIN_BENCH_STAGES = ("lane_keeping_left", "lane_change_left", "lane_change_righ
 #: layouts of the stage table: one env alone, and a worker's block of envs without and with batched networks
 ENV_LAYOUTS = ("single", "multi", "batched")
 
-Actor = Callable[[Any, Any], np.ndarray]
+#: how ``bench-env`` chooses a block's actions: ``policy(observations, masks) -> actions``, a batch at a time
+BatchPolicy = Callable[[Any, Any], np.ndarray]
 
 
 def steps_per_second(env: gym.Env, steps: int, seed: int = 0) -> float:
@@ -84,8 +85,8 @@ def stage_env(stage_name: str, profile: str = "default") -> tuple[str, dict[str,
     return stage.env_id, stage_env_config(stage, pretrained_folder())
 
 
-def stage_actor(stage_name: str, seed: int) -> Actor:
-    """How ``bench-env`` drives a stage's env: ``actor(observations, masks) -> actions`` for a batch of
+def stage_batch_policy(stage_name: str, seed: int) -> BatchPolicy:
+    """How ``bench-env`` drives a stage's env: ``policy(observations, masks) -> actions`` for a batch of
     observations (a dict of arrays, or an array for the master) and the master's action masks.
 
     :param stage_name: the stage
@@ -117,12 +118,12 @@ def env_throughput(stage_name: str, layout: str, n_envs: int, steps: int, seed: 
     if layout not in ENV_LAYOUTS:
         raise ValueError(f"layout: got {layout!r}, allowed: {', '.join(ENV_LAYOUTS)}")
     env_id, config = stage_env(stage_name, profile)
-    actor = stage_actor(stage_name, seed)
+    policy = stage_batch_policy(stage_name, seed)
     master = stage_name == "master"
     n = 1 if layout == "single" else n_envs
     venv = make_maneuver_vec_env(env_id, n_envs=n, n_workers=1, env_kwargs={"config": config}, seed=seed,
                                  vec_env="batched" if layout == "batched" else "multi")
-    # one BLAS thread, as in an env worker: OpenBLAS would split the actor's batched products over threads whose
+    # one BLAS thread, as in an env worker: OpenBLAS would split the policy's batched products over threads whose
     # spinning then slows the timed steps (measured: a block of 16 lane changes at half the steps/s of one env)
     limit = ThreadpoolController().limit(limits=1, user_api="blas")
     try:
@@ -130,7 +131,7 @@ def env_throughput(stage_name: str, layout: str, n_envs: int, steps: int, seed: 
         elapsed, done_steps, inner, episodes = 0.0, 0, 0, 0
         while done_steps < steps:
             masks = np.array(venv.env_method("action_masks")) if master else None
-            actions = actor(obs, masks)
+            actions = policy(obs, masks)
             start = time.perf_counter()
             obs, _, dones, infos = venv.step(actions)
             elapsed += time.perf_counter() - start

@@ -108,6 +108,11 @@ TRACE_INDICATORS = ("delta", "V", "A", "D_M", "D_LF", "V_LF", "D_LB", "V_LB", "D
 TRACE_COLUMNS = ("policy", "protocol", "task", "t_s", "x_m", "y_m", "lane", "maneuver", "reward", *TRACE_INDICATORS)
 
 
+#: an actor, what an evaluation loop calls each env step: ``actor(observation, env) -> action`` (it may read the env,
+#: e.g. its action masks); a policy, ``policy(observation) -> action``, becomes one through :func:`policy_actor`
+Actor = Callable[[Any, gym.Env], Any]
+
+
 class EvaluationError(FileNotFoundError):
     """Policies or folders an evaluation needs are missing or unusable (the message says how to make them)."""
 
@@ -116,7 +121,7 @@ class EvaluationError(FileNotFoundError):
 def run_episodes(
     env_id: str,
     env_config: dict[str, Any],
-    act: Callable[[Any, gym.Env], Any],
+    actor: Actor,
     episodes: int,
     seed: int = 0,
 ) -> list[dict[str, Any]]:
@@ -124,7 +129,7 @@ def run_episodes(
 
     :param env_id: gymnasium id
     :param env_config: the env's config
-    :param act: ``act(observation, env) -> action``
+    :param actor: ``actor(observation, env) -> action``
     :param episodes: number of episodes
     :param seed: seed of the first episode
     :return: per episode: ``return``, ``length`` (env steps), ``duration_s`` (simulated), ``crashed``,
@@ -137,7 +142,7 @@ def run_episodes(
         obs, _ = env.reset(seed=seed + episode)
         total, length, speeds = 0.0, 0, []
         while True:
-            obs, reward, terminated, truncated, info = env.step(act(obs, env))
+            obs, reward, terminated, truncated, info = env.step(actor(obs, env))
             total += float(reward)
             length += 1
             speeds.append(float(info["speed"]) * 3.6)
@@ -174,23 +179,23 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, float]:
     return summary
 
 
-def policy_actor(policy: Callable[[Any], Any]) -> Callable[[Any, gym.Env], Any]:
+def policy_actor(policy: Callable[[Any], Any]) -> Actor:
     """Adapt ``policy(observation) -> action`` to :func:`run_episodes`."""
     return lambda obs, env: policy(obs)
 
 
-def masked_model_actor(model) -> Callable[[Any, gym.Env], Any]:
+def masked_model_actor(model) -> Actor:
     """Adapt a maskable master (an SB3 model or a :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy`;
     deterministic, with the env's action masks) to :func:`run_episodes`."""
 
-    def act(obs, env):
+    def actor(obs, env):
         masks = env.unwrapped.action_masks()
         if isinstance(model, NumpyPolicy):  # deterministic by construction
             return int(model.predict(obs, action_masks=masks))
         action, _ = model.predict(obs, deterministic=True, action_masks=masks)
         return int(action)
 
-    return act
+    return actor
 
 
 def simulation_env(env: gym.Env):
@@ -360,11 +365,11 @@ def _outcome(info: dict[str, Any], truncated: bool) -> str:
     return "wrong_lane"
 
 
-def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSetting) -> tuple[dict, list[dict]]:
+def drive_task(env: gym.Env, actor: Actor, setting: TaskSetting) -> tuple[dict, list[dict]]:
     """Drive one task to its end; return its ``tasks.csv`` row and (if ``setting.trace``) its trace rows.
 
     :param env: ``ManeuverSelection-v0`` (H-RL) or ``DrivingTask-v0`` (flat), configured for the protocol
-    :param act: ``act(observation, env) -> action``
+    :param actor: ``actor(observation, env) -> action``
     :param setting: the task
     """
     tracer = _Tracer(setting.trace)
@@ -379,7 +384,7 @@ def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSe
     courtesies: list[dict[str, Any]] = []  # of the changes that did not time out
     try:
         while True:
-            obs, reward, terminated, truncated, info = env.step(act(obs, env))
+            obs, reward, terminated, truncated, info = env.step(actor(obs, env))
             decisions += 1
             if not options_env:
                 tracer(sim, "flat", float(reward))
@@ -490,7 +495,7 @@ _CACHE: dict[tuple, Any] = {}
 
 
 def _task_env_and_actor(run_dir: str, policy: str, protocol: str, noise_scale: float,
-                        overrides: dict[str, Any], mask: str | None = None) -> tuple[gym.Env, Callable]:
+                        overrides: dict[str, Any], mask: str | None = None) -> tuple[gym.Env, Actor]:
     key = ("task", run_dir, policy, protocol, noise_scale, json.dumps(overrides, sort_keys=True), mask)
     if key not in _CACHE:
         folder = Path(run_dir)

@@ -64,15 +64,13 @@ from hrl_highway.envs.maneuver_selection import (
 from hrl_highway.envs.road import LANE_NAMES, LEFT
 from hrl_highway.evaluation import (
     PROTOCOLS,
+    Actor,
     check_stages,
     check_writable,
     load_pair,
     simulation_env,
     stage_env_config,
 )
-
-#: ``act(observation, env) -> action``, as :func:`hrl_highway.evaluation.run_episodes` takes it
-Actor = Callable[[Any, gym.Env], Any]
 
 #: policies the ``video`` command records: env id and the stages whose models it needs
 POLICIES: dict[str, tuple[str, tuple[str, ...]]] = {
@@ -295,9 +293,9 @@ def open_writer(path: str | os.PathLike, fps: float):
     )
 
 
-def record_episode(env: gym.Env, act: Actor, path: str | os.PathLike, fps: float = 40.0,
+def record_episode(env: gym.Env, actor: Actor, path: str | os.PathLike, fps: float = 40.0,
                    seed: int | None = None, title: str = "") -> VideoInfo:
-    """Run one episode of ``env`` with ``act`` and write every 40 Hz frame of it to an MP4 file.
+    """Run one episode of ``env`` with ``actor`` and write every 40 Hz frame of it to an MP4 file.
 
     The frame of the state after each simulation step is written (an episode of ``n`` steps gives
     ``n`` frames), with the info panel of :func:`draw_panel` below the env's view, whose own status line is off
@@ -306,7 +304,7 @@ def record_episode(env: gym.Env, act: Actor, path: str | os.PathLike, fps: float
     file of that name); on an error the temporary file is removed.
 
     :param env: an env of this project made with ``render_mode="rgb_array"`` (wrappers allowed)
-    :param act: ``act(observation, env) -> action``
+    :param actor: ``actor(observation, env) -> action``
     :param path: the MP4 file to write (its folder must exist)
     :param fps: frame rate of the file; 40 plays in real time
     :param seed: seed of the episode's reset
@@ -353,7 +351,7 @@ def record_episode(env: gym.Env, act: Actor, path: str | os.PathLike, fps: float
         terminated = truncated = False
         info: dict[str, Any] = {}
         while not (terminated or truncated):
-            action = act(obs, env)
+            action = actor(obs, env)
             if master:
                 mask = unwrapped.action_masks()
                 choice = int(np.asarray(action).reshape(-1)[0])
@@ -492,7 +490,7 @@ def make_videos(policy: str = "hrl", run_dir: Path | None = None, stand_ins: boo
         shipped = run_dir is None
         run_dir = pretrained_folder() if shipped else Path(run_dir)
         check_policies(run_dir, policy, shipped=shipped)
-    env_id, config, act, title = build_episode(policy, run_dir, protocol)
+    env_id, config, actor, title = build_episode(policy, run_dir, protocol)
     try:
         import imageio_ffmpeg
 
@@ -509,7 +507,7 @@ def make_videos(policy: str = "hrl", run_dir: Path | None = None, stand_ins: boo
     try:
         for episode in range(episodes):
             episode_seed = seed + episode
-            written.append(record_episode(env, act, out / f"{name}_seed{episode_seed}.mp4", fps=fps,
+            written.append(record_episode(env, actor, out / f"{name}_seed{episode_seed}.mp4", fps=fps,
                                           seed=episode_seed, title=f"{title}, seed {episode_seed}"))
     finally:
         env.close()
