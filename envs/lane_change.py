@@ -22,6 +22,7 @@ from collections.abc import Generator
 from pathlib import Path
 from typing import Any
 
+from hrl_highway.agents.policy_store import ManeuverNetworks, load_network, pretrained_folder
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.controllers import LaneKeepingController
 from hrl_highway.envs.highway import IndicatorObservation, TwoLaneHighwayEnv
@@ -111,8 +112,6 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         cached = getattr(self, "_handover_cache", None)
         if cached is not None and cached[0] == value:
             return cached[1]
-        from hrl_highway.envs.maneuver_selection import ManeuverNetworks, load_network, pretrained_folder
-
         target = LANE_NAMES[self.TARGET_LANE]
         stage = f"lane_keeping_{target}"
         folder = Path(value) if value is not None else pretrained_folder()

@@ -95,7 +95,7 @@ def stage_batch_policy(stage_name: str, seed: int) -> BatchPolicy:
     if stage_name == "master":
         rng = np.random.default_rng(seed)
         return lambda obs, masks: np.array([rng.choice(np.flatnonzero(m)) for m in masks])
-    from hrl_highway.envs.maneuver_selection import load_network, pretrained_folder
+    from hrl_highway.agents.policy_store import load_network, pretrained_folder
 
     lateral, longitudinal = (load_network(pretrained_folder(), stage_name, role)[0] for role in ("lateral", "longitudinal"))
     return lambda obs, masks: np.stack([lateral.predict(obs["lateral"]), longitudinal.predict(obs["longitudinal"])], 1)

@@ -57,7 +57,7 @@ from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 from hrl_highway.failures import COURTESY_KEYS, FAILURES, classify_failure, failure_counts, failure_table_rows
-from hrl_highway.run_folder import display_path, write_atomic
+from hrl_highway.run_folder import display_path, git_revision, write_atomic
 from hrl_highway.stats import mean_ci95
 
 #: start and destination of each protocol (DrivingTask config keys)
@@ -285,9 +285,9 @@ def check_writable(out: Path, error: type[Exception] = EvaluationError) -> None:
 
 def load_pair(run_dir: Path, stage: str):
     """A stage's two networks (a maneuver's or the flat baseline's) as a
-    :class:`~hrl_highway.envs.maneuver_selection.ManeuverNetworks`, by
-    :func:`~hrl_highway.envs.maneuver_selection.load_network` (spaces checked against the stage's env)."""
-    from hrl_highway.envs.maneuver_selection import ManeuverNetworks, load_network
+    :class:`~hrl_highway.agents.policy_store.ManeuverNetworks`, by
+    :func:`~hrl_highway.agents.policy_store.load_network` (spaces checked against the stage's env)."""
+    from hrl_highway.agents.policy_store import ManeuverNetworks, load_network
 
     return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in ("lateral", "longitudinal")))
 
@@ -735,7 +735,6 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     :raises EvaluationError: a needed stage is missing, ``out`` is not writable, an unknown name
     """
     from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, pretrained_folder
-    from hrl_highway.pipeline import git_revision
 
     for name, values, allowed in (("protocol", protocols, PROTOCOLS), ("policy", policies, TASK_POLICIES),
                                   ("maneuver", maneuvers, MANEUVER_EVALUATIONS),

@@ -31,7 +31,6 @@ import hashlib
 import os
 import shlex
 import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -42,8 +41,8 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from tqdm.auto import tqdm
 
 from hrl_highway.agents import ManeuverA2C, NumpyPolicy
+from hrl_highway.agents.policy_store import ManeuverNetworks
 from hrl_highway.config import STAGES, PipelineConfig, StageConfig, learner_defaults
-from hrl_highway.envs.maneuver_selection import ManeuverNetworks
 from hrl_highway.evaluation import (
     layout_table,
     masked_model_actor,
@@ -57,6 +56,7 @@ from hrl_highway.run_folder import (
     check_run_dir,
     copy_folder,
     crash_point,
+    git_revision,
     read_json,
     replace_folder,
     temporary_name,
@@ -81,19 +81,6 @@ class StageError(RuntimeError):
 
 
 # ---------------------------------------------------------------------- files
-def git_revision() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, cwd=Path(__file__).parent
-        )
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain"], capture_output=True, text=True, timeout=10, cwd=Path(__file__).parent
-        )
-        return out.stdout.strip() + (" (with uncommitted changes)" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def is_done(run_dir: Path, stage: str) -> bool:
     return (run_dir / stage / DONE).is_file()
 

@@ -9,6 +9,8 @@ temporary names that the next writer recognises and removes:
 - :class:`RunFolderLock` is an OS-level lock (``fcntl.flock``) on ``<run folder>/.lock``, released
   by the kernel when its process dies; a second writer refuses at once, naming the holder. Readers
   (``eval``, ``report``) take no lock.
+
+It also holds what a run folder records about its origin (:func:`git_revision`), for training and evaluation alike.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import fcntl
 import json
 import os
 import shutil
+import subprocess
 from pathlib import Path
 from typing import Any
 
@@ -204,3 +207,17 @@ def display_path(path: str | os.PathLike) -> str:
         with contextlib.suppress(ValueError):
             return str(path.resolve().relative_to(Path.cwd().resolve()))
     return str(path)
+
+
+def git_revision() -> str:
+    """The checkout's commit (``git rev-parse HEAD``), noting uncommitted changes; ``"unknown"`` outside git."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, cwd=Path(__file__).parent
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain"], capture_output=True, text=True, timeout=10, cwd=Path(__file__).parent
+        )
+        return out.stdout.strip() + (" (with uncommitted changes)" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"

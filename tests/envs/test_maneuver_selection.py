@@ -20,7 +20,9 @@ from stable_baselines3 import A2C
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import hrl_highway.envs  # noqa: F401  (registration)
+from hrl_highway.agents import policy_store as store
 from hrl_highway.agents.numpy_policy import NumpyPolicy
+from hrl_highway.agents.policy_store import MANEUVER_STAGES
 from hrl_highway.envs import maneuver_selection as ms
 from hrl_highway.envs.controllers import LaneChangeController
 from hrl_highway.envs.indicators import (
@@ -33,7 +35,7 @@ from hrl_highway.envs.indicators import (
     from_network_input,
     network_input,
 )
-from hrl_highway.envs.maneuver_selection import MANEUVER_STAGES, ManeuverSelectionEnv, stand_in_policies
+from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, stand_in_policies
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 th.set_num_threads(1)
@@ -301,7 +303,7 @@ def test_missing_shipped_policies_explain_how_to_get_them(tmp_path, monkeypatch)
 def test_pretrained_folder_is_inside_the_installed_package():
     import hrl_highway
 
-    assert ms.pretrained_folder() == Path(hrl_highway.__file__).parent / "pretrained"
+    assert store.pretrained_folder() == Path(hrl_highway.__file__).parent / "pretrained"
 
 
 # ---------------------------------------------------------------------- trained networks (random here)
@@ -336,8 +338,8 @@ def run_folder(tmp_path_factory):
     models = {}
     for s, stage in enumerate(MANEUVER_STAGES):
         (folder / stage).mkdir()
-        for r, role in enumerate(ms.ROLES):
-            n_obs, n_actions = ms.stage_spaces(stage, role)
+        for r, role in enumerate(store.ROLES):
+            n_obs, n_actions = store.stage_spaces(stage, role)
             models[stage, role] = random_model(n_obs, n_actions, seed=10 * s + r)
             models[stage, role].save(folder / stage / f"{role}.zip")
     return folder, models
@@ -345,7 +347,7 @@ def run_folder(tmp_path_factory):
 
 def stage_obs(stage: str, role: str, n: int, seed: int) -> np.ndarray:
     """Random observations of the stage network's size, O(1) so that random networks vary their actions."""
-    n_obs, _ = ms.stage_spaces(stage, role)
+    n_obs, _ = store.stage_spaces(stage, role)
     return (3.0 * np.random.default_rng(seed).standard_normal((n, n_obs))).astype(np.float32)
 
 
@@ -354,8 +356,8 @@ def test_loaded_networks_act_as_sb3_predict(run_folder):
     env = make(maneuver_policies=str(folder), start_lane="right")
     for stage in MANEUVER_STAGES:
         networks = env.policies[stage]
-        assert isinstance(networks, ms.ManeuverNetworks)
-        for role in ms.ROLES:
+        assert isinstance(networks, store.ManeuverNetworks)
+        for role in store.ROLES:
             assert networks.files[role] == folder / stage / f"{role}.zip"
             obs = stage_obs(stage, role, 500, seed=len(stage) + len(role))
             expected, _ = models[stage, role].predict(obs, deterministic=True)
@@ -424,7 +426,7 @@ def test_env_with_npz_exports_runs_without_torch(run_folder, tmp_path):
     folder, _ = run_folder
     for stage in MANEUVER_STAGES:
         (tmp_path / stage).mkdir()
-        for role in ms.ROLES:
+        for role in store.ROLES:
             NumpyPolicy.from_zip(folder / stage / f"{role}.zip").save_npz(tmp_path / stage / f"{role}.npz")
     code = textwrap.dedent(
         f"""

@@ -7,17 +7,17 @@ import numpy as np
 import pytest
 
 import hrl_highway.envs  # noqa: F401  (registration)
+from hrl_highway.agents.policy_store import (
+    ManeuverNetworks,
+    load_maneuver_policies,
+    load_network,
+    pretrained_folder,
+)
 from hrl_highway.agents.vec_env import (
     MultiEnvSubprocVecEnv,
     _requests_env,
     make_maneuver_vec_env,
     prepare_steps,
-)
-from hrl_highway.envs.maneuver_selection import (
-    ManeuverNetworks,
-    load_maneuver_policies,
-    load_network,
-    pretrained_folder,
 )
 from hrl_highway.envs.policy_requests import PolicyRequest, drive, drive_lockstep
 

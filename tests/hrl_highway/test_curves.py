@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from hrl_highway import curves
+from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.cli import main
 from hrl_highway.curves import (
     DONE_FILE,
@@ -28,7 +29,6 @@ from hrl_highway.curves import (
     resolve_handover,
     run_curves,
 )
-from hrl_highway.envs.maneuver_selection import pretrained_folder
 
 #: A tiny experiment: 5 updates per epoch, 2 epochs, 30-step episodes, in this process
 TINY = dict(seeds=2, epochs=2, settings=(2, 1), updates_per_epoch=5, vec_env="dummy", env_config={"duration": 30},

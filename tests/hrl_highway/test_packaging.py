@@ -174,7 +174,7 @@ import json
 import hrl_highway
 from hrl_highway.config import available_profiles, load_config, profiles_dir
 from hrl_highway.envs import indicators
-from hrl_highway.envs.maneuver_selection import pretrained_folder
+from hrl_highway.agents.policy_store import pretrained_folder
 config = load_config("smoke")
 print(json.dumps({"package": hrl_highway.__file__, "profiles_dir": str(profiles_dir()),
                   "profiles": available_profiles(), "smoke_source": config.source,

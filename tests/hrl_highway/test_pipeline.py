@@ -347,7 +347,7 @@ def test_the_master_learns_with_one_torch_thread_even_in_a_process_of_its_own(sm
 
 
 def test_lane_change_env_hands_over_to_the_runs_driving_in_lane_networks(smoke_run):
-    from hrl_highway.envs.maneuver_selection import ManeuverNetworks
+    from hrl_highway.agents.policy_store import ManeuverNetworks
 
     env = gym.make("hrl_highway/LaneChangeRight-v0", config={"handover_policy": str(smoke_run)})
     env.reset(seed=0)

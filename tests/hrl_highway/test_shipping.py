@@ -53,7 +53,7 @@ def test_export_refuses_an_unfinished_run(tmp_path):
 
 def test_shipped_maneuver_networks_have_torch_free_exports_that_act_alike(smoke_run, tmp_path):
     from hrl_highway.agents import NumpyPolicy
-    from hrl_highway.envs.maneuver_selection import load_network
+    from hrl_highway.agents.policy_store import load_network
 
     destination = export_run(smoke_run, tmp_path / "pretrained")
     rng = np.random.default_rng(0)
@@ -74,12 +74,12 @@ def test_the_shipped_folder_uses_its_exports_whatever_the_file_times(smoke_run, 
     (a run folder still falls back to a zip newer than its export)."""
     import os
 
-    import hrl_highway.envs.maneuver_selection as ms
+    import hrl_highway.agents.policy_store as store
 
     destination = export_run(smoke_run, tmp_path / "pretrained")
     zip_file = destination / "lane_keeping_left" / "lateral.zip"
     later = zip_file.stat().st_mtime + 100
     os.utime(zip_file, (later, later))
-    assert ms.load_network(destination, "lane_keeping_left", "lateral")[1].suffix == ".zip"  # a run folder
-    monkeypatch.setattr(ms, "pretrained_folder", lambda: destination)
-    assert ms.load_network(destination, "lane_keeping_left", "lateral")[1].suffix == ".npz"
+    assert store.load_network(destination, "lane_keeping_left", "lateral")[1].suffix == ".zip"  # a run folder
+    monkeypatch.setattr(store, "pretrained_folder", lambda: destination)
+    assert store.load_network(destination, "lane_keeping_left", "lateral")[1].suffix == ".npz"

@@ -1,0 +1,201 @@
+"""The policy store: the frozen maneuver networks of a run folder, or of the shipped policies, as numpy policies.
+
+A run folder (``hrl-highway train-all``'s ``runs/``, or the shipped ``hrl_highway/pretrained/``) has one
+sub-folder per stage holding ``lateral.zip`` and ``longitudinal.zip`` (plain SB3 ``A2C`` files, as
+:class:`~hrl_highway.agents.maneuver_a2c.ManeuverA2C` saves them) and, beside them, ``lateral.npz`` /
+``longitudinal.npz`` exports of :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy`, used instead when they are
+not older than the zip. :func:`load_network` loads and checks one network, :func:`load_maneuver_policies` the four
+maneuver stages' pairs as :class:`ManeuverNetworks`, policies ``observation dict -> [steer, accel]`` run by
+numpy (no torch per step, nor at all with ``.npz`` exports).
+
+The scenarios take policies as callables; two of their config keys also take a run folder, or ``None`` for the
+shipped policies (``ManeuverSelection-v0``'s ``maneuver_policies``, the lane changes' ``handover_policy``),
+which they resolve here: a gymnasium env made in a subprocess worker gets only its config.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from hrl_highway.agents.numpy_policy import NumpyPolicy, StackedPolicies
+from hrl_highway.envs.highway import N_ACCELERATION, N_STEERING
+from hrl_highway.envs.indicators import SUBSETS
+
+#: maneuver-policy stages: driving in lane on each lane, lane change into each lane
+MANEUVER_STAGES = ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right")
+#: indicator subsets (:data:`~hrl_highway.envs.indicators.SUBSETS` keys) the lateral and the
+#: longitudinal network of each stage observe
+STAGE_SUBSETS: dict[str, tuple[str, str]] = {
+    "lane_keeping_left": ("lk_left_sp", "lk_left_ap"),
+    "lane_keeping_right": ("lk_right_sp", "lk_right_ap"),
+    "lane_change_left": ("lane_change_left", "lane_change_left"),
+    "lane_change_right": ("lane_change_right", "lane_change_right"),
+}
+ROLES = ("lateral", "longitudinal")
+#: number of actions of each role's network: steering-increment and acceleration-increment indices
+ROLE_ACTIONS = {"lateral": N_STEERING, "longitudinal": N_ACCELERATION}
+
+
+class ManeuverNetworks:
+    """The frozen SP-Net and AP-Net of one stage as a policy: observation dict -> ``[steer, accel]``.
+
+    Networks of the same hidden sizes (the paper's) are evaluated together, one stacked matrix product per layer
+    (:class:`~hrl_highway.agents.numpy_policy.StackedPolicies`).
+
+    :param lateral: the SP-Net, on ``observation["lateral"]``, answering the steering-increment index
+    :param longitudinal: the AP-Net, on ``observation["longitudinal"]``, answering the acceleration-increment index
+    :param files: where each network was loaded from (for messages and inspection)
+    """
+
+    def __init__(self, lateral: NumpyPolicy, longitudinal: NumpyPolicy, files: dict[str, Path] | None = None) -> None:
+        self.lateral = lateral
+        self.longitudinal = longitudinal
+        self.files = dict(files or {})
+        self._stacked = _stacked_pair(lateral, longitudinal)
+
+    def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        if self._stacked is not None:
+            return self._stacked.predict([observation["lateral"][None], observation["longitudinal"][None]])[:, 0]
+        return np.array(
+            [int(self.lateral.predict(observation["lateral"])), int(self.longitudinal.predict(observation["longitudinal"]))],
+            dtype=np.int64,
+        )
+
+    @property
+    def batch_key(self) -> tuple[int, int]:
+        """The two networks' identities: pairs of the same networks (shared by :func:`load_network`'s cache) batch
+        together (:func:`~hrl_highway.envs.policy_requests.drive_lockstep`)."""
+        return id(self.lateral), id(self.longitudinal)
+
+    def predict_batch(self, observations: Sequence[dict[str, np.ndarray]]) -> np.ndarray:
+        """``[steer, accel]`` for each observation dict, one forward pass per network: ``(len(observations), 2)``,
+        row ``i`` equal to ``self(observations[i])``.
+
+        :param observations: observation dicts with ``"lateral"`` and ``"longitudinal"`` arrays
+        """
+        lateral = np.stack([o["lateral"] for o in observations])
+        longitudinal = np.stack([o["longitudinal"] for o in observations])
+        if self._stacked is not None:
+            return self._stacked.predict([lateral, longitudinal]).T
+        return np.stack([self.lateral.predict(lateral), self.longitudinal.predict(longitudinal)], axis=1)
+
+
+#: the stacked evaluation of each pair of networks (:class:`StackedPolicies`), shared by the pairs of a process
+_STACKED_PAIRS: dict[tuple[int, int], StackedPolicies] = {}
+
+
+def _stacked_pair(lateral: NumpyPolicy, longitudinal: NumpyPolicy) -> StackedPolicies | None:
+    """Both networks as one :class:`StackedPolicies` (one matrix product per layer for the two), or ``None`` if their
+    shapes differ; made once per pair of network objects."""
+    key = (id(lateral), id(longitudinal))
+    if key not in _STACKED_PAIRS:
+        if StackedPolicies.incompatibility([lateral, longitudinal]):
+            return None
+        _STACKED_PAIRS[key] = StackedPolicies([lateral, longitudinal])  # holds both: their ids stay theirs
+    return _STACKED_PAIRS[key]
+
+
+#: the subsets of every stage whose networks :func:`load_network` loads: the maneuvers and the flat baseline
+NETWORK_SUBSETS: dict[str, tuple[str, str]] = {**STAGE_SUBSETS, "flat": ("master", "master")}
+
+
+def stage_spaces(stage: str, role: str) -> tuple[int, int]:
+    """``(observation size, number of actions)`` the ``role`` network of ``stage`` must have."""
+    subset = NETWORK_SUBSETS[stage][ROLES.index(role)]
+    return len(SUBSETS[subset]), ROLE_ACTIONS[role]
+
+
+def _describe(policy: NumpyPolicy) -> tuple[str, str]:
+    obs = f"Box(shape={policy.obs_shape})"
+    if policy.discrete:
+        return obs, f"Discrete({int(policy.nvec[0])})"
+    return obs, f"MultiDiscrete({policy.nvec.tolist()})"
+
+
+def load_network(folder: str | os.PathLike, stage: str, role: str) -> tuple[NumpyPolicy, Path]:
+    """Load and check the ``role`` network of ``stage`` from a run folder.
+
+    ``<folder>/<stage>/<role>.npz`` (a :meth:`NumpyPolicy.save_npz` export, loaded without torch) is used
+    when it exists and is not older than ``<role>.zip`` (always, in the shipped ``hrl_highway/pretrained/``);
+    otherwise ``<role>.zip`` (an SB3 file) is read once with :meth:`NumpyPolicy.from_zip`.
+
+    :param folder: the run folder
+    :param stage: a key of :data:`NETWORK_SUBSETS` (one of :data:`MANEUVER_STAGES`, or ``"flat"``)
+    :param role: ``"lateral"`` or ``"longitudinal"``
+    :return: the policy and the file it came from
+    :raises FileNotFoundError: naming the file when neither exists
+    :raises ValueError: naming both spaces and the file when the network does not fit the stage
+    """
+    base = Path(folder) / stage
+    zip_file, npz_file = base / f"{role}.zip", base / f"{role}.npz"
+    # the shipped folder is only written by export-pretrained (both files together), and a git checkout
+    # does not keep modification times: there the export is always the one to use
+    shipped = Path(folder).resolve() == pretrained_folder().resolve()
+    use_npz = npz_file.is_file() and (
+        shipped or not zip_file.is_file() or npz_file.stat().st_mtime >= zip_file.stat().st_mtime
+    )
+    if use_npz:
+        path = npz_file
+    elif zip_file.is_file():
+        path = zip_file
+    else:
+        raise FileNotFoundError(
+            f"maneuver policy file {zip_file} not found (nor {npz_file.name} beside it): the {role} network "
+            f"of stage {stage!r} is expected there"
+        )
+    stat = path.stat()
+    cache_key = (str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    policy = _LOADED_NETWORKS.get(cache_key)
+    if policy is None:
+        try:
+            policy = NumpyPolicy.load_npz(path) if use_npz else NumpyPolicy.from_zip(path)
+        except (ValueError, KeyError, OSError) as error:
+            raise ValueError(f"cannot load the {role} network of stage {stage!r} from {path}: {error}") from error
+    n_obs, n_actions = stage_spaces(stage, role)
+    if policy.obs_shape != (n_obs,) or not policy.discrete or int(policy.nvec[0]) != n_actions:
+        got_obs, got_action = _describe(policy)
+        raise ValueError(
+            f"{path}: the {role} network of stage {stage!r} must take Box(shape=({n_obs},)) and output "
+            f"Discrete({n_actions}), but this model takes {got_obs} and outputs {got_action}"
+        )
+    _LOADED_NETWORKS[cache_key] = policy
+    return policy, path
+
+
+#: networks loaded in this process, by (file, modification time, size): the envs of a worker share one object per
+#: file, so that their requests batch together (:class:`ManeuverNetworks.batch_key`); a rewritten file is reloaded
+_LOADED_NETWORKS: dict[tuple[str, int, int], NumpyPolicy] = {}
+
+
+def load_maneuver_policies(folder: str | os.PathLike) -> dict[str, ManeuverNetworks]:
+    """All four stages' networks from a run folder (see :func:`load_network`).
+
+    :param folder: folder with the sub-folders of :data:`MANEUVER_STAGES`
+    :return: stage -> :class:`ManeuverNetworks`
+    :raises FileNotFoundError: naming the missing folder or file
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"maneuver policy folder {folder} not found (expected sub-folders {list(MANEUVER_STAGES)})")
+    policies = {}
+    for stage in MANEUVER_STAGES:
+        if not (folder / stage).is_dir():
+            raise FileNotFoundError(
+                f"maneuver policy folder {folder / stage} not found: stage {stage!r} needs lateral.zip and "
+                f"longitudinal.zip there"
+            )
+        loaded = {role: load_network(folder, stage, role) for role in ROLES}
+        policies[stage] = ManeuverNetworks(
+            loaded["lateral"][0], loaded["longitudinal"][0], {role: loaded[role][1] for role in ROLES}
+        )
+    return policies
+
+
+def pretrained_folder() -> Path:
+    """The shipped policies' folder inside the installed package, ``hrl_highway/pretrained``."""
+    return Path(str(resources.files("hrl_highway") / "pretrained"))
