@@ -32,6 +32,12 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 import hrl_highway.envs  # noqa: F401  (registration)
+from hrl_highway.agents.benchmark import _timed_learn
+from hrl_highway.agents.maneuver_a2c import ManeuverA2C, paper_policy_kwargs
+from hrl_highway.agents.policy_store import load_network, pretrained_folder
+from hrl_highway.agents.vec_env import make_maneuver_vec_env
+from hrl_highway.config import load_config
+from hrl_highway.pipeline import learner_kwargs, master_class, stage_env_config
 
 SCENARIO_IDS = (
     "hrl_highway/LaneKeeping-v0",
@@ -77,10 +83,6 @@ def stage_env(stage_name: str, profile: str = "default") -> tuple[str, dict[str,
     :param profile: the profile whose env config is used
     :return: ``(env_id, config)``
     """
-    from hrl_highway.config import load_config
-    from hrl_highway.envs.maneuver_selection import pretrained_folder
-    from hrl_highway.pipeline import stage_env_config
-
     stage = load_config(profile).stages[stage_name]
     return stage.env_id, stage_env_config(stage, pretrained_folder())
 
@@ -95,7 +97,6 @@ def stage_batch_policy(stage_name: str, seed: int) -> BatchPolicy:
     if stage_name == "master":
         rng = np.random.default_rng(seed)
         return lambda obs, masks: np.array([rng.choice(np.flatnonzero(m)) for m in masks])
-    from hrl_highway.agents.policy_store import load_network, pretrained_folder
 
     lateral, longitudinal = (load_network(pretrained_folder(), stage_name, role)[0] for role in ("lateral", "longitudinal"))
     return lambda obs, masks: np.stack([lateral.predict(obs["lateral"]), longitudinal.predict(obs["longitudinal"])], 1)
@@ -113,8 +114,6 @@ def env_throughput(stage_name: str, layout: str, n_envs: int, steps: int, seed: 
     :param profile: the profile whose env config is used
     :return: ``steps_per_s``, ``inner_steps_per_s`` (= ``steps_per_s`` but for the master) and ``episodes``
     """
-    from hrl_highway.agents.vec_env import make_maneuver_vec_env
-
     if layout not in ENV_LAYOUTS:
         raise ValueError(f"layout: got {layout!r}, allowed: {', '.join(ENV_LAYOUTS)}")
     env_id, config = stage_env(stage_name, profile)
@@ -248,12 +247,6 @@ def training_throughput(stage_name: str, layout: str, total_timesteps: int, warm
     import torch as th
     from stable_baselines3 import A2C
 
-    from hrl_highway.agents.benchmark import _timed_learn
-    from hrl_highway.agents.maneuver_a2c import ManeuverA2C, paper_policy_kwargs
-    from hrl_highway.agents.vec_env import make_maneuver_vec_env
-    from hrl_highway.config import load_config
-    from hrl_highway.pipeline import learner_kwargs, master_class
-
     th.set_num_threads(1)
     stage = load_config(profile).stages[stage_name]
     env_id, config = stage_env(stage_name, profile)
@@ -263,8 +256,6 @@ def training_throughput(stage_name: str, layout: str, total_timesteps: int, warm
         if start == "shipped":
             if stage.learner != "maneuver_a2c":
                 raise ValueError(f"start: 'shipped' is for the maneuver stages, not {stage_name!r}")
-            from hrl_highway.envs.maneuver_selection import pretrained_folder
-
             learner = ManeuverA2C.load(pretrained_folder() / stage_name, env=venv, seed=seed)
             return {"learner_fps": _timed_learn(learner, total_timesteps, warmup_timesteps), "a2c_fps": float("nan"),
                     "ratio": float("nan")}

@@ -20,6 +20,19 @@ import shlex
 import sys
 from pathlib import Path
 
+from hrl_highway import __version__, benchmark
+from hrl_highway.agents.vec_env import VEC_ENV_LAYOUTS
+from hrl_highway.config import STAGES, available_profiles, load_config, profiles_dir
+from hrl_highway.curves import add_curves_parser
+from hrl_highway.evaluation import add_eval_parser, add_noise_parser, terminal_width
+from hrl_highway.pipeline import summary_table, train_all, train_stage
+from hrl_highway.report import add_report_parser
+from hrl_highway.run_folder import display_path
+from hrl_highway.shipping import export_run
+from hrl_highway.sweep import add_sweep_parser
+from hrl_highway.tune import add_tune_parser
+from hrl_highway.video import add_video_parser
+
 
 def _pipeline_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", default="default",
@@ -35,23 +48,16 @@ def _pipeline_args(parser: argparse.ArgumentParser) -> None:
 
 
 def _load_config(args: argparse.Namespace):
-    from hrl_highway.config import load_config
-
     return load_config(args.profile, overrides=args.overrides, seed=args.seed)
 
 
 def _train_all(args: argparse.Namespace) -> int:
-    from hrl_highway.pipeline import train_all
-
     train_all(_load_config(args), args.run_dir, force=args.force, progress=not args.no_progress,
               command=args.command_line)
     return 0
 
 
 def _train(args: argparse.Namespace) -> int:
-    from hrl_highway.evaluation import terminal_width
-    from hrl_highway.pipeline import summary_table, train_stage
-
     config = _load_config(args)
     record = train_stage(config.stages[args.stage], config, args.run_dir, force=args.force,
                          progress=not args.no_progress, command=args.command_line)
@@ -60,36 +66,25 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _export_pretrained(args: argparse.Namespace) -> int:
-    from hrl_highway.shipping import export_run
-
     print(export_run(args.run_dir))
     return 0
 
 
 def _bench_env(args: argparse.Namespace) -> int:
-    from hrl_highway.benchmark import run
-
-    run(steps=args.steps, stock_steps=args.stock_steps, noise_scale=args.noise_scale, stage_steps=args.stage_steps,
-        master_decisions=args.master_decisions, n_envs=args.n_envs, stages=args.stages)
+    benchmark.run(steps=args.steps, stock_steps=args.stock_steps, noise_scale=args.noise_scale,
+                  stage_steps=args.stage_steps, master_decisions=args.master_decisions, n_envs=args.n_envs,
+                  stages=args.stages)
     return 0
 
 
 def _bench_train(args: argparse.Namespace) -> int:
-    from hrl_highway.benchmark import run_training
-
-    run_training(stages=args.stages, layouts=args.layouts, total_timesteps=args.timesteps,
-                 master_timesteps=args.master_timesteps, shipped_start=not args.no_shipped_start,
-                 n_workers=args.n_workers)
+    benchmark.run_training(stages=args.stages, layouts=args.layouts, total_timesteps=args.timesteps,
+                           master_timesteps=args.master_timesteps, shipped_start=not args.no_shipped_start,
+                           n_workers=args.n_workers)
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from hrl_highway import __version__
-    from hrl_highway.agents.vec_env import VEC_ENV_LAYOUTS
-    from hrl_highway.benchmark import BENCH_STAGES, TRAIN_BENCH_STAGES
-    from hrl_highway.config import STAGES, available_profiles, profiles_dir
-    from hrl_highway.run_folder import display_path
-
     profiles = ", ".join(available_profiles()) or "none found"
     parser = argparse.ArgumentParser(
         prog="hrl-highway", description="Hierarchical RL for highway driving decisions.",
@@ -116,13 +111,15 @@ def build_parser() -> argparse.ArgumentParser:
                        help="learner steps per training env and layout (default 4000)")
     bench.add_argument("--master-decisions", type=int, default=400, help="master decisions per layout (default 400)")
     bench.add_argument("--n-envs", type=int, default=16, help="envs of a worker's block (default 16)")
-    bench.add_argument("--stages", nargs="+", default=list(BENCH_STAGES), choices=list(BENCH_STAGES),
+    bench.add_argument("--stages", nargs="+", default=list(benchmark.BENCH_STAGES),
+                       choices=list(benchmark.BENCH_STAGES),
                        help="training envs to measure (default: all)")
     bench.set_defaults(func=_bench_env)
     bench_train = commands.add_parser("bench-train", help="training throughput of each stage's learner beside plain "
                                                           "SB3 A2C on the same vec env")
-    bench_train.add_argument("--stages", nargs="+", default=list(TRAIN_BENCH_STAGES), choices=list(BENCH_STAGES),
-                             help=f"stages (default: {' '.join(TRAIN_BENCH_STAGES)})")
+    bench_train.add_argument("--stages", nargs="+", default=list(benchmark.TRAIN_BENCH_STAGES),
+                             choices=list(benchmark.BENCH_STAGES),
+                             help=f"stages (default: {' '.join(benchmark.TRAIN_BENCH_STAGES)})")
     bench_train.add_argument("--layouts", nargs="+", default=["multi", "batched"], choices=list(VEC_ENV_LAYOUTS),
                              help="vec-env layouts (default: multi batched)")
     bench_train.add_argument("--timesteps", type=int, default=16_000,
@@ -134,12 +131,6 @@ def build_parser() -> argparse.ArgumentParser:
     bench_train.add_argument("--no-shipped-start", action="store_true",
                              help="skip the lane changes continuing from their shipped networks (late training's load)")
     bench_train.set_defaults(func=_bench_train)
-    from hrl_highway.curves import add_curves_parser
-    from hrl_highway.evaluation import add_eval_parser, add_noise_parser
-    from hrl_highway.report import add_report_parser
-    from hrl_highway.sweep import add_sweep_parser
-    from hrl_highway.tune import add_tune_parser
-    from hrl_highway.video import add_video_parser
 
     for add in (add_eval_parser, add_noise_parser, add_video_parser, add_curves_parser, add_report_parser,
                 add_tune_parser, add_sweep_parser):

@@ -35,8 +35,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import yaml
 
+import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.envs import validation as check
 from hrl_highway.run_folder import display_path
 
@@ -314,6 +316,7 @@ def _short(value: Any, limit: int = 80) -> str:
 
 
 def _learner_class(learner: str) -> type:
+    # deferred: torch and SB3 only when a profile's hyperparameters are checked, not on import (curves, the report)
     from hrl_highway.agents import ManeuverA2C
     from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
 
@@ -340,7 +343,7 @@ def _per_learner_parameters() -> dict[str, inspect.Parameter]:
     """The ``A2C`` arguments allowed in ``lateral_kwargs`` / ``longitudinal_kwargs`` of ``ManeuverA2C``."""
     from stable_baselines3 import A2C
 
-    from hrl_highway.agents import ManeuverA2C
+    from hrl_highway.agents import ManeuverA2C  # deferred as in _learner_class
 
     return _constructor_parameters(A2C, _NOT_HYPERPARAMS | _NOT_PER_LEARNER | set(ManeuverA2C.common_learner_args))
 
@@ -426,10 +429,6 @@ def _check_hyperparams(label: str, keys: str, learner: str, hyperparams: Mapping
 
 
 def _env_class(env_id: str) -> type:
-    import gymnasium as gym
-
-    import hrl_highway.envs  # noqa: F401  (registration)
-
     module, name = gym.spec(env_id).entry_point.split(":")
     return getattr(__import__(module, fromlist=[name]), name)
 

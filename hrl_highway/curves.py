@@ -100,8 +100,10 @@ from typing import Any
 
 import numpy as np
 
+from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.cluster import RunExecutor, absolute, add_cluster_arguments, executor_from_args
 from hrl_highway.config import StageConfig, load_config
+from hrl_highway.evaluation import layout_table
 from hrl_highway.extras import available, install_hint
 from hrl_highway.run_folder import RunFolderLock, write_atomic
 from hrl_highway.stats import (  # noqa: F401  (t_critical: part of this API)
@@ -169,7 +171,6 @@ def resolve_handover(stage: str, handover_policy: str | os.PathLike | None) -> t
     """
     if not stage.startswith("lane_change_"):
         return None, None
-    from hrl_highway.envs.maneuver_selection import pretrained_folder
 
     needed = f"lane_keeping_{stage.removeprefix('lane_change_')}"
     if handover_policy is not None:
@@ -219,6 +220,7 @@ def train_run(settings: dict[str, Any], folder: str | os.PathLike, progress: boo
     :param progress: SB3's progress bar
     :return: the content of ``done.json``
     """
+    # deferred: torch and SB3 only where a run trains (reading curves, as the report does, needs neither)
     from hrl_highway.agents.maneuver_a2c import ManeuverA2C
 
     folder = Path(folder)
@@ -810,8 +812,6 @@ def final_iqm_table(curves: Sequence[RunCurves], reps: int = BOOTSTRAP_REPS, see
 
 def _table(settings: Sequence[int], rows: list[list[str]]) -> str:
     """Rows of ``network, epoch, one cell per setting`` under their header, the first column left-aligned."""
-    from hrl_highway.evaluation import layout_table
-
     return layout_table([["network", "epoch"] + [setting_label(n_envs) for n_envs in settings]] + rows)
 
 

@@ -54,7 +54,9 @@ import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.numpy_policy import NumpyPolicy
+from hrl_highway.agents.policy_store import ManeuverNetworks, load_network, pretrained_folder
 from hrl_highway.envs.lane_change import LaneChangeEnv
+from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, RuleBasedMaster
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 from hrl_highway.failures import COURTESY_KEYS, FAILURES, classify_failure, failure_counts, failure_table_rows
 from hrl_highway.run_folder import display_path, git_revision, write_atomic
@@ -287,8 +289,6 @@ def load_pair(run_dir: Path, stage: str):
     """A stage's two networks (a maneuver's or the flat baseline's) as a
     :class:`~hrl_highway.agents.policy_store.ManeuverNetworks`, by
     :func:`~hrl_highway.agents.policy_store.load_network` (spaces checked against the stage's env)."""
-    from hrl_highway.agents.policy_store import ManeuverNetworks, load_network
-
     return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in ("lateral", "longitudinal")))
 
 
@@ -508,8 +508,6 @@ def _task_env_and_actor(run_dir: str, policy: str, protocol: str, noise_scale: f
         if policy == "flat":
             actor = policy_actor(load_pair(folder, "flat"))
         else:
-            from hrl_highway.envs.maneuver_selection import RuleBasedMaster
-
             config["maneuver_policies"] = str(folder)
             if mask is not None:
                 config["mask"] = mask
@@ -734,8 +732,6 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
         the same seeds); ``None``: the master stage's own
     :raises EvaluationError: a needed stage is missing, ``out`` is not writable, an unknown name
     """
-    from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, pretrained_folder
-
     for name, values, allowed in (("protocol", protocols, PROTOCOLS), ("policy", policies, TASK_POLICIES),
                                   ("maneuver", maneuvers, MANEUVER_EVALUATIONS),
                                   ("mask", [m for m in masks if m is not None], ManeuverSelectionEnv.MASKS)):
@@ -825,8 +821,6 @@ def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), sca
     :param overrides: env config keys on top of the stages'
     :param command: the command line to record
     """
-    from hrl_highway.envs.maneuver_selection import pretrained_folder
-
     scales = sorted({0.0, *(float(m) for m in scales)})
     if scales[0] < 0 or episodes < 1:
         raise EvaluationError(f"noise scales must be >= 0 and episodes >= 1, got {scales} and {episodes}")

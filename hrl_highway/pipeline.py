@@ -41,7 +41,10 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from tqdm.auto import tqdm
 
 from hrl_highway.agents import ManeuverA2C, NumpyPolicy
+from hrl_highway.agents.maneuver_a2c import paper_policy_kwargs
 from hrl_highway.agents.policy_store import ManeuverNetworks
+from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
+from hrl_highway.agents.vec_env import make_maneuver_vec_env
 from hrl_highway.config import STAGES, PipelineConfig, StageConfig, learner_defaults
 from hrl_highway.evaluation import (
     layout_table,
@@ -379,8 +382,6 @@ def learner_kwargs(stage: StageConfig) -> dict[str, Any]:
     """The constructor arguments the pipeline gives a new learner of the stage besides env, seed and logging: the
     profile's ``hyperparams``, and the paper's network (:func:`~hrl_highway.agents.maneuver_a2c.paper_policy_kwargs`)
     where the profile does not name ``policy_kwargs`` (``ManeuverA2C``'s own default; the masters' would be SB3's)."""
-    from hrl_highway.agents.maneuver_a2c import paper_policy_kwargs
-
     hyperparams = dict(stage.hyperparams)
     hyperparams.setdefault("policy_kwargs", paper_policy_kwargs())
     return hyperparams
@@ -399,9 +400,6 @@ def stage_callbacks(stage: StageConfig, pipeline: PipelineConfig) -> list[BaseCa
 
 def build_model(stage: StageConfig, run_dir: Path, seed: int, resume_from: Path | None = None):
     """The stage's learner on its vectorised env, new or loaded from a checkpoint."""
-    from hrl_highway.agents.maneuver_a2c import ManeuverA2C
-    from hrl_highway.agents.vec_env import make_maneuver_vec_env
-
     tensorboard = str(run_dir / stage.name / "tensorboard")
     env_kwargs = {"config": stage_env_config(stage, run_dir)}
     if stage.learner == "maneuver_a2c":
@@ -431,7 +429,6 @@ def master_class(learner: str):
         from sb3_contrib import MaskablePPO
 
         return MaskablePPO
-    from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
 
     return SemiMDPMaskableA2C
 

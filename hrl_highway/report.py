@@ -22,7 +22,10 @@ from typing import Any
 
 import yaml
 
-from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, pretrained_folder
+from hrl_highway import figures
+from hrl_highway.agents.policy_store import pretrained_folder
+from hrl_highway.curves import final_table, load_curves, plot_curves
+from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv
 from hrl_highway.evaluation import (
     MANEUVER_FAILURE_TABLE,
     MANEUVER_TABLE,
@@ -37,7 +40,7 @@ from hrl_highway.evaluation import (
     time_saving_interval,
 )
 from hrl_highway.failures import failure_table_rows
-from hrl_highway.run_folder import display_path, read_json
+from hrl_highway.run_folder import display_path, read_json, write_atomic
 
 
 def _failure_lines(summary: list[dict[str, Any]], columns: tuple[str, ...], keys: int) -> list[str]:
@@ -225,8 +228,6 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     :param seed_runs: run folders of further training seeds: each evaluated like the main policies (into
         ``out/data/<folder name>/``, unless there already) for the report's per-seed headline table
     """
-    from hrl_highway import figures
-
     out = Path(out)
     check_writable(out)
     data = out / "data"
@@ -277,8 +278,6 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     curves_summary = None
     curves_note = f"No training curves yet: `make curves` (`hrl-highway curves --out {curves_dir}`) trains them."
     if curves_dir.is_dir():
-        from hrl_highway.curves import final_table, load_curves, plot_curves
-
         runs = load_curves(curves_dir)
         if runs:
             plot_curves(runs, out / "curves.png")
@@ -344,8 +343,6 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     if discussion.is_file():
         lines += ["## Discussion", "", discussion.read_text().strip(), ""]
     report = out / "REPORT.md"
-    from hrl_highway.run_folder import write_atomic
-
     write_atomic(report, "\n".join(lines) + "\n")
     return report
 

@@ -19,7 +19,10 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3 import A2C
 
+from hrl_highway.agents.maskable_a2c import MaskableA2C
+from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.config import STAGES
 from hrl_highway.pipeline import DONE, ROLES, master_class, master_learner
 
@@ -53,8 +56,6 @@ def as_maskable_a2c(model):
 
     :param model: a trained master: ``MaskableA2C`` (or a subclass) or sb3-contrib's ``MaskablePPO``
     """
-    from hrl_highway.agents.maskable_a2c import MaskableA2C
-
     if isinstance(model, MaskableA2C):
         return model
     shipped = MaskableA2C(type(model.policy), _Spaces(model.observation_space, model.action_space),
@@ -68,10 +69,6 @@ def export_run(run_dir: Path, destination: Path | None = None) -> Path:
 
     :raises FileNotFoundError: naming a stage that is not finished and the command that makes it
     """
-    from stable_baselines3 import A2C
-
-    from hrl_highway.agents import NumpyPolicy
-
     destination = destination or pretrained_dir()
     missing = [stage for stage in STAGES if not (run_dir / stage / DONE).is_file()]
     if missing:

@@ -30,6 +30,7 @@ from typing import Any
 from hrl_highway.cluster import RunExecutor, absolute, add_cluster_arguments, executor_from_args
 from hrl_highway.config import STAGES, load_config
 from hrl_highway.evaluation import layout_table, terminal_width
+from hrl_highway.pipeline import train_all
 
 
 def run_name(profile: str, seed: int) -> str:
@@ -82,8 +83,6 @@ def sweep_run(profile: str, seed: int, folder: str, stages: list[str] | None, pr
     :param command: the command line to record
     :return: ``seconds`` and ``stages``: each stage's ``done.json``
     """
-    from hrl_highway.pipeline import train_all
-
     started = time.time()
     config = load_config(profile, seed=seed)
     results = train_all(config, Path(folder), progress=progress, stages=stages, command=command)

@@ -82,6 +82,7 @@ from hrl_highway.cluster import RunExecutor, absolute, add_cluster_arguments, ex
 from hrl_highway.config import STAGES, PipelineConfig, StageConfig, load_config
 from hrl_highway.curves import ROLES
 from hrl_highway.extras import require
+from hrl_highway.pipeline import BestModelSelection, check_prerequisites, train_stage
 from hrl_highway.run_folder import RunFolderLock, display_path, write_atomic, write_json
 
 SAMPLERS = ("tpe", "random")
@@ -297,9 +298,7 @@ def reporting_to(trial) -> type:
     :param trial: the ``optuna.Trial``
     :return: the class (its ``instances`` record ``pruned_at``)
     """
-    from hrl_highway import pipeline
-
-    return type("TrialSelection", (PruningSelection, pipeline.BestModelSelection), {"trial": trial, "instances": []})
+    return type("TrialSelection", (PruningSelection, BestModelSelection), {"trial": trial, "instances": []})
 
 
 # ---------------------------------------------------------------------- one trial
@@ -360,8 +359,6 @@ def link_prerequisites(run_dir: Path, folder: Path, stage: StageConfig) -> None:
     :raises hrl_highway.pipeline.StageError: a needed stage is not finished in ``run_dir``, naming the command
         that makes it
     """
-    from hrl_highway.pipeline import check_prerequisites
-
     check_prerequisites(run_dir, stage)
     folder.mkdir(parents=True, exist_ok=True)
     for needed in stage.prerequisites:
@@ -380,8 +377,6 @@ def run_trial(spec: TrialSpec) -> dict[str, Any]:
     :return: ``number``, ``state`` (``"complete"``, ``"pruned"`` or ``"fail"``), ``value`` (the objective),
         ``pruned_at`` (the evaluation index), ``seconds``, ``error`` (for a failure) and the stage's ``done.json``
     """
-    from hrl_highway.pipeline import train_stage
-
     optuna = _optuna()
     started = time.time()
     folder = trial_folder(Path(spec.folder), spec.number)
@@ -505,8 +500,6 @@ def tune(stage: str, profile: str = "default", run_dir: str | os.PathLike = "run
     run_dir = Path(run_dir)
     folder = tune_folder(run_dir, stage)
     trial_stage, _ = trial_config(config, stage, config.stages[stage].hyperparams, budget, select_freq, seed)
-    from hrl_highway.pipeline import check_prerequisites
-
     check_prerequisites(run_dir, trial_stage)
     executor = executor or RunExecutor(serial=True, log=None)
     command = command or shlex.join(sys.argv)

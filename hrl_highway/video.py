@@ -49,6 +49,8 @@ import gymnasium as gym
 import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
+from hrl_highway.agents.policy_store import pretrained_folder
+from hrl_highway.envs.controllers import LaneChangeController, LaneKeepingController
 from hrl_highway.envs.driving_task import DrivingTaskEnv
 from hrl_highway.envs.highway import format_distance
 from hrl_highway.envs.lane_change import LaneChangeEnv
@@ -60,6 +62,7 @@ from hrl_highway.envs.maneuver_selection import (
     RIGHT_LANE_CHANGE,
     ManeuverSelectionEnv,
     RuleBasedMaster,
+    stand_in_policies,
 )
 from hrl_highway.envs.road import LANE_NAMES, LEFT
 from hrl_highway.evaluation import (
@@ -68,6 +71,8 @@ from hrl_highway.evaluation import (
     check_stages,
     check_writable,
     load_pair,
+    masked_model_actor,
+    policy_actor,
     simulation_env,
     stage_env_config,
 )
@@ -416,10 +421,6 @@ def build_episode(policy: str, run_dir: Path | None, protocol: str = "paper") ->
     :param protocol: a key of :data:`PROTOCOLS` (for ``hrl`` and ``flat``)
     :raises VideoError: ``flat`` with stand-ins (there is no stand-in flat policy)
     """
-    from hrl_highway.envs.controllers import LaneChangeController, LaneKeepingController
-    from hrl_highway.envs.maneuver_selection import pretrained_folder, stand_in_policies
-    from hrl_highway.evaluation import masked_model_actor, policy_actor
-
     env_id, stages = POLICIES[policy]
     if run_dir is None:
         source = "stand-ins"
@@ -445,6 +446,7 @@ def build_episode(policy: str, run_dir: Path | None, protocol: str = "paper") ->
         controller = (LaneKeepingController if policy.startswith("lane_keeping_") else LaneChangeController)(lane)
         return env_id, config, policy_actor(controller), title
     if policy == "hrl":
+        # deferred: torch and SB3 (through the pipeline) only for a master from a run folder
         from hrl_highway.pipeline import load_stage_policy
 
         config["maneuver_policies"] = str(run_dir)
@@ -472,8 +474,6 @@ def make_videos(policy: str = "hrl", run_dir: Path | None = None, stand_ins: boo
     :param fps: frame rate of the files (40 = real time)
     :raises VideoError: naming what is missing or unwritable
     """
-    from hrl_highway.envs.maneuver_selection import pretrained_folder
-
     if policy not in POLICIES:
         raise VideoError(f"unknown policy {policy!r}; allowed: {list(POLICIES)}")
     if protocol not in PROTOCOLS:

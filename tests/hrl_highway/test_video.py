@@ -187,9 +187,9 @@ def test_run_folder_missing_a_stage_names_it_and_the_command(smoke_run, tmp_path
 
 
 def test_missing_shipped_policies_name_the_folder_and_make_train_all(tmp_path, monkeypatch, capsys):
-    import hrl_highway.envs.maneuver_selection as ms
+    import hrl_highway.video as video
 
-    monkeypatch.setattr(ms, "pretrained_folder", lambda: tmp_path / "pretrained")
+    monkeypatch.setattr(video, "pretrained_folder", lambda: tmp_path / "pretrained")
     assert main(["video", "--out", str(tmp_path / "videos")]) == 2
     error = capsys.readouterr().err
     assert str(tmp_path / "pretrained") in error and "make train-all" in error and "--stand-ins" in error
