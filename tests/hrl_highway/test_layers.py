@@ -1,0 +1,226 @@
+"""The project's import graph: no cycles, and every import points down the layers of ``docs/architecture.md``.
+
+The graph is read from the sources with :mod:`ast`, without importing anything: every ``import`` and
+``from ... import`` of a project module, at module level and inside functions alike (a function-local import
+runs too, only later). Imports under ``if TYPE_CHECKING:`` are left out: they never run. An import of a
+package (``from hrl_highway.agents import NumpyPolicy``) is an edge to the package's ``__init__``; an imported
+name that is a sub-module (``from hrl_highway import pipeline``) an edge to that sub-module.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+#: the source folder of each project package (``pyproject.toml``'s package-dir)
+PACKAGE_DIRS = {"hrl_highway": "hrl_highway", "hrl_highway.envs": "envs", "hrl_highway.agents": "agents"}
+
+#: layers, lowest first; a module may import its own layer and those below. A module is in the layer of the longest
+#: name here that is the module itself or a package above it.
+LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    # the world: road, traffic, the ego car, the indicators, and what they are checked and driven with
+    ("world", ("hrl_highway.envs.road", "hrl_highway.envs.traffic", "hrl_highway.envs.ego",
+               "hrl_highway.envs.indicators", "hrl_highway.envs.validation", "hrl_highway.envs.policy_requests",
+               "hrl_highway.envs.lane_change_safety", "hrl_highway.envs.controllers")),
+    # the scenarios (gymnasium envs), which take policies as callables
+    ("scenarios", ("hrl_highway.envs",)),
+    # the policies: numpy inference of frozen networks and the policy store that loads their files
+    ("policies", ("hrl_highway.agents.numpy_policy", "hrl_highway.agents.policy_store")),
+    # the learners (SB3 / sb3-contrib algorithms, vectorised envs), independent of the pipeline
+    ("learners", ("hrl_highway.agents",)),
+    # training, evaluation, reporting: the profiles, the pipeline, the run folders and what reads them
+    ("application", ("hrl_highway",)),
+    # the command line
+    ("cli", ("hrl_highway.cli",)),
+)
+
+#: imports that point up a layer on purpose, (importer, imported) -> why. Nothing else may point up, and none of
+#: these may close a cycle (:func:`test_no_import_cycles` has no exceptions).
+UPWARD_ALLOWED: dict[tuple[str, str], str] = {
+    # The one known inversion: the scenarios load model files. Config keys maneuver_policies and handover_policy
+    # take a run folder (or None: the shipped policies) besides callables, and an env made by gymnasium in a
+    # subprocess worker gets only its config, so the env resolves the folder through the policy store.
+    ("hrl_highway.envs.maneuver_selection", "hrl_highway.agents.policy_store"): "maneuver_policies: a run folder",
+    ("hrl_highway.envs.lane_change", "hrl_highway.agents.policy_store"): "handover_policy: a run folder",
+}
+
+#: the function-local imports of project modules, (importer, imported) -> why; each is a deliberate deferral of a
+#: heavy import and says so in a comment (``deferred``) on its line or above its group of imports. Every other
+#: project import is at module level, where the graph shows it.
+DEFERRED_IMPORTS: dict[tuple[str, str], str] = {
+    ("hrl_highway.config", "hrl_highway.agents"): "torch and SB3 only when a profile's hyperparameters are checked",
+    ("hrl_highway.config", "hrl_highway.agents.semi_mdp"): "as above",
+    ("hrl_highway.curves", "hrl_highway.agents.maneuver_a2c"): "torch and SB3 only where a curve run trains",
+    ("hrl_highway.video", "hrl_highway.pipeline"): "torch and SB3 only for a master from a run folder",
+}
+
+
+def _module_name(path: Path) -> str:
+    for package, folder in PACKAGE_DIRS.items():
+        root = REPO / folder
+        if path.is_relative_to(root):
+            parts = list(path.relative_to(root).with_suffix("").parts)
+            if parts[-1] == "__init__":
+                parts.pop()
+            return ".".join([package, *parts])
+    raise ValueError(path)
+
+
+def project_modules() -> dict[str, Path]:
+    """Every module of the project's packages: dotted name -> source file."""
+    modules = {}
+    for folder in PACKAGE_DIRS.values():
+        for path in sorted((REPO / folder).rglob("*.py")):
+            modules[_module_name(path)] = path
+    return modules
+
+
+def _is_type_checking(node: ast.If) -> bool:
+    test = node.test
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def _runtime_imports(tree: ast.AST):
+    """The import statements that can run: every one in the tree but those under ``if TYPE_CHECKING:``."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node
+        children = list(ast.iter_child_nodes(node))
+        if isinstance(node, ast.If) and _is_type_checking(node):
+            children = node.orelse
+        stack.extend(children)
+
+
+def _function_local(tree: ast.AST) -> set[int]:
+    """The ``id`` of every import statement inside a function."""
+    return {id(node) for function in ast.walk(tree) if isinstance(function, (ast.FunctionDef, ast.AsyncFunctionDef))
+            for node in ast.walk(function) if isinstance(node, (ast.Import, ast.ImportFrom))}
+
+
+def import_graph(local_only: bool = False) -> dict[str, dict[str, int]]:
+    """importer -> {imported project module: line of the first such import}.
+
+    :param local_only: only the imports inside functions
+    """
+    modules = project_modules()
+    graph: dict[str, dict[str, int]] = {}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        edges: dict[str, int] = {}
+        tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+        local = _function_local(tree) if local_only else None
+        for node in _runtime_imports(tree):
+            if local is not None and id(node) not in local:
+                continue
+            targets = []
+            if isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            else:
+                base = node.module or ""
+                if node.level:
+                    anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    base = ".".join([*anchor, *([base] if base else [])])
+                for alias in node.names:
+                    sub = f"{base}.{alias.name}"
+                    targets.append(sub if sub in modules else base)
+            for target in targets:
+                while target and target not in modules:  # `import a.b.c` of a non-module: its nearest module
+                    target = target.rpartition(".")[0]
+                if target and target != name:
+                    edges.setdefault(target, node.lineno)
+        graph[name] = edges
+    return graph
+
+
+def layer(module: str) -> int:
+    """Index in :data:`LAYERS` of a module: the layer naming it, else that of its longest named prefix."""
+    best, best_length = None, -1
+    for index, (_, names) in enumerate(LAYERS):
+        for prefix in names:
+            if (module == prefix or module.startswith(prefix + ".")) and len(prefix) > best_length:
+                best, best_length = index, len(prefix)
+    assert best is not None, f"module {module} is in no layer of LAYERS"
+    return best
+
+
+def find_cycle(graph: dict[str, dict[str, int]]) -> list[str] | None:
+    """A cycle of the graph as ``[a, b, ..., a]``, or ``None`` if it is acyclic (depth-first search)."""
+    state: dict[str, int] = {}  # 1 = on the current path, 2 = done
+    path: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        path.append(node)
+        for target in sorted(graph.get(node, {})):
+            if state.get(target) == 1:
+                return path[path.index(target):] + [target]
+            if target not in state and (cycle := visit(target)) is not None:
+                return cycle
+        path.pop()
+        state[node] = 2
+        return None
+
+    for node in sorted(graph):
+        if node not in state and (cycle := visit(node)) is not None:
+            return cycle
+    return None
+
+
+def test_the_graph_reads_every_kind_of_import():
+    """The reader sees module-level, function-local, relative and package imports (so a cycle cannot hide)."""
+    graph = import_graph()
+    assert "hrl_highway.envs.road" in graph["hrl_highway.envs.highway"]  # module level
+    assert "hrl_highway.agents.maneuver_a2c" in graph["hrl_highway.agents.benchmark"]  # relative
+    assert "hrl_highway.pipeline" in graph["hrl_highway.video"]  # inside a function
+    assert "hrl_highway.envs" in graph["hrl_highway.config"]  # `import hrl_highway.envs`: the package
+    assert "hrl_highway.figures" in graph["hrl_highway.report"]  # `from hrl_highway import figures`: the module
+    assert "hrl_highway.envs.traffic" not in graph["hrl_highway.envs.road"]  # only under TYPE_CHECKING
+
+
+def test_find_cycle_finds_one():
+    assert find_cycle({"a": {"b": 1}, "b": {"c": 1}, "c": {"a": 1}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b": 1}, "b": {"c": 1}, "c": {}}) is None
+
+
+def test_no_import_cycles():
+    cycle = find_cycle(import_graph())
+    assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+def test_imports_point_down_the_layers():
+    upward = [
+        f"{importer} (line {line}, layer {LAYERS[layer(importer)][0]}) imports {imported} "
+        f"(layer {LAYERS[layer(imported)][0]})"
+        for importer, edges in import_graph().items()
+        for imported, line in edges.items()
+        if layer(imported) > layer(importer) and (importer, imported) not in UPWARD_ALLOWED
+    ]
+    assert not upward, "imports that point up a layer:\n" + "\n".join(upward)
+
+
+@pytest.mark.parametrize("edge", sorted(UPWARD_ALLOWED))
+def test_allowed_upward_imports_still_exist(edge):
+    """An allowed exception that the code no longer needs is taken off the list."""
+    importer, imported = edge
+    assert imported in import_graph()[importer]
+
+
+def test_function_local_imports_are_the_commented_deferrals():
+    local = {(importer, imported): line for importer, edges in import_graph(local_only=True).items()
+             for imported, line in edges.items()}
+    assert sorted(local) == sorted(DEFERRED_IMPORTS), "function-local project imports changed: move the import to " \
+        "module level, or add it to DEFERRED_IMPORTS with a `# deferred: why` comment beside it"
+    modules = project_modules()
+    for (importer, _), line in local.items():
+        source = modules[importer].read_text(encoding="utf-8").splitlines()
+        group = line - 1  # the import, the imports right above it and the line above those
+        while group > 0 and source[group - 1].lstrip().startswith(("from ", "import ")):
+            group -= 1
+        text = "\n".join(source[max(group - 1, 0):line])
+        assert "deferred" in text, f"{importer} line {line}: no `# deferred: why` comment on or above the import"
