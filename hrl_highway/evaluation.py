@@ -207,7 +207,7 @@ def simulation_env(env: gym.Env):
 
 
 # ---------------------------------------------------------------------- policies from a run folder
-def stage_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
+def recorded_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
     """The env config a stage is evaluated with (its ``config.yaml``: ``env_config`` updated by
     ``eval_env_config``), or ``{}`` without one."""
     import yaml
@@ -501,7 +501,7 @@ def _task_env_and_actor(run_dir: str, policy: str, protocol: str, noise_scale: f
         folder = Path(run_dir)
         env_id = TASK_POLICIES[policy][0]
         stage = "flat" if policy == "flat" else "master"  # the rule drives the master's task (its rewards)
-        config = stage_env_config(folder, stage)
+        config = recorded_env_config(folder, stage)
         config.update(PROTOCOLS[protocol])
         config.update(overrides)
         config["noise_scale"] = noise_scale
@@ -522,7 +522,7 @@ def _maneuver_env_and_policy(run_dir: str, stage: str, noise_scale: float,
     if key not in _CACHE:
         folder = Path(run_dir)
         env_id, extra, stages = MANEUVER_EVALUATIONS[stage]
-        config = stage_env_config(folder, stage)
+        config = recorded_env_config(folder, stage)
         config.update(extra)
         config.update(overrides)
         config["noise_scale"] = noise_scale

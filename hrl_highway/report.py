@@ -36,7 +36,7 @@ from hrl_highway.evaluation import (
     evaluate,
     format_table,
     noise_sensitivity,
-    stage_env_config,
+    recorded_env_config,
     time_saving_interval,
 )
 from hrl_highway.failures import failure_table_rows
@@ -234,7 +234,7 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     source = "--run-dir " + display_path(run_dir) if run_dir else ""
     if refresh or not (data / "evaluation.json").is_file():
         # the master's own mask first (its tasks are the ones compared with the flat baseline), then the other
-        own = stage_env_config(pretrained_folder() if run_dir is None else Path(run_dir), "master").get("mask", "lanes")
+        own = recorded_env_config(pretrained_folder() if run_dir is None else Path(run_dir), "master").get("mask", "lanes")
         masks = [own] + [m for m in ManeuverSelectionEnv.MASKS if m != own]
         evaluate(run_dir, data, tasks=tasks, maneuver_episodes=maneuver_episodes, seed=seed, workers=workers,
                  masks=masks, command=f"hrl-highway eval {source} --tasks {tasks} --maneuver-episodes "
@@ -250,7 +250,7 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
              _run_seed(pretrained_folder() if run_dir is None else Path(run_dir)), evaluation)]
     for extra in map(Path, seed_runs):
         extra_data = data / extra.name
-        own = stage_env_config(extra, "master").get("mask", "lanes")
+        own = recorded_env_config(extra, "master").get("mask", "lanes")
         extra_masks = [own] + [m for m in ManeuverSelectionEnv.MASKS if m != own]
         if refresh or not (extra_data / "evaluation.json").is_file():
             evaluate(extra, extra_data, tasks=tasks, maneuver_episodes=maneuver_episodes, seed=seed, workers=workers,

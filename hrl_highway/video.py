@@ -73,8 +73,8 @@ from hrl_highway.evaluation import (
     load_pair,
     masked_model_actor,
     policy_actor,
+    recorded_env_config,
     simulation_env,
-    stage_env_config,
 )
 
 #: policies the ``video`` command records: env id and the stages whose models it needs
@@ -427,7 +427,7 @@ def build_episode(policy: str, run_dir: Path | None, protocol: str = "paper") ->
     else:
         source = "shipped policies" if Path(run_dir) == pretrained_folder() else str(run_dir)
     main_stage = stages[-1]
-    config = {} if run_dir is None else stage_env_config(run_dir, main_stage)
+    config = {} if run_dir is None else recorded_env_config(run_dir, main_stage)
     if policy in ("hrl", "flat"):
         config.update(PROTOCOLS[protocol])
         title = f"{policy} ({source}), {protocol} protocol"

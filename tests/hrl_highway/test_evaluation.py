@@ -279,13 +279,13 @@ def test_printed_tables_fit_the_width_repeating_the_key_columns(evaluated):
 def test_a_stage_is_evaluated_with_its_eval_env_config_over_its_env_config(tmp_path):
     import yaml
 
-    from hrl_highway.evaluation import stage_env_config
+    from hrl_highway.evaluation import recorded_env_config
 
     (tmp_path / "master").mkdir()
     (tmp_path / "master" / "config.yaml").write_text(yaml.safe_dump({"stage": {
         "env_config": {"mask": "safe", "destination_approach": 450.0},
         "eval_env_config": {"destination_approach": 600.0}}}))
-    assert stage_env_config(tmp_path, "master") == {"mask": "safe", "destination_approach": 600.0}
+    assert recorded_env_config(tmp_path, "master") == {"mask": "safe", "destination_approach": 600.0}
     # a stage folder written before the key existed: its env_config as it is
     (tmp_path / "master" / "config.yaml").write_text(yaml.safe_dump({"stage": {"env_config": {"mask": "lanes"}}}))
-    assert stage_env_config(tmp_path, "master") == {"mask": "lanes"}
+    assert recorded_env_config(tmp_path, "master") == {"mask": "lanes"}
