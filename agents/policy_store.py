@@ -181,7 +181,9 @@ def load_maneuver_policies(folder: str | os.PathLike) -> dict[str, ManeuverNetwo
     """
     folder = Path(folder)
     if not folder.is_dir():
-        raise FileNotFoundError(f"maneuver policy folder {folder} not found (expected sub-folders {list(MANEUVER_STAGES)})")
+        raise FileNotFoundError(
+            f"maneuver policy folder {folder} not found (expected sub-folders {list(MANEUVER_STAGES)})"
+        )
     policies = {}
     for stage in MANEUVER_STAGES:
         if not (folder / stage).is_dir():

@@ -133,7 +133,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
     """
 
     #: the indicator subsets (keys of :data:`~hrl_highway.envs.indicators.SUBSETS`) the lateral and the longitudinal
-    #: network observe; a property where the config chooses them
+    #: network observe; a property in the scenarios where they depend on the lane
     networks: tuple[str, str] = ("master", "master")
     #: lowest D_D [m] when the episode ends at the destination (None: it may be passed by the road's length)
     DESTINATION_PASSED_BOUND: float | None = None

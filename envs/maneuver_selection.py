@@ -64,14 +64,14 @@ Each 40 Hz step draws one noisy sensor reading: the maneuver networks observe th
 and the reading after an option's last step is the master's observation.
 
 Maneuver policies (config ``maneuver_policies``): a run folder with one sub-folder per stage
-(:data:`~hrl_highway.agents.policy_store.MANEUVER_STAGES`) holding ``lateral.zip`` and ``longitudinal.zip``
-(loaded by the policy store, :func:`~hrl_highway.agents.policy_store.load_maneuver_policies`; plain SB3 ``A2C`` files, as
-:class:`~hrl_highway.agents.maneuver_a2c.ManeuverA2C` saves them; ``lateral.npz`` /
-``longitudinal.npz`` exports of :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` beside them
-are used instead when they are not older than the zip), a dict stage -> callable(observation dict)
+(:data:`~hrl_highway.agents.policy_store.MANEUVER_STAGES`) holding ``lateral.zip`` and
+``longitudinal.zip`` (plain SB3 ``A2C`` files, as :class:`~hrl_highway.agents.maneuver_a2c.ManeuverA2C` saves
+them; ``lateral.npz`` / ``longitudinal.npz`` exports of :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy`
+beside them are used instead when they are not older than the zip), a dict stage -> callable(observation dict)
 -> action (stand-ins such as :func:`stand_in_policies`), or ``None``: the package's shipped policies
-in ``hrl_highway/pretrained/``. Networks run as :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` (no torch per step, nor at all
-with ``.npz`` exports).
+in ``hrl_highway/pretrained/``. A folder is loaded by the policy store
+(:func:`~hrl_highway.agents.policy_store.load_maneuver_policies`); its networks run as
+:class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` (no torch per step, nor at all with ``.npz`` exports).
 """
 
 from __future__ import annotations
