@@ -23,20 +23,16 @@ from pathlib import Path
 import numpy as np
 
 from hrl_highway.agents.numpy_policy import NumpyPolicy, StackedPolicies
+from hrl_highway.envs import registry
 from hrl_highway.envs.highway import N_ACCELERATION, N_STEERING
 from hrl_highway.envs.indicators import SUBSETS
 
 #: maneuver-policy stages: driving in lane on each lane, lane change into each lane
-MANEUVER_STAGES = ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right")
+MANEUVER_STAGES = registry.MANEUVER_STAGES
 #: indicator subsets (:data:`~hrl_highway.envs.indicators.SUBSETS` keys) the lateral and the
 #: longitudinal network of each stage observe
-STAGE_SUBSETS: dict[str, tuple[str, str]] = {
-    "lane_keeping_left": ("lk_left_sp", "lk_left_ap"),
-    "lane_keeping_right": ("lk_right_sp", "lk_right_ap"),
-    "lane_change_left": ("lane_change_left", "lane_change_left"),
-    "lane_change_right": ("lane_change_right", "lane_change_right"),
-}
-ROLES = ("lateral", "longitudinal")
+STAGE_SUBSETS: dict[str, tuple[str, str]] = {name: registry.STAGES[name].networks for name in MANEUVER_STAGES}
+ROLES = registry.ROLES
 #: number of actions of each role's network: steering-increment and acceleration-increment indices
 ROLE_ACTIONS = {"lateral": N_STEERING, "longitudinal": N_ACCELERATION}
 
@@ -101,7 +97,8 @@ def _stacked_pair(lateral: NumpyPolicy, longitudinal: NumpyPolicy) -> StackedPol
 
 
 #: the subsets of every stage whose networks :func:`load_network` loads: the maneuvers and the flat baseline
-NETWORK_SUBSETS: dict[str, tuple[str, str]] = {**STAGE_SUBSETS, "flat": ("master", "master")}
+NETWORK_SUBSETS: dict[str, tuple[str, str]] = {
+    name: stage.networks for name, stage in registry.STAGES.items() if not stage.option_policy}
 
 
 def stage_spaces(stage: str, role: str) -> tuple[int, int]:

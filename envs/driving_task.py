@@ -53,7 +53,6 @@ from hrl_highway.envs.road import LEFT
 class DrivingTaskEnv(TwoLaneHighwayEnv):
     """``hrl_highway/DrivingTask-v0``: reach the destination fast and safely."""
 
-    NETWORKS = ("master", "master")
     DESTINATION_PASSED_BOUND = -5.0  # [m] the episode ends within one step (about 1 m) past the destination
 
     @classmethod

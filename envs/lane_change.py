@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from hrl_highway.agents.policy_store import ManeuverNetworks, load_network, pretrained_folder
+from hrl_highway.envs import registry
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.controllers import LaneKeepingController
 from hrl_highway.envs.highway import IndicatorObservation, TwoLaneHighwayEnv
@@ -79,8 +80,12 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
 
     @property
     def networks(self) -> tuple[str, str]:
-        name = f"lane_change_{LANE_NAMES[self.TARGET_LANE]}"
-        return name, name
+        return self.stage.networks
+
+    @property
+    def stage(self) -> registry.Stage:
+        """The registry's entry of this lane change."""
+        return registry.STAGES[registry.lane_change_stage(LANE_NAMES[self.TARGET_LANE])]
 
     def _start_lane(self) -> int:
         return self.SOURCE_LANE
@@ -96,9 +101,8 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
             super()._reset()
             draws += 1
         self.start_draws = draws
-        target = LANE_NAMES[self.TARGET_LANE]
         self.handover_policy = self._resolve_handover(self.config["handover_policy"])
-        self._handover_observation = IndicatorObservation(self, f"lk_{target}_sp", f"lk_{target}_ap")
+        self._handover_observation = IndicatorObservation(self, *registry.STAGES[self.stage.handover].networks)
         self.status = RUNNING
         self.completed = False
         self.handover_steps_driven = 0
@@ -113,7 +117,7 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         if cached is not None and cached[0] == value:
             return cached[1]
         target = LANE_NAMES[self.TARGET_LANE]
-        stage = f"lane_keeping_{target}"
+        stage = self.stage.handover
         folder = Path(value) if value is not None else pretrained_folder()
         if value is None and not (folder / stage).is_dir():
             policy = LaneKeepingController(target, lane_width=self.config["lane_width"])

@@ -11,6 +11,7 @@ on a collision. The lateral network observes ``lk_<lane>_sp``, the longitudinal 
 
 from __future__ import annotations
 
+from hrl_highway.envs import registry
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.highway import TwoLaneHighwayEnv
 from hrl_highway.envs.road import LANE_NAMES
@@ -37,8 +38,7 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
 
     @property
     def networks(self) -> tuple[str, str]:
-        lane = self.config["lane"]
-        return f"lk_{lane}_sp", f"lk_{lane}_ap"
+        return registry.STAGES[registry.lane_keeping_stage(self.config["lane"])].networks
 
     @property
     def lane_index(self) -> int:

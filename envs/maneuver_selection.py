@@ -92,6 +92,7 @@ from hrl_highway.agents.policy_store import (
     pretrained_folder,
     stage_spaces,
 )
+from hrl_highway.envs import registry
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.controllers import LaneChangeController, LaneKeepingController
 from hrl_highway.envs.driving_task import DrivingTaskEnv
@@ -103,7 +104,7 @@ from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 #: master actions, the paper's maneuvers
 DRIVING_IN_LANE, LEFT_LANE_CHANGE, RIGHT_LANE_CHANGE = 0, 1, 2
-MANEUVERS = ("driving_in_lane", "left_lane_change", "right_lane_change")
+MANEUVERS = registry.MANEUVERS
 
 #: how an option ended (``info["option_end"]``)
 COMPLETED, TIMEOUT, DURATION, LEFT_LANE, TERMINATED, TRUNCATED = (
@@ -122,10 +123,8 @@ def stand_in_policies(lane_width: float = 3.75) -> dict[str, ManeuverPolicy]:
         :class:`~hrl_highway.envs.controllers.LaneChangeController` (lane changes)
     """
     return {
-        "lane_keeping_left": LaneKeepingController("left", lane_width=lane_width),
-        "lane_keeping_right": LaneKeepingController("right", lane_width=lane_width),
-        "lane_change_left": LaneChangeController("left", lane_width=lane_width),
-        "lane_change_right": LaneChangeController("right", lane_width=lane_width),
+        **{registry.lane_keeping_stage(lane): LaneKeepingController(lane, lane_width=lane_width) for lane in LANE_NAMES},
+        **{registry.lane_change_stage(lane): LaneChangeController(lane, lane_width=lane_width) for lane in LANE_NAMES},
     }
 
 
@@ -430,10 +429,10 @@ class ManeuverSelectionEnv(gym.Env):
         maneuver = choice if available else DRIVING_IN_LANE
         lane = task.current_lane()
         if maneuver == DRIVING_IN_LANE:
-            stage, target, limit = f"lane_keeping_{LANE_NAMES[lane]}", lane, self.config["lane_keeping_duration"]
+            stage, target, limit = registry.lane_keeping_stage(LANE_NAMES[lane]), lane, self.config["lane_keeping_duration"]
         else:
             target = LEFT if maneuver == LEFT_LANE_CHANGE else RIGHT
-            stage, limit = f"lane_change_{LANE_NAMES[target]}", self.config["lane_change_timeout"]
+            stage, limit = registry.lane_change_stage(LANE_NAMES[target]), self.config["lane_change_timeout"]
         policy = self.policies[stage]
         lateral_index, longitudinal_index = self._stage_index[stage]
         gamma = self.config["gamma"]
@@ -476,7 +475,7 @@ class ManeuverSelectionEnv(gym.Env):
                 if handover == 0:
                     end = COMPLETED
                 else:
-                    handover_stage = f"lane_keeping_{LANE_NAMES[target]}"
+                    handover_stage = registry.STAGES[stage].handover
                     policy = self.policies[handover_stage]
                     lateral_index, longitudinal_index = self._stage_index[handover_stage]
             elif len(rewards) >= limit:

@@ -21,11 +21,13 @@ import numpy as np
 from highway_env.road.lane import LineType, StraightLane
 from highway_env.road.road import Road, RoadNetwork
 
+from hrl_highway.envs.registry import LANES
+
 if TYPE_CHECKING:
     from hrl_highway.envs.traffic import TrafficFlow
 
 LEFT, RIGHT = 0, 1
-LANE_NAMES = ("left", "right")
+LANE_NAMES = LANES  # the registry's lanes, left (index LEFT) first
 KMH = 1.0 / 3.6  # m/s per km/h
 
 

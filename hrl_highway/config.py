@@ -39,28 +39,15 @@ import gymnasium as gym
 import yaml
 
 import hrl_highway.envs  # noqa: F401  (registration)
+from hrl_highway.envs import registry
 from hrl_highway.envs import validation as check
 from hrl_highway.run_folder import display_path
 
-#: The stages of ``train-all``, in training order, with what each needs first.
-STAGES: dict[str, tuple[str, ...]] = {
-    "lane_keeping_left": (),
-    "lane_keeping_right": (),
-    "lane_change_right": ("lane_keeping_right",),
-    "lane_change_left": ("lane_keeping_left",),
-    "master": ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right"),
-    "flat": (),
-}
-#: The env and the learner of each stage (facts of the method, not settings).
-STAGE_ENVS = {
-    "lane_keeping_left": ("hrl_highway/LaneKeeping-v0", "maneuver_a2c"),
-    "lane_keeping_right": ("hrl_highway/LaneKeeping-v0", "maneuver_a2c"),
-    "lane_change_right": ("hrl_highway/LaneChangeRight-v0", "maneuver_a2c"),
-    "lane_change_left": ("hrl_highway/LaneChangeLeft-v0", "maneuver_a2c"),
-    "master": ("hrl_highway/ManeuverSelection-v0", "maskable_a2c"),
-    "flat": ("hrl_highway/DrivingTask-v0", "maneuver_a2c"),
-}
-MASTER_LEARNERS = ("maskable_a2c", "maskable_ppo")
+#: The stages of ``train-all``, in training order, with what each needs first (from :mod:`hrl_highway.envs.registry`).
+STAGES: dict[str, tuple[str, ...]] = {name: stage.prerequisites for name, stage in registry.STAGES.items()}
+#: The env and the default learner of each stage (facts of the method, not settings).
+STAGE_ENVS = {name: (stage.env_id, stage.learner) for name, stage in registry.STAGES.items()}
+MASTER_LEARNERS = registry.MASTER_LEARNERS
 VEC_ENVS = ("multi", "batched", "subproc", "dummy")
 #: Stage keys with their rules; ``env_config`` and ``hyperparams`` are checked separately.
 STAGE_RULES: dict[str, check.Rule] = {
@@ -537,22 +524,22 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
             check.validate(section, STAGE_RULES, "a stage")
         if "total_timesteps" not in section:
             raise ValueError(f"{key_path}: key 'total_timesteps' is required")
-        env_id, learner = STAGE_ENVS[name]
+        entry = registry.STAGES[name]
+        env_id, learner = entry.env_id, entry.learner
         if "learner" in section:
-            if name != "master":
+            if not entry.learner_selectable:
                 raise ValueError(f"{key_path}.learner: only the master's learner is selectable")
             learner = section["learner"]
         env_config = _mapping_or_empty(section, "env_config")
-        if name.startswith("lane_keeping_"):
-            lane = name.removeprefix("lane_keeping_")
-            if env_config.setdefault("lane", lane) != lane:
-                raise ValueError(f"{key_path}.env_config.lane: got {env_config['lane']!r}, allowed: {lane!r}")
+        for key, fixed in entry.env_config.items():
+            if env_config.setdefault(key, fixed) != fixed:
+                raise ValueError(f"{key_path}.env_config.{key}: got {env_config[key]!r}, allowed: {fixed!r}")
         hyperparams = _mapping_or_empty(section, "hyperparams")
         _check_hyperparams(label, keys, learner, hyperparams)
         _check_env_config(label, keys, env_id, env_config)
         eval_env_config = _mapping_or_empty(section, "eval_env_config")
         _check_env_config(label, keys, env_id, {**env_config, **eval_env_config}, "eval_env_config")
-        if name == "master" and "gamma" not in env_config and "gamma" in hyperparams:
+        if entry.option_policy and "gamma" not in env_config and "gamma" in hyperparams:
             # the pipeline gives the options env the learner's gamma (pipeline.stage_env_config)
             with _reworded(label, f"{keys}.hyperparams.gamma", " (the pipeline gives the options env this gamma)"):
                 _env_class(env_id).config_rules()["gamma"]("gamma", hyperparams["gamma"])

@@ -24,7 +24,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # the world: road, traffic, the ego car, the indicators, and what they are checked and driven with
     ("world", ("hrl_highway.envs.road", "hrl_highway.envs.traffic", "hrl_highway.envs.ego",
                "hrl_highway.envs.indicators", "hrl_highway.envs.validation", "hrl_highway.envs.policy_requests",
-               "hrl_highway.envs.lane_change_safety", "hrl_highway.envs.controllers")),
+               "hrl_highway.envs.lane_change_safety", "hrl_highway.envs.controllers",
+               "hrl_highway.envs.registry")),
     # the scenarios (gymnasium envs), which take policies as callables
     ("scenarios", ("hrl_highway.envs",)),
     # the policies: numpy inference of frozen networks and the policy store that loads their files
