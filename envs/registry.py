@@ -81,9 +81,14 @@ class Stage:
         return len(self.learners) > 1
 
     @property
+    def changes_lane(self) -> bool:
+        """Whether it is a lane change (into :attr:`lane`, then handing over to :attr:`handover`)."""
+        return self.handover is not None
+
+    @property
     def keeps_lane(self) -> bool:
-        """Whether it drives in one lane (a line crossing is a departure, not a lane change)."""
-        return self.evaluation == MANEUVER_EVALUATION and self.handover is None
+        """Whether it is a maneuver in one lane, :attr:`lane` (a line crossing is a departure, not a change)."""
+        return self.evaluation == MANEUVER_EVALUATION and not self.changes_lane
 
     @property
     def model_files(self) -> tuple[str, ...]:

@@ -152,6 +152,11 @@ class StageConfig:
     def prerequisites(self) -> tuple[str, ...]:
         return STAGES[self.name]
 
+    @property
+    def entry(self) -> registry.Stage:
+        """The stage's entry in :mod:`hrl_highway.envs.registry`."""
+        return registry.STAGES[self.name]
+
 
 @dataclass(frozen=True)
 class PipelineConfig:

@@ -25,6 +25,8 @@ from collections import Counter
 from collections.abc import Iterable
 from typing import Any
 
+from hrl_highway.envs import registry
+
 #: the failure classes, in the order of the tables
 FAILURES = ("rear_end", "hit_from_behind", "side_lane_change", "side_in_lane", "line_crossing", "timeout",
             "wrong_lane")
@@ -45,7 +47,8 @@ def classify_failure(info: dict[str, Any], maneuver: str, succeeded: bool, trunc
     if info.get("crashed"):
         kind = info.get("collision_kind") or "rear_end"
         if kind == "side":
-            return "side_in_lane" if maneuver.startswith("lane_keeping_") else "side_lane_change"
+            entry = registry.STAGES.get(maneuver)
+            return "side_in_lane" if entry is not None and entry.keeps_lane else "side_lane_change"
         return kind
     if info.get("lane_departure"):
         return "line_crossing"

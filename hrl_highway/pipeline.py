@@ -46,6 +46,7 @@ from hrl_highway.agents.policy_store import ManeuverNetworks
 from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
 from hrl_highway.agents.vec_env import make_maneuver_vec_env
 from hrl_highway.config import STAGES, PipelineConfig, StageConfig, learner_defaults
+from hrl_highway.envs import registry
 from hrl_highway.evaluation import (
     layout_table,
     masked_model_actor,
@@ -76,7 +77,7 @@ from hrl_highway.stage_logs import (
 )
 
 DONE = "done.json"
-ROLES = ("lateral", "longitudinal")
+ROLES = registry.ROLES
 
 
 class StageError(RuntimeError):
@@ -370,9 +371,9 @@ def stage_env_config(stage: StageConfig, run_dir: Path, evaluation: bool = False
     :param evaluation: the config the stage is evaluated with: ``env_config`` updated by ``eval_env_config``
     """
     config = {**stage.env_config, **stage.eval_env_config} if evaluation else dict(stage.env_config)
-    if stage.name.startswith("lane_change_"):
-        config["handover_policy"] = str(run_dir)  # the run's lane_keeping_<lane> networks
-    if stage.name == "master":
+    if stage.entry.changes_lane:
+        config["handover_policy"] = str(run_dir)  # the run's networks of the stage's hand-over
+    if stage.entry.option_policy:
         config["maneuver_policies"] = str(run_dir)
         config.setdefault("gamma", stage.hyperparams.get("gamma", 0.99))
     return config
@@ -444,7 +445,7 @@ def master_learner(folder: Path) -> str:
 def load_stage_policy(run_dir: Path, stage: str):
     """The finished stage's deterministic policy: ``ManeuverNetworks`` or the master model."""
     folder = run_dir / stage
-    if stage == "master":
+    if registry.STAGES[stage].option_policy:
         return master_class(master_learner(folder)).load(folder / "master.zip", device="cpu")
     return ManeuverNetworks(*(NumpyPolicy.load_npz(folder / f"{role}.npz") for role in ROLES))
 
@@ -453,7 +454,7 @@ def evaluate_stage(stage: StageConfig, run_dir: Path, seed: int) -> dict[str, fl
     """The stage's short evaluation on its own env (seeds apart from training's)."""
     policy = load_stage_policy(run_dir, stage.name)
     config = stage_env_config(stage, run_dir, evaluation=True)
-    actor = masked_model_actor(policy) if stage.name == "master" else policy_actor(policy)
+    actor = masked_model_actor(policy) if stage.entry.option_policy else policy_actor(policy)
     records = run_episodes(stage.env_id, config, actor, stage.eval_episodes, seed=10_000 + seed)
     return canonical_statistics(summarize(records))
 

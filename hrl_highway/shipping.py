@@ -24,6 +24,7 @@ from stable_baselines3 import A2C
 from hrl_highway.agents.maskable_a2c import MaskableA2C
 from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.config import STAGES
+from hrl_highway.envs import registry
 from hrl_highway.pipeline import DONE, ROLES, master_class, master_learner
 
 
@@ -80,7 +81,7 @@ def export_run(run_dir: Path, destination: Path | None = None) -> Path:
     for stage in STAGES:
         source, target = run_dir / stage, staging / stage
         target.mkdir(parents=True)
-        if stage == "master":
+        if registry.STAGES[stage].option_policy:
             cls = master_class(master_learner(source))
             model = as_maskable_a2c(cls.load(source / "master.zip", device="cpu"))
             _for_shipping(model)

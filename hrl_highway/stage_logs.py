@@ -43,11 +43,12 @@ from stable_baselines3.common.logger import HParam, Logger
 
 from hrl_highway.agents.maneuver_a2c import ManeuverA2C, ManeuverEpisodeStatistics
 from hrl_highway.config import StageConfig
+from hrl_highway.envs import registry
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 from hrl_highway.failures import FAILURES, classify_failure
 
 #: the stages that drive the whole task (their infos carry ``reached_destination``)
-TASK_STAGES = ("master", "flat")
+TASK_STAGES = tuple(name for name, s in registry.STAGES.items() if s.evaluation == registry.TASK_EVALUATION)
 #: old name -> the one name of an evaluated statistic (``evaluation.summarize`` still says ``crashed_rate``)
 RENAMED_STATISTICS: dict[str, str] = {"crashed_rate": "crash_rate"}
 #: what no TensorBoard format but TensorBoard's can show
@@ -80,15 +81,15 @@ def lane_segments(info: Mapping[str, Any], previous_lane: int | None) -> list[tu
     """
     end = int(info["lane"])
     steps = int(info.get("option_steps", 1))
-    maneuver = str(info.get("maneuver", ""))
-    if maneuver.startswith("lane_change_"):
-        target = LANE_NAMES.index(maneuver.removeprefix("lane_change_"))
+    entry = registry.STAGES.get(str(info.get("maneuver", "")))
+    if entry is not None and entry.changes_lane:
+        target = LANE_NAMES.index(entry.lane)
         handover = int(info.get("handover_steps", 0))
         segments = [(RIGHT if target == LEFT else LEFT, steps - handover)]
         if handover > 0 or info.get("option_end") == "completed":
             segments.append((target, handover))
-    elif maneuver.startswith("lane_keeping_"):
-        segments = [(LANE_NAMES.index(maneuver.removeprefix("lane_keeping_")), steps)]
+    elif entry is not None and entry.keeps_lane:
+        segments = [(LANE_NAMES.index(entry.lane), steps)]
     else:
         segments = [(end if previous_lane is None else previous_lane, steps)]
     lane, last = segments[-1]
@@ -267,7 +268,7 @@ def stage_metrics(stage: StageConfig) -> tuple[str, ...]:
     metrics = ["rollout/ep_rew_mean", "rollout/crash_rate"]
     if stage.name in TASK_STAGES:
         metrics.append("rollout/reached_destination_rate")
-    if stage.name.startswith("lane_change_"):
+    if stage.entry.changes_lane:
         metrics.append("rollout/lane_change_success_rate")
     if stage.select_freq:
         metrics.append("eval/mean_return")
