@@ -166,12 +166,14 @@ def _option_stage() -> str:
     return next(stage.name for stage in STAGES.values() if stage.option_policy)
 
 
+#: the two policies the paper compares on the driving tasks: the hierarchy and the flat baseline
+HIERARCHY_POLICY, BASELINE_POLICY = "hrl", "flat"
 #: the driving-task policies: the hierarchy, the flat baseline, and the maneuvers under a rule-based master
 TASK_POLICIES: dict[str, TaskPolicy] = {
     policy.name: policy
     for policy in (
-        TaskPolicy("hrl", _option_stage(), (*MANEUVER_STAGES, _option_stage()), master="network"),
-        TaskPolicy("flat", "flat", ("flat",)),
+        TaskPolicy(HIERARCHY_POLICY, _option_stage(), (*MANEUVER_STAGES, _option_stage()), master="network"),
+        TaskPolicy(BASELINE_POLICY, "flat", ("flat",)),
         TaskPolicy("rule", _option_stage(), MANEUVER_STAGES, master="rule"),
     )
 }

@@ -55,6 +55,8 @@ import numpy as np
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.agents.policy_store import ManeuverNetworks, load_network, pretrained_folder
+from hrl_highway.envs import registry
+from hrl_highway.envs.indicators import SUBSETS
 from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, RuleBasedMaster
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
@@ -67,26 +69,16 @@ PROTOCOLS: dict[str, dict[str, Any]] = {
     "paper": {"start_lane": "right", "destination_lane": "same", "destination_distance": [800.0, 1000.0]},
     "random": {"start_lane": "random", "destination_lane": "random", "destination_distance": [500.0, 1000.0]},
 }
-#: the driving-task policies: env id and the stages whose models each needs
-TASK_POLICIES: dict[str, tuple[str, tuple[str, ...]]] = {
-    "hrl": ("hrl_highway/ManeuverSelection-v0",
-            ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right", "master")),
-    "flat": ("hrl_highway/DrivingTask-v0", ("flat",)),
-    # the maneuvers under a hand-written master (:data:`RULE_MASTER`): what they allow without a learned master
-    "rule": ("hrl_highway/ManeuverSelection-v0",
-             ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right")),
-}
+#: the driving-task policies (:class:`~hrl_highway.envs.registry.TaskPolicy`: env id, the stages whose models each
+#: needs); ``rule`` drives the maneuvers under a hand-written master (:data:`RULE_MASTER`): what they allow without a
+#: learned master
+TASK_POLICIES = registry.TASK_POLICIES
 #: the rule-based master of the ``rule`` policy (:class:`~hrl_highway.envs.maneuver_selection.RuleBasedMaster`):
 #: back to the destination lane from 450 m before it, to the left lane only with 750 m or more to go, gaps of
 #: at least 15 m (plus 2 s of closing speed) in the target lane
 RULE_MASTER = {"approach": 450.0, "gap": 15.0, "margin": 300.0}
-#: the maneuvers evaluated on their own: env id, extra env config and the stages each needs
-MANEUVER_EVALUATIONS: dict[str, tuple[str, dict[str, Any], tuple[str, ...]]] = {
-    "lane_keeping_left": ("hrl_highway/LaneKeeping-v0", {"lane": "left"}, ("lane_keeping_left",)),
-    "lane_keeping_right": ("hrl_highway/LaneKeeping-v0", {"lane": "right"}, ("lane_keeping_right",)),
-    "lane_change_left": ("hrl_highway/LaneChangeLeft-v0", {}, ("lane_keeping_left", "lane_change_left")),
-    "lane_change_right": ("hrl_highway/LaneChangeRight-v0", {}, ("lane_keeping_right", "lane_change_right")),
-}
+#: the maneuvers evaluated on their own: their registry entries (env id, fixed env config, prerequisites)
+MANEUVER_EVALUATIONS: dict[str, registry.Stage] = {stage.name: stage for stage in registry.maneuver_stages()}
 #: columns of ``tasks.csv``, one row per driving task
 TASK_COLUMNS = (
     "policy", "mask", "protocol", "task", "seed", "noise_scale", "reached_destination", "collision", "outcome",
@@ -221,7 +213,7 @@ def recorded_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
 
 def _stage_files(stage: str) -> tuple[tuple[str, ...], ...]:
     """Alternatives of files each model of a stage needs (any one of a tuple will do)."""
-    if stage == "master":
+    if registry.STAGES[stage].option_policy:
         return (("master.zip",),)
     return tuple((f"{role}.npz", f"{role}.zip") for role in ("lateral", "longitudinal"))
 
@@ -295,11 +287,13 @@ def load_pair(run_dir: Path, stage: str):
 def load_master(run_dir: Path):
     """The master's policy network as a :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` (masked argmax =
     ``predict(deterministic=True, action_masks=...)`` of the saved model), checked against the options env."""
-    path = run_dir / "master" / "master.zip"
+    master = registry.option_stage()
+    path = run_dir / master.name / "master.zip"
     policy = NumpyPolicy.from_zip(path)
-    if tuple(policy.obs_shape) != (26,) or list(policy.nvec) != [3]:
+    size, actions = len(SUBSETS[master.networks[0]]), len(registry.MANEUVERS)
+    if tuple(policy.obs_shape) != (size,) or list(policy.nvec) != [actions]:
         raise EvaluationError(f"{path}: observation shape {tuple(policy.obs_shape)} and actions {list(policy.nvec)}, "
-                              "but ManeuverSelection-v0 has Box(26) and Discrete(3)")
+                              f"but {master.env_id.split('/')[-1]} has Box({size}) and Discrete({actions})")
     return policy
 
 
@@ -388,7 +382,7 @@ def drive_task(env: gym.Env, actor: Actor, setting: TaskSetting) -> tuple[dict, 
             decisions += 1
             if not options_env:
                 tracer(sim, "flat", float(reward))
-            elif info["maneuver"].startswith("lane_change_") and info["option_end"] != "truncated":
+            elif registry.STAGES[info["maneuver"]].changes_lane and info["option_end"] != "truncated":
                 attempts += 1
                 timeouts += info["option_end"] == "timeout"
                 unsafe = info["option_end"] == "left_lane" or (
@@ -499,19 +493,20 @@ def _task_env_and_actor(run_dir: str, policy: str, protocol: str, noise_scale: f
     key = ("task", run_dir, policy, protocol, noise_scale, json.dumps(overrides, sort_keys=True), mask)
     if key not in _CACHE:
         folder = Path(run_dir)
-        env_id = TASK_POLICIES[policy][0]
-        stage = "flat" if policy == "flat" else "master"  # the rule drives the master's task (its rewards)
-        config = recorded_env_config(folder, stage)
+        task_policy = TASK_POLICIES[policy]
+        env_id = task_policy.env_id
+        config = recorded_env_config(folder, task_policy.stage)  # the rule drives the master's task (its rewards)
         config.update(PROTOCOLS[protocol])
         config.update(overrides)
         config["noise_scale"] = noise_scale
-        if policy == "flat":
-            actor = policy_actor(load_pair(folder, "flat"))
+        if task_policy.master is None:
+            actor = policy_actor(load_pair(folder, task_policy.stage))
         else:
             config["maneuver_policies"] = str(folder)
             if mask is not None:
                 config["mask"] = mask
-            actor = masked_model_actor(load_master(folder)) if policy == "hrl" else RuleBasedMaster(**RULE_MASTER)
+            actor = (masked_model_actor(load_master(folder)) if task_policy.master == "network"
+                     else RuleBasedMaster(**RULE_MASTER))
         _CACHE[key] = (gym.make(env_id, config=config), actor)
     return _CACHE[key]
 
@@ -521,12 +516,13 @@ def _maneuver_env_and_policy(run_dir: str, stage: str, noise_scale: float,
     key = ("maneuver", run_dir, stage, noise_scale, json.dumps(overrides, sort_keys=True))
     if key not in _CACHE:
         folder = Path(run_dir)
-        env_id, extra, stages = MANEUVER_EVALUATIONS[stage]
+        entry = MANEUVER_EVALUATIONS[stage]
+        env_id = entry.env_id
         config = recorded_env_config(folder, stage)
-        config.update(extra)
+        config.update(entry.env_config)
         config.update(overrides)
         config["noise_scale"] = noise_scale
-        if stage.startswith("lane_change_"):
+        if entry.changes_lane:
             config["handover_policy"] = str(folder)
             # success by the paper's rule, whatever the stage trained with; courtesy is judged beside it
             config["courteous_success"] = False
@@ -607,14 +603,15 @@ def paired_time_ratio(rows: list[dict[str, Any]], protocol: str, mask: str | Non
         ``time_saving`` = 1 - hrl / flat (the paper reports about 0.25) and ``time_saving_ci95``, the 95 %
         t-interval half-width of the mean per-task saving ``1 - hrl_i / flat_i`` (``time_saving_per_task``)
     """
+    hrl, flat = registry.HIERARCHY_POLICY, registry.BASELINE_POLICY
     if mask is None:
-        mask = next((row.get("mask") for row in rows if row["policy"] == "hrl"), None)
+        mask = next((row.get("mask") for row in rows if row["policy"] == hrl), None)
     by_task: dict[int, dict[str, dict]] = {}
     for row in rows:
-        if row["protocol"] == protocol and (row["policy"] != "hrl" or row.get("mask") == mask):
+        if row["protocol"] == protocol and (row["policy"] != hrl or row.get("mask") == mask):
             by_task.setdefault(row["task"], {})[row["policy"]] = row
-    pairs = [(t["hrl"]["driving_time_s"], t["flat"]["driving_time_s"]) for t in by_task.values()
-             if "hrl" in t and "flat" in t and t["hrl"]["reached_destination"] and t["flat"]["reached_destination"]]
+    pairs = [(t[hrl]["driving_time_s"], t[flat]["driving_time_s"]) for t in by_task.values()
+             if hrl in t and flat in t and t[hrl]["reached_destination"] and t[flat]["reached_destination"]]
     if not pairs:
         return {"pairs": 0, "hrl_time_s": float("nan"), "flat_time_s": float("nan"), "time_saving": float("nan"),
                 "time_saving_per_task": float("nan"), "time_saving_ci95": float("nan")}
@@ -744,8 +741,8 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
         raise EvaluationError(f"--noise-scale must be >= 0, got {noise_scale:g}")
     shipped = run_dir is None
     folder = pretrained_folder() if shipped else Path(run_dir)
-    needed = [s for p in policies for s in TASK_POLICIES[p][1]] if tasks else []
-    needed += [s for m in maneuvers for s in MANEUVER_EVALUATIONS[m][2]] if maneuver_episodes else []
+    needed = [s for p in policies for s in TASK_POLICIES[p].stages] if tasks else []
+    needed += [s for m in maneuvers for s in (*MANEUVER_EVALUATIONS[m].prerequisites, m)] if maneuver_episodes else []
     check_stages(folder, dict.fromkeys(needed), "this evaluation", shipped=shipped)
     out = Path(out)
     check_writable(out)
@@ -755,7 +752,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     masks = list(dict.fromkeys(masks)) or [None]
     for protocol in protocols:
         for policy in policies:
-            for mask in masks if policy != "flat" else [None]:
+            for mask in masks if TASK_POLICIES[policy].master is not None else [None]:
                 for task in range(tasks):
                     setting = TaskSetting(policy, protocol, task, seed + task, noise_scale,
                                           trace=traces and task == 0 and mask in (None, masks[0]), mask=mask)
@@ -787,7 +784,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
         "seconds": round(elapsed, 1),
         "tasks": summarize_tasks(task_rows),
         "hrl_vs_flat": {p: paired_time_ratio(task_rows, p, masks[0]) for p in protocols}
-        if {"hrl", "flat"} <= set(policies) else {},
+        if {registry.HIERARCHY_POLICY, registry.BASELINE_POLICY} <= set(policies) else {},
         "maneuvers": summarize_maneuvers(maneuver_rows),
     }
     write_atomic(out / "evaluation.json", json.dumps(result, indent=2) + "\n")
@@ -826,7 +823,7 @@ def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), sca
         raise EvaluationError(f"noise scales must be >= 0 and episodes >= 1, got {scales} and {episodes}")
     shipped = run_dir is None
     folder = pretrained_folder() if shipped else Path(run_dir)
-    check_stages(folder, TASK_POLICIES["hrl"][1], "the noise sensitivity", shipped=shipped)
+    check_stages(folder, TASK_POLICIES[registry.HIERARCHY_POLICY].stages, "the noise sensitivity", shipped=shipped)
     out = Path(out)
     check_writable(out)
     overrides = dict(overrides or {})
@@ -845,10 +842,10 @@ def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), sca
                 (result["return"], not result["clean"]))
         else:
             row = result[0]
-            samples.setdefault(("master", row["noise_scale"]), []).append(
+            samples.setdefault((registry.option_stage().name, row["noise_scale"]), []).append(
                 (row["total_reward"], not row["reached_destination"]))
     rows = []
-    for network in (*MANEUVER_EVALUATIONS, "master"):
+    for network in (*MANEUVER_EVALUATIONS, registry.option_stage().name):
         reference = np.mean([r for r, _ in samples[(network, 0.0)]])
         for m in scales:
             returns = [r for r, _ in samples[(network, m)]]

@@ -50,7 +50,7 @@ import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.policy_store import pretrained_folder
-from hrl_highway.envs.controllers import LaneChangeController, LaneKeepingController
+from hrl_highway.envs import registry
 from hrl_highway.envs.driving_task import DrivingTaskEnv
 from hrl_highway.envs.highway import format_distance
 from hrl_highway.envs.lane_change import LaneChangeEnv
@@ -59,12 +59,11 @@ from hrl_highway.envs.maneuver_selection import (
     DRIVING_IN_LANE,
     LEFT_LANE_CHANGE,
     MANEUVERS,
-    RIGHT_LANE_CHANGE,
     ManeuverSelectionEnv,
     RuleBasedMaster,
     stand_in_policies,
 )
-from hrl_highway.envs.road import LANE_NAMES, LEFT
+from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 from hrl_highway.evaluation import (
     PROTOCOLS,
     Actor,
@@ -77,15 +76,11 @@ from hrl_highway.evaluation import (
     simulation_env,
 )
 
-#: policies the ``video`` command records: env id and the stages whose models it needs
+#: policies the ``video`` command records: env id and the stages whose models it needs; the driving-task policies
+#: with a trained master or none (:data:`~hrl_highway.envs.registry.TASK_POLICIES`), then each maneuver on its own
 POLICIES: dict[str, tuple[str, tuple[str, ...]]] = {
-    "hrl": ("hrl_highway/ManeuverSelection-v0",
-            ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right", "master")),
-    "flat": ("hrl_highway/DrivingTask-v0", ("flat",)),
-    "lane_keeping_left": ("hrl_highway/LaneKeeping-v0", ("lane_keeping_left",)),
-    "lane_keeping_right": ("hrl_highway/LaneKeeping-v0", ("lane_keeping_right",)),
-    "lane_change_left": ("hrl_highway/LaneChangeLeft-v0", ("lane_keeping_left", "lane_change_left")),
-    "lane_change_right": ("hrl_highway/LaneChangeRight-v0", ("lane_keeping_right", "lane_change_right")),
+    **{name: (task.env_id, task.stages) for name, task in registry.TASK_POLICIES.items() if task.master != "rule"},
+    **{stage.name: (stage.env_id, (*stage.prerequisites, stage.name)) for stage in registry.maneuver_stages()},
 }
 #: start and destination of each ``--protocol`` (DrivingTask config keys)
 #: what the panel calls each maneuver, and its colour
@@ -167,14 +162,13 @@ def live_state(env: gym.Env, state: PanelState) -> PanelState:
     hand-over to driving in lane, the maneuver of a single-maneuver env)."""
     sim = env.unwrapped
     if isinstance(sim, LaneChangeEnv):
-        target = LANE_NAMES[sim.TARGET_LANE]
         if sim.completed:
-            return PanelState(DRIVING_IN_LANE, f"hand-over to lane_keeping_{target}", None, state.decisions,
+            return PanelState(DRIVING_IN_LANE, f"hand-over to {sim.stage.handover}", None, state.decisions,
                               state.title)
-        maneuver = LEFT_LANE_CHANGE if sim.TARGET_LANE == LEFT else RIGHT_LANE_CHANGE
-        return PanelState(maneuver, f"lane_change_{target}", None, state.decisions, state.title)
+        return PanelState(sim.stage.maneuver, sim.stage.name, None, state.decisions, state.title)
     if isinstance(sim, LaneKeepingEnv):
-        return PanelState(DRIVING_IN_LANE, f"lane_keeping_{sim.config['lane']}", None, state.decisions, state.title)
+        return PanelState(DRIVING_IN_LANE, registry.lane_keeping_stage(sim.config["lane"]), None, state.decisions,
+                          state.title)
     return state
 
 
@@ -362,8 +356,9 @@ def record_episode(env: gym.Env, actor: Actor, path: str | os.PathLike, fps: flo
                 choice = int(np.asarray(action).reshape(-1)[0])
                 state.maneuver = choice if 0 <= choice < len(mask) and mask[choice] else DRIVING_IN_LANE
                 lane = LANE_NAMES[unwrapped.task.current_lane()]
-                state.detail = (f"lane_keeping_{lane}" if state.maneuver == DRIVING_IN_LANE
-                                else f"lane_change_{'left' if state.maneuver == LEFT_LANE_CHANGE else 'right'}")
+                state.detail = (registry.lane_keeping_stage(lane) if state.maneuver == DRIVING_IN_LANE else
+                                registry.lane_change_stage(LANE_NAMES[LEFT if state.maneuver == LEFT_LANE_CHANGE
+                                                                      else RIGHT]))
                 state.mask = mask
             state.decisions += 1
             obs, _, terminated, truncated, info = env.step(action)
@@ -427,32 +422,35 @@ def build_episode(policy: str, run_dir: Path | None, protocol: str = "paper") ->
     else:
         source = "shipped policies" if Path(run_dir) == pretrained_folder() else str(run_dir)
     main_stage = stages[-1]
+    task = registry.TASK_POLICIES.get(policy)  # a driving-task policy, or None: one maneuver on its own
+    entry = registry.STAGES[main_stage]
     config = {} if run_dir is None else recorded_env_config(run_dir, main_stage)
-    if policy in ("hrl", "flat"):
+    if task is not None:
         config.update(PROTOCOLS[protocol])
         title = f"{policy} ({source}), {protocol} protocol"
     else:
         title = f"{policy} ({source})"
-    if policy.startswith("lane_keeping_"):
-        config["lane"] = policy.removeprefix("lane_keeping_")
+    config.update(entry.env_config)
     if run_dir is None:
-        if policy == "flat":
-            raise VideoError("--stand-ins has no flat policy: record the flat baseline from a run folder "
-                             "(--run-dir, made by `hrl-highway train flat`), or use --stand-ins with --policy hrl")
-        if policy == "hrl":
+        if task is not None and task.master is None:
+            raise VideoError(f"--stand-ins has no {policy} policy: record the {policy} baseline from a run folder "
+                             f"(--run-dir, made by `hrl-highway train {task.stage}`), or use --stand-ins with "
+                             f"--policy {registry.HIERARCHY_POLICY}")
+        if task is not None:
             config["maneuver_policies"] = stand_in_policies(config.get("lane_width", 3.75))
             return env_id, config, RuleBasedMaster(), title
-        lane = policy.rsplit("_", 1)[1]
-        controller = (LaneKeepingController if policy.startswith("lane_keeping_") else LaneChangeController)(lane)
-        return env_id, config, policy_actor(controller), title
-    if policy == "hrl":
+        stand_ins = stand_in_policies()
+        if policy not in stand_ins:
+            raise VideoError(f"--stand-ins has no {policy} policy: record it from a run folder (--run-dir)")
+        return env_id, config, policy_actor(stand_ins[policy]), title
+    if task is not None and task.master is not None:
         # deferred: torch and SB3 (through the pipeline) only for a master from a run folder
         from hrl_highway.pipeline import load_stage_policy
 
         config["maneuver_policies"] = str(run_dir)
-        return env_id, config, masked_model_actor(load_stage_policy(run_dir, "master")), title
-    if policy.startswith("lane_change_"):
-        config["handover_policy"] = load_pair(run_dir, stages[0])
+        return env_id, config, masked_model_actor(load_stage_policy(run_dir, task.stage)), title
+    if entry.changes_lane:
+        config["handover_policy"] = load_pair(run_dir, entry.handover)
     return env_id, config, policy_actor(load_pair(run_dir, main_stage)), title
 
 
@@ -501,7 +499,7 @@ def make_videos(policy: str = "hrl", run_dir: Path | None = None, stand_ins: boo
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise VideoError(f"cannot write videos to {out}: {error}") from error
-    name = policy + ("-stand-ins" if stand_ins else "") + (f"_{protocol}" if policy in ("hrl", "flat") else "")
+    name = policy + ("-stand-ins" if stand_ins else "") + (f"_{protocol}" if policy in registry.TASK_POLICIES else "")
     env = gym.make(env_id, config=config, render_mode="rgb_array")
     written = []
     try:
