@@ -37,6 +37,8 @@ from hrl_highway.agents.maneuver_a2c import ManeuverA2C, paper_policy_kwargs
 from hrl_highway.agents.policy_store import load_network, pretrained_folder
 from hrl_highway.agents.vec_env import make_maneuver_vec_env
 from hrl_highway.config import load_config
+from hrl_highway.envs import registry
+from hrl_highway.envs.road import LANE_NAMES, LEFT
 from hrl_highway.pipeline import learner_kwargs, master_class, stage_env_config
 
 SCENARIO_IDS = (
@@ -53,9 +55,10 @@ STOCK_CONFIG = {
     "policy_frequency": 40,  # [Hz]
 }
 #: the stages whose training envs ``bench-env`` measures (the master last)
-BENCH_STAGES = ("lane_keeping_left", "lane_keeping_right", "lane_change_right", "lane_change_left", "flat", "master")
+BENCH_STAGES = tuple(sorted(registry.STAGES, key=lambda name: registry.STAGES[name].option_policy))
 #: the stages whose training ``bench-train`` measures by default
-TRAIN_BENCH_STAGES = ("lane_keeping_left", "lane_change_left", "lane_change_right", "master")
+TRAIN_BENCH_STAGES = (registry.lane_keeping_stage(LANE_NAMES[LEFT]), *map(registry.lane_change_stage, LANE_NAMES),
+                      registry.option_stage().name)
 #: layouts of the stage table: one env alone, and a worker's block of envs without and with batched networks
 ENV_LAYOUTS = ("single", "multi", "batched")
 
@@ -94,7 +97,7 @@ def stage_batch_policy(stage_name: str, seed: int) -> BatchPolicy:
     :param stage_name: the stage
     :param seed: seed of the master's random choices
     """
-    if stage_name == "master":
+    if registry.STAGES[stage_name].option_policy:
         rng = np.random.default_rng(seed)
         return lambda obs, masks: np.array([rng.choice(np.flatnonzero(m)) for m in masks])
 
@@ -118,7 +121,7 @@ def env_throughput(stage_name: str, layout: str, n_envs: int, steps: int, seed: 
         raise ValueError(f"layout: got {layout!r}, allowed: {', '.join(ENV_LAYOUTS)}")
     env_id, config = stage_env(stage_name, profile)
     policy = stage_batch_policy(stage_name, seed)
-    master = stage_name == "master"
+    master = registry.STAGES[stage_name].option_policy
     n = 1 if layout == "single" else n_envs
     venv = make_maneuver_vec_env(env_id, n_envs=n, n_workers=1, env_kwargs={"config": config}, seed=seed,
                                  vec_env="batched" if layout == "batched" else "multi")
@@ -177,7 +180,7 @@ def run(steps: int = 20_000, stock_steps: int = 2_000, noise_scale: float = 1.0,
           f"{steps} steps per scenario, {stock_steps} for stock, one process, random actions)")
     measured: dict[str, dict[str, dict[str, float]]] = {}
     for stage in stages:
-        count = master_decisions if stage == "master" else stage_steps
+        count = master_decisions if registry.STAGES[stage].option_policy else stage_steps
         measured[stage] = {layout: env_throughput(stage, layout, n_envs, count, seed) for layout in layouts}
     print()
     print(format_stage_table(measured, reference, n_envs))
@@ -200,13 +203,13 @@ def format_stage_table(measured: dict[str, dict[str, dict[str, float]]], stock: 
         "| stage | " + " | ".join(layouts) + " | batched / multi | x stock (batched) |",
         "|---|" + "---:|" * (len(layouts) + 2),
     ]
-    lk = measured.get("lane_keeping_left", {}).get("batched", {}).get("steps_per_s")
+    lk = measured.get(registry.lane_keeping_stage(LANE_NAMES[LEFT]), {}).get("batched", {}).get("steps_per_s")
     for stage, rows in measured.items():
         cells = []
         for layout in layouts:
             row = rows[layout]
             cell = f"{row['steps_per_s']:.0f}"
-            if stage == "master":
+            if registry.STAGES[stage].option_policy:
                 cell += f" ({row['inner_steps_per_s']:.0f} inner)"
             cells.append(cell)
         ratio = (rows["batched"]["steps_per_s"] / rows["multi"]["steps_per_s"]
@@ -218,7 +221,7 @@ def format_stage_table(measured: dict[str, dict[str, dict[str, float]]], stock: 
         lines.append("")
         lines.append("lane changes / driving in lane (left), batched: " + ", ".join(
             f"{stage} {rows['batched']['steps_per_s'] / lk:.2f}" for stage, rows in measured.items()
-            if stage.startswith("lane_change") and "batched" in rows))
+            if registry.STAGES[stage].changes_lane and "batched" in rows))
     return "\n".join(lines)
 
 
@@ -296,12 +299,13 @@ def run_training(stages: Sequence[str] = TRAIN_BENCH_STAGES,
     """
     rows = []
     for stage in stages:
-        starts = ("fresh", "shipped") if shipped_start and stage.startswith("lane_change") else ("fresh",)
+        option_policy = registry.STAGES[stage].option_policy
+        starts = ("fresh", "shipped") if shipped_start and registry.STAGES[stage].changes_lane else ("fresh",)
         for start in starts:
             for layout in layouts:
-                timed = master_timesteps if stage == "master" else total_timesteps
+                timed = master_timesteps if option_policy else total_timesteps
                 warmup = warmup_timesteps if warmup_timesteps is not None else (
-                    2_048 if stage == "master" else total_timesteps // 4)
+                    2_048 if option_policy else total_timesteps // 4)
                 row = {"stage": stage, "start": start, "layout": layout,
                        **training_throughput(stage, layout, timed, warmup, n_envs=n_envs, seed=seed, start=start,
                                              n_workers=n_workers)}

@@ -103,6 +103,7 @@ import numpy as np
 from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.cluster import RunExecutor, absolute, add_cluster_arguments, executor_from_args
 from hrl_highway.config import StageConfig, load_config
+from hrl_highway.envs import registry
 from hrl_highway.evaluation import layout_table
 from hrl_highway.extras import available, install_hint
 from hrl_highway.run_folder import RunFolderLock, write_atomic
@@ -119,9 +120,10 @@ NETWORK_NAMES: dict[str, str] = {"lateral": "SP-Net", "longitudinal": "AP-Net"}
 #: TensorBoard tag of each role's episode return (logged by ``ManeuverA2C.dump_logs``)
 TAGS: dict[str, str] = {role: f"{role}/ep_rew_mean" for role in ROLES}
 #: Stages this experiment can train (every ManeuverA2C stage); the master is left out (module docstring)
-CURVE_STAGES: tuple[str, ...] = ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right",
-                                 "flat")
-DEFAULT_STAGES: tuple[str, ...] = CURVE_STAGES[:4]
+CURVE_STAGES: tuple[str, ...] = tuple(dict.fromkeys(
+    stage.name for stage in (*registry.maneuver_stages(), *registry.STAGES.values())
+    if stage.learner == registry.MANEUVER_LEARNER))
+DEFAULT_STAGES: tuple[str, ...] = tuple(stage.name for stage in registry.maneuver_stages())
 #: Numbers of parallel learners (envs) compared
 SETTINGS: tuple[int, ...] = (32, 1)
 DEFAULT_SEEDS = 3
@@ -169,10 +171,10 @@ def resolve_handover(stage: str, handover_policy: str | os.PathLike | None) -> t
         without hand-over
     :raises FileNotFoundError: if the run folder has no ``lane_keeping_<lane>/``
     """
-    if not stage.startswith("lane_change_"):
+    if not registry.STAGES[stage].changes_lane:
         return None, None
 
-    needed = f"lane_keeping_{stage.removeprefix('lane_change_')}"
+    needed = registry.STAGES[stage].handover
     if handover_policy is not None:
         folder = Path(handover_policy).resolve()
         if not (folder / needed).is_dir():
@@ -258,7 +260,7 @@ def estimated_seconds(settings: Iterable[dict[str, Any]]) -> float | None:
     """
     total = 0.0
     for run in settings:
-        kind = "flat" if run["stage"] == "flat" else run["stage"].rsplit("_", 1)[0]
+        kind = registry.STAGES[run["stage"]].kind
         speed = MEASURED_UPDATES_PER_SECOND.get((kind, run["n_envs"]))
         if speed is None:
             return None

@@ -18,16 +18,18 @@ from typing import Any
 
 import numpy as np
 
+from hrl_highway.envs import registry
+
 #: the maneuver a trace row's driving stage belongs to (the master's choice)
-MANEUVER_OF_STAGE = {"lane_keeping_left": 0, "lane_keeping_right": 0, "lane_change_left": 1, "lane_change_right": 2}
+MANEUVER_OF_STAGE = {stage.name: stage.maneuver for stage in registry.maneuver_stages()}
 MANEUVER_NAMES = ("driving in lane", "left lane change", "right lane change")
 #: the paper's lane limits [km/h], drawn behind the speed
 LANE_LIMITS_KMH = {"left": (100.0, 120.0), "right": (60.0, 100.0)}
-NETWORK_LABELS = {
-    "lane_keeping_left": "driving in lane (left)", "lane_keeping_right": "driving in lane (right)",
-    "lane_change_left": "left lane change", "lane_change_right": "right lane change", "master": "H-RL (master)",
-}
-POLICY_COLORS = {"hrl": "tab:blue", "flat": "tab:orange"}
+#: the figures' name of each network of the noise sensitivity: the maneuvers and the master
+NETWORK_LABELS = {stage.name: stage.label for stage in (*registry.maneuver_stages(), registry.option_stage())}
+#: the paper's two driving-task policies, H-RL and the flat baseline, and how the figures show them
+COMPARED = (registry.HIERARCHY_POLICY, registry.BASELINE_POLICY)
+POLICY_COLORS = dict(zip(COMPARED, ("tab:blue", "tab:orange"), strict=True))
 
 
 def read_csv(path: str | Path) -> list[dict[str, Any]]:
@@ -90,7 +92,7 @@ def plot_timeline(traces: list[dict[str, Any]], path: str | Path, policy: str = 
     if policy == "hrl":
         choice = np.array([MANEUVER_OF_STAGE[r["maneuver"]] for r in rows])
         ax.step(t, choice, where="post", color="k")
-        ax.set_yticks(range(3), MANEUVER_NAMES)
+        ax.set_yticks(range(len(MANEUVER_NAMES)), MANEUVER_NAMES)
         ax.set_ylim(-0.5, 2.5)
         ax.set_title("master choice (maneuver driving)")
     else:
@@ -138,10 +140,10 @@ def plot_hrl_vs_flat(tasks: list[dict[str, Any]], traces: list[dict[str, Any]], 
     :return: the matplotlib figure
     """
     plt = _pyplot()
-    policies = [p for p in ("hrl", "flat") if any(r["policy"] == p and r["protocol"] == protocol for r in tasks)]
+    policies = [p for p in COMPARED if any(r["policy"] == p and r["protocol"] == protocol for r in tasks)]
     if not policies:
         raise ValueError(f"no task of the {protocol} protocol in the tasks")
-    names = {"hrl": "H-RL", "flat": "flat"}
+    names = dict(zip(COMPARED, ("H-RL", registry.BASELINE_POLICY), strict=True))
     fig = plt.figure(figsize=(12, 7))
     grid = fig.add_gridspec(2, 2, height_ratios=(1.2, 1))
     for column, (key, label, only_reached) in enumerate((("total_reward", "total reward", False),

@@ -25,6 +25,7 @@ import yaml
 from hrl_highway import figures
 from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.curves import final_table, load_curves, plot_curves
+from hrl_highway.envs import registry
 from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv
 from hrl_highway.evaluation import (
     MANEUVER_FAILURE_TABLE,
@@ -41,6 +42,9 @@ from hrl_highway.evaluation import (
 )
 from hrl_highway.failures import failure_table_rows
 from hrl_highway.run_folder import display_path, read_json, write_atomic
+
+#: the flat baseline, the driving-task policy H-RL is compared with
+BASELINE = registry.BASELINE_POLICY
 
 
 def _failure_lines(summary: list[dict[str, Any]], columns: tuple[str, ...], keys: int) -> list[str]:
@@ -93,7 +97,7 @@ def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summ
     summary = {(s["policy"], s["protocol"]): s for s in evaluation.get("tasks", [])
                if first_mask is None or s.get("mask") in (first_mask, "-")}
     for policy, name, paper in (("hrl", "H-RL", "safe and smooth (no rate given)"),
-                                ("flat", "flat", "safe and smooth (no rate given)"),
+                                (BASELINE, BASELINE, "safe and smooth (no rate given)"),
                                 ("rule", "the rule-based master over the trained maneuvers", "not in the paper: a reference")):
         s = summary.get((policy, "paper"))
         if s:
@@ -117,12 +121,12 @@ def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summ
                        f"{changed} of {len(hrl)} tasks with two or more lane changes; "
                        f"{_pct(share)} of the time in the high-speed lane",
                        "hrl-highway eval; traces.csv"))
-        flat = [r for r in tasks if r["policy"] == "flat" and r["protocol"] == "paper"]
+        flat = [r for r in tasks if r["policy"] == BASELINE and r["protocol"] == "paper"]
         if flat:
             share = sum(r["high_speed_lane_share"] for r in flat) / len(flat)
             claims.append(("the flat policy does not learn to use the high-speed lane", "stays in its lane",
                            f"{_pct(share)} of the time in the high-speed lane", "hrl-highway eval"))
-    for network in ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right", "master"):
+    for network in (*registry.MANEUVER_STAGES, registry.option_stage().name):
         at7 = _noise_at(noise, network, 7.0)
         if at7:
             claims.append((f"robust to sensing noise up to M = 7: {network}", "little affected for M <= 7",
@@ -137,7 +141,7 @@ def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summ
 def _maneuver_claims(evaluation: dict[str, Any]) -> list[tuple[str, str, str, str]]:
     rows = []
     for s in evaluation.get("maneuvers", []):
-        if s["stage"].startswith("lane_keeping_"):
+        if registry.STAGES[s["stage"]].keeps_lane:
             measured = (f"{_pct(s['clean_rate'])} clean ({_pct(s['collision_rate'])} collisions, "
                         f"{_pct(s['lane_departure_rate'])} departures), {s['mean_speed_kmh']:.0f} km/h")
             rows.append((f"{s['stage']}: 5000-step episodes without departure or collision", "trained to it",
@@ -166,7 +170,7 @@ def _noise_table(rows: list[dict[str, Any]], scales: tuple[float, ...] = (0, 1, 
 
 def _run_seed(folder: Path) -> Any:
     """The training seed of a run folder's stages (its master's ``config.yaml``), ``"?"`` if unknown."""
-    path = folder / "master" / "config.yaml"
+    path = folder / registry.option_stage().name / "config.yaml"
     if not path.is_file():
         return "?"
     return (yaml.safe_load(path.read_text()) or {}).get("seed", "?")
@@ -180,7 +184,7 @@ def headline(evaluation: dict[str, Any]) -> dict[str, str]:
              if first_mask is None or s.get("mask") in (first_mask, "-")}
     row: dict[str, str] = {}
     for protocol in ("paper", "random"):
-        h, f = tasks.get(("hrl", protocol)), tasks.get(("flat", protocol))
+        h, f = tasks.get(("hrl", protocol)), tasks.get((BASELINE, protocol))
         if h:
             row[f"H-RL {protocol}: reached / collisions"] = f"{_pct(h['reached_rate'])} / {_pct(h['collision_rate'])}"
             row[f"H-RL {protocol}: fast lane / as in the paper"] = (
@@ -193,7 +197,7 @@ def headline(evaluation: dict[str, Any]) -> dict[str, str]:
                                                      + (f"; {time_saving_interval(pair)}" if time_saving_interval(pair)
                                                         else ""))
     for m in evaluation.get("maneuvers", []):
-        if m["stage"].startswith("lane_keeping_"):
+        if registry.STAGES[m["stage"]].keeps_lane:
             row[f"{m['stage']}: clean / offset"] = f"{_pct(m['clean_rate'])} / {m['mean_abs_offset_m']:.2f} m"
         else:
             row[f"{m['stage']}: success / courteous"] = (f"{_pct(m['success_rate'])} / "
@@ -234,7 +238,8 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     source = "--run-dir " + display_path(run_dir) if run_dir else ""
     if refresh or not (data / "evaluation.json").is_file():
         # the master's own mask first (its tasks are the ones compared with the flat baseline), then the other
-        own = recorded_env_config(pretrained_folder() if run_dir is None else Path(run_dir), "master").get("mask", "lanes")
+        own = recorded_env_config(pretrained_folder() if run_dir is None else Path(run_dir),
+                                  registry.option_stage().name).get("mask", "lanes")
         masks = [own] + [m for m in ManeuverSelectionEnv.MASKS if m != own]
         evaluate(run_dir, data, tasks=tasks, maneuver_episodes=maneuver_episodes, seed=seed, workers=workers,
                  masks=masks, command=f"hrl-highway eval {source} --tasks {tasks} --maneuver-episodes "
@@ -250,7 +255,7 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
              _run_seed(pretrained_folder() if run_dir is None else Path(run_dir)), evaluation)]
     for extra in map(Path, seed_runs):
         extra_data = data / extra.name
-        own = recorded_env_config(extra, "master").get("mask", "lanes")
+        own = recorded_env_config(extra, registry.option_stage().name).get("mask", "lanes")
         extra_masks = [own] + [m for m in ManeuverSelectionEnv.MASKS if m != own]
         if refresh or not (extra_data / "evaluation.json").is_file():
             evaluate(extra, extra_data, tasks=tasks, maneuver_episodes=maneuver_episodes, seed=seed, workers=workers,
@@ -266,7 +271,7 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     noise = figures.read_csv(data / "noise.csv")
     images = []
     for protocol in evaluation["settings"]["protocols"]:
-        for policy in (p for p in evaluation["settings"]["policies"] if p in ("hrl", "flat")):  # the paper's two
+        for policy in (p for p in evaluation["settings"]["policies"] if p in (registry.HIERARCHY_POLICY, BASELINE)):  # the paper's two
             name = f"timeline_{policy}_{protocol}.png"
             figures.plot_timeline(traces, out / name, policy, protocol)
             images.append((name, f"simulation timeline, {policy}, {protocol} protocol"))
