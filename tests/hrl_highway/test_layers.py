@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from hrl_highway.envs import registry
+
 REPO = Path(__file__).resolve().parents[2]
 #: the source folder of each project package (``pyproject.toml``'s package-dir)
 PACKAGE_DIRS = {"hrl_highway": "hrl_highway", "hrl_highway.envs": "envs", "hrl_highway.agents": "agents"}
@@ -225,3 +227,94 @@ def test_function_local_imports_are_the_commented_deferrals():
             group -= 1
         text = "\n".join(source[max(group - 1, 0):line])
         assert "deferred" in text, f"{importer} line {line}: no `# deferred: why` comment on or above the import"
+
+
+# ---------------------------------------------------------------------- the registry, the one table of stages
+#: No module outside the registry (``hrl_highway.envs.registry``) branches on a stage's name or restates its tables.
+#:
+#: Read from the sources with :mod:`ast`, like ``test_layers``: a stage name (a key of ``registry.STAGES``) may not
+#: be a string literal compared with anything (``==``, ``!=``, ``in``, ``not in``, also inside a tuple, list or set
+#: literal), nor the prefix or suffix of a ``startswith`` / ``endswith`` / ``removeprefix`` / ``removesuffix``
+#: (``stage.startswith("lane_change_")``), nor a key of a dict literal (a table keyed by stage); and no tuple, list
+#: or set literal lists two stage names (a restated listing). Callers ask the stage's entry instead.
+REGISTRY = "hrl_highway.envs.registry"
+#: modules that name indicator subsets (``indicators.SUBSETS`` keys), three of which share a stage's name (the lane
+#: changes' and the master's 26 indicators): module -> why they are not stage names there
+SUBSET_MODULES: dict[str, str] = {
+    "hrl_highway.envs.indicators": "defines the subsets (NETWORKS)",
+    "hrl_highway.envs.highway": "the scenarios' default subsets, the 26 indicators ('master', 'master')",
+}
+NAMES = frozenset(registry.STAGES)
+AFFIX_METHODS = {"startswith": str.startswith, "removeprefix": str.startswith,
+                 "endswith": str.endswith, "removesuffix": str.endswith}
+
+
+def _literals(node: ast.AST) -> list[str]:
+    """The string constants of ``node``, or of the elements of a tuple / list / set literal."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        return [node.value]
+    if isinstance(node, ast.Tuple | ast.List | ast.Set):
+        return [e.value for e in node.elts if isinstance(e, ast.Constant) and isinstance(e.value, str)]
+    return []
+
+
+def name_uses(source: str) -> list[tuple[int, str]]:
+    """``(line, what)`` for every branch on, or table of, stage names in ``source``."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Compare):
+            for operand in (node.left, *node.comparators):
+                names = NAMES.intersection(_literals(operand))
+                if names:
+                    found.append((node.lineno, f"compares with {sorted(names)}"))
+        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+              and node.func.attr in AFFIX_METHODS and node.args):
+            test = AFFIX_METHODS[node.func.attr]
+            for affix in _literals(node.args[0]):
+                if affix and any(test(name, affix) for name in NAMES):
+                    found.append((node.lineno, f".{node.func.attr}({affix!r})"))
+        elif isinstance(node, ast.Dict):
+            names = NAMES.intersection(k.value for k in node.keys if isinstance(k, ast.Constant))
+            if names:
+                found.append((node.lineno, f"a dict keyed by {sorted(names)}"))
+        elif isinstance(node, ast.Tuple | ast.List | ast.Set):
+            names = [n for n in _literals(node) if n in NAMES]
+            if len(names) >= 2:
+                found.append((node.lineno, f"a literal listing {names}"))
+    return found
+
+
+@pytest.mark.parametrize("snippet", [
+    'if stage == "master": pass',
+    'x = "flat" != policy',
+    'ok = name in ("lane_keeping_left", "other")',
+    'if stage.name.startswith("lane_change_"): pass',
+    'lane = name.removeprefix("lane_keeping_")',
+    'ok = stage.endswith("_right")',
+    'TABLE = {"lane_change_left": 1}',
+    'ORDER = ("lane_keeping_right", "lane_change_right")',
+])
+def test_the_scan_finds_name_branches_and_tables(snippet):
+    assert name_uses(snippet)
+
+
+@pytest.mark.parametrize("snippet", [
+    'if registry.STAGES[name].option_policy: pass',
+    'x = policy == "hrl"',
+    'path = run_dir / "flat" / "config.yaml"',
+    'ok = name.startswith("road")',
+    '"""lane_change_left and lane_change_right"""',
+])
+def test_the_scan_leaves_other_code_alone(snippet):
+    assert not name_uses(snippet)
+
+
+def test_no_module_outside_the_registry_branches_on_a_stage_name():
+    found = {module: uses for module, path in project_modules().items() if module != REGISTRY
+             if (uses := name_uses(path.read_text()))}
+    for module in SUBSET_MODULES:  # their subset names only, nothing else named like a stage
+        assert {what for _, what in found.pop(module, [])} <= {
+            "a literal listing ['master', 'master']",
+            "a literal listing ['lane_change_left', 'lane_change_right', 'master']"}, module
+    assert not found, "ask the stage's registry entry (hrl_highway.envs.registry) instead:\n" + "\n".join(
+        f"{module}:{line}: {what}" for module, uses in sorted(found.items()) for line, what in uses)
