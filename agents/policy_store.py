@@ -16,7 +16,7 @@ which they resolve here: a gymnasium env made in a subprocess worker gets only i
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 
@@ -97,8 +97,8 @@ def _stacked_pair(lateral: NumpyPolicy, longitudinal: NumpyPolicy) -> StackedPol
 
 
 #: the subsets of every stage whose networks :func:`load_network` loads: the maneuvers and the flat baseline
-NETWORK_SUBSETS: dict[str, tuple[str, str]] = {
-    name: stage.networks for name, stage in registry.STAGES.items() if not stage.option_policy}
+NETWORK_SUBSETS: Mapping[str, tuple[str, str]] = registry.Derived(
+    lambda: {name: stage.networks for name, stage in registry.STAGES.items() if not stage.option_policy})
 
 
 def stage_spaces(stage: str, role: str) -> tuple[int, int]:

@@ -11,7 +11,7 @@ so that the scenarios may read it too).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
@@ -177,6 +177,29 @@ TASK_POLICIES: dict[str, TaskPolicy] = {
         TaskPolicy("rule", _option_stage(), MANEUVER_STAGES, master="rule"),
     )
 }
+
+
+class Derived(Mapping):
+    """A read-only table derived from the registry, rebuilt at each use: an entry added to :data:`STAGES` (a
+    test's toy maneuver) shows in every table derived from it.
+
+    :param build: makes the table from the registry as it is
+    """
+
+    def __init__(self, build: Callable[[], Mapping[str, Any]]) -> None:
+        self._build = build
+
+    def __getitem__(self, key: str) -> Any:
+        return self._build()[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._build())
+
+    def __len__(self) -> int:
+        return len(self._build())
+
+    def __repr__(self) -> str:
+        return repr(dict(self._build()))
 
 
 def option_stage() -> Stage:

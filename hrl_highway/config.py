@@ -43,10 +43,9 @@ from hrl_highway.envs import registry
 from hrl_highway.envs import validation as check
 from hrl_highway.run_folder import display_path
 
-#: The stages of ``train-all``, in training order, with what each needs first (from :mod:`hrl_highway.envs.registry`).
-STAGES: dict[str, tuple[str, ...]] = {name: stage.prerequisites for name, stage in registry.STAGES.items()}
-#: The env and the default learner of each stage (facts of the method, not settings).
-STAGE_ENVS = {name: (stage.env_id, stage.learner) for name, stage in registry.STAGES.items()}
+#: The stages of ``train-all``, in training order, with what each needs first (:mod:`hrl_highway.envs.registry`'s).
+STAGES: Mapping[str, tuple[str, ...]] = registry.Derived(
+    lambda: {name: stage.prerequisites for name, stage in registry.STAGES.items()})
 MASTER_LEARNERS = registry.MASTER_LEARNERS
 VEC_ENVS = ("multi", "batched", "subproc", "dummy")
 #: Stage keys with their rules; ``env_config`` and ``hyperparams`` are checked separately.
@@ -150,7 +149,7 @@ class StageConfig:
 
     @property
     def prerequisites(self) -> tuple[str, ...]:
-        return STAGES[self.name]
+        return self.entry.prerequisites
 
     @property
     def entry(self) -> registry.Stage:
@@ -326,8 +325,7 @@ def _constructor_parameters(cls: type, excluded: frozenset[str] = _NOT_HYPERPARA
 
 
 def _learner_parameters(learner: str) -> dict[str, inspect.Parameter]:
-    """The constructor arguments a profile may set for ``learner`` (a key of :data:`STAGE_ENVS` or
-    :data:`MASTER_LEARNERS`)."""
+    """The constructor arguments a profile may set for ``learner`` (a stage's in :mod:`hrl_highway.envs.registry`)."""
     return _constructor_parameters(_learner_class(learner))
 
 

@@ -42,7 +42,7 @@ import shlex
 import shutil
 import sys
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import get_all_start_methods, get_context
@@ -78,7 +78,8 @@ TASK_POLICIES = registry.TASK_POLICIES
 #: at least 15 m (plus 2 s of closing speed) in the target lane
 RULE_MASTER = {"approach": 450.0, "gap": 15.0, "margin": 300.0}
 #: the maneuvers evaluated on their own: their registry entries (env id, fixed env config, prerequisites)
-MANEUVER_EVALUATIONS: dict[str, registry.Stage] = {stage.name: stage for stage in registry.maneuver_stages()}
+MANEUVER_EVALUATIONS: Mapping[str, registry.Stage] = registry.Derived(
+    lambda: {stage.name: stage for stage in registry.maneuver_stages()})
 #: columns of ``tasks.csv``, one row per driving task
 TASK_COLUMNS = (
     "policy", "mask", "protocol", "task", "seed", "noise_scale", "reached_destination", "collision", "outcome",

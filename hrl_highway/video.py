@@ -40,7 +40,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -78,10 +78,10 @@ from hrl_highway.evaluation import (
 
 #: policies the ``video`` command records: env id and the stages whose models it needs; the driving-task policies
 #: with a trained master or none (:data:`~hrl_highway.envs.registry.TASK_POLICIES`), then each maneuver on its own
-POLICIES: dict[str, tuple[str, tuple[str, ...]]] = {
+POLICIES: Mapping[str, tuple[str, tuple[str, ...]]] = registry.Derived(lambda: {
     **{name: (task.env_id, task.stages) for name, task in registry.TASK_POLICIES.items() if task.master != "rule"},
     **{stage.name: (stage.env_id, (*stage.prerequisites, stage.name)) for stage in registry.maneuver_stages()},
-}
+})
 #: start and destination of each ``--protocol`` (DrivingTask config keys)
 #: what the panel calls each maneuver, and its colour
 MANEUVER_LABELS = ("driving in lane", "left lane change", "right lane change")
