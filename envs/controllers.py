@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from hrl_highway.envs import registry
 from hrl_highway.envs.ego import (
     ACCELERATION_INCREMENTS,
     NO_CHANGE,
@@ -64,7 +65,8 @@ class LaneKeepingController:
         self.target_fraction = target_fraction
         self.time_gap = time_gap
         self.min_gap = min_gap
-        self._lateral_index, self._longitudinal_index = SUBSETS[f"lk_{lane}_sp"], SUBSETS[f"lk_{lane}_ap"]
+        self._lateral_index, self._longitudinal_index = (
+            SUBSETS[subset] for subset in registry.STAGES[registry.lane_keeping_stage(lane)].networks)
 
     def __call__(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         lat = from_network_input(observation["lateral"], self._lateral_index)
@@ -162,7 +164,7 @@ class LaneChangeController:
         self.commit_offset = commit_offset
         #: -1 for a change to the left (towards -y), +1 to the right
         self.side = -1.0 if direction == "left" else 1.0
-        self._subset = SUBSETS[f"lane_change_{direction}"]
+        self._subset = SUBSETS[registry.STAGES[registry.lane_change_stage(direction)].networks[0]]
         names = [NAMES[i] for i in self._subset]
         target, source = ("L", "R") if direction == "left" else ("R", "L")
         self._index = {

@@ -122,7 +122,7 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         if value is None and not (folder / stage).is_dir():
             policy = LaneKeepingController(target, lane_width=self.config["lane_width"])
         else:
-            networks = [load_network(folder, stage, role)[0] for role in ("lateral", "longitudinal")]
+            networks = [load_network(folder, stage, role)[0] for role in registry.ROLES]
             policy = ManeuverNetworks(*networks)
         self._handover_cache = (value, policy)
         return policy

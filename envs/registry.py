@@ -20,6 +20,8 @@ from typing import Any
 LANES: tuple[str, ...] = ("left", "right")
 #: the master's actions (``Discrete(len(MANEUVERS))``), the paper's maneuvers
 MANEUVERS: tuple[str, ...] = ("driving_in_lane", "left_lane_change", "right_lane_change")
+#: what figures and videos call each maneuver
+MANEUVER_LABELS: tuple[str, ...] = ("driving in lane", "left lane change", "right lane change")
 #: the networks a pair-trained stage saves, in the order of its action ``[steer, accel]``
 ROLES: tuple[str, ...] = ("lateral", "longitudinal")
 #: the learner keys (:func:`hrl_highway.config` maps them to classes) and the master's selectable ones
@@ -90,11 +92,6 @@ class Stage:
         """Whether it is a maneuver in one lane, :attr:`lane` (a line crossing is a departure, not a change)."""
         return self.evaluation == MANEUVER_EVALUATION and not self.changes_lane
 
-    @property
-    def model_files(self) -> tuple[str, ...]:
-        """The model files of a finished stage folder, without the folder (``.zip``: SB3 files)."""
-        return ("master.zip",) if self.option_policy else tuple(f"{role}.zip" for role in ROLES)
-
 
 def lane_keeping_stage(lane: str) -> str:
     """The stage that drives in ``lane`` (a :data:`LANES` name)."""
@@ -109,7 +106,7 @@ def lane_change_stage(target: str) -> str:
 def _lane_keeping(lane: str) -> Stage:
     return Stage(lane_keeping_stage(lane), "hrl_highway/LaneKeeping-v0", (f"lk_{lane}_sp", f"lk_{lane}_ap"),
                  env_config=_frozen({"lane": lane}), lane=lane, maneuver=MANEUVERS.index("driving_in_lane"),
-                 kind="lane_keeping", label=f"driving in lane ({lane})")
+                 kind="lane_keeping", label=f"{MANEUVER_LABELS[0]} ({lane})")
 
 
 def _lane_change(target: str) -> Stage:
@@ -117,7 +114,7 @@ def _lane_change(target: str) -> Stage:
     return Stage(name, f"hrl_highway/LaneChange{target.capitalize()}-v0", (name, name),
                  prerequisites=(lane_keeping_stage(target),), lane=target, handover=lane_keeping_stage(target),
                  maneuver=MANEUVERS.index(f"{target}_lane_change"), kind="lane_change",
-                 label=f"{target} lane change")
+                 label=MANEUVER_LABELS[MANEUVERS.index(f"{target}_lane_change")])
 
 
 def _stages(*stages: Stage) -> dict[str, Stage]:

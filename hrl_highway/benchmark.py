@@ -101,7 +101,7 @@ def stage_batch_policy(stage_name: str, seed: int) -> BatchPolicy:
         rng = np.random.default_rng(seed)
         return lambda obs, masks: np.array([rng.choice(np.flatnonzero(m)) for m in masks])
 
-    lateral, longitudinal = (load_network(pretrained_folder(), stage_name, role)[0] for role in ("lateral", "longitudinal"))
+    lateral, longitudinal = (load_network(pretrained_folder(), stage_name, role)[0] for role in registry.ROLES)
     return lambda obs, masks: np.stack([lateral.predict(obs["lateral"]), longitudinal.predict(obs["longitudinal"])], 1)
 
 

@@ -115,7 +115,7 @@ from hrl_highway.stats import (  # noqa: F401  (t_critical: part of this API)
 )
 
 #: Learner roles and the paper's names of their policy networks
-ROLES: tuple[str, ...] = ("lateral", "longitudinal")
+ROLES: tuple[str, ...] = registry.ROLES
 NETWORK_NAMES: dict[str, str] = {"lateral": "SP-Net", "longitudinal": "AP-Net"}
 #: TensorBoard tag of each role's episode return (logged by ``ManeuverA2C.dump_logs``)
 TAGS: dict[str, str] = {role: f"{role}/ep_rew_mean" for role in ROLES}

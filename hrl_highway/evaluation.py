@@ -216,7 +216,7 @@ def _stage_files(stage: str) -> tuple[tuple[str, ...], ...]:
     """Alternatives of files each model of a stage needs (any one of a tuple will do)."""
     if registry.STAGES[stage].option_policy:
         return (("master.zip",),)
-    return tuple((f"{role}.npz", f"{role}.zip") for role in ("lateral", "longitudinal"))
+    return tuple((f"{role}.npz", f"{role}.zip") for role in registry.ROLES)
 
 
 def missing_stages(run_dir: Path, stages: Iterable[str]) -> list[tuple[str, str]]:
@@ -282,7 +282,7 @@ def load_pair(run_dir: Path, stage: str):
     """A stage's two networks (a maneuver's or the flat baseline's) as a
     :class:`~hrl_highway.agents.policy_store.ManeuverNetworks`, by
     :func:`~hrl_highway.agents.policy_store.load_network` (spaces checked against the stage's env)."""
-    return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in ("lateral", "longitudinal")))
+    return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in registry.ROLES))
 
 
 def load_master(run_dir: Path):

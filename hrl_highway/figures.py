@@ -22,7 +22,7 @@ from hrl_highway.envs import registry
 
 #: the maneuver a trace row's driving stage belongs to (the master's choice)
 MANEUVER_OF_STAGE = {stage.name: stage.maneuver for stage in registry.maneuver_stages()}
-MANEUVER_NAMES = ("driving in lane", "left lane change", "right lane change")
+MANEUVER_NAMES = registry.MANEUVER_LABELS
 #: the paper's lane limits [km/h], drawn behind the speed
 LANE_LIMITS_KMH = {"left": (100.0, 120.0), "right": (60.0, 100.0)}
 #: the figures' name of each network of the noise sensitivity: the maneuvers and the master

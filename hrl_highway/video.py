@@ -84,7 +84,7 @@ POLICIES: Mapping[str, tuple[str, tuple[str, ...]]] = registry.Derived(lambda: {
 })
 #: start and destination of each ``--protocol`` (DrivingTask config keys)
 #: what the panel calls each maneuver, and its colour
-MANEUVER_LABELS = ("driving in lane", "left lane change", "right lane change")
+MANEUVER_LABELS = registry.MANEUVER_LABELS
 MANEUVER_COLORS = ((110, 190, 255), (255, 175, 60), (235, 115, 235))
 MASK_LABELS = ("in lane", "left change", "right change")
 PANEL_HEIGHT = 76  # [px] below highway-env's view
