@@ -382,7 +382,7 @@ def drive_task(env: gym.Env, actor: Actor, setting: TaskSetting) -> tuple[dict, 
             obs, reward, terminated, truncated, info = env.step(actor(obs, env))
             decisions += 1
             if not options_env:
-                tracer(sim, "flat", float(reward))
+                tracer(sim, TASK_POLICIES[setting.policy].stage, float(reward))  # the network pair that drove
             elif registry.STAGES[info["maneuver"]].changes_lane and info["option_end"] != "truncated":
                 attempts += 1
                 timeouts += info["option_end"] == "timeout"

@@ -162,7 +162,8 @@ class TaskStatistics:
                 self.reached.append(reached)
                 self.lane_changes.append(self._lane_changes[idx])
                 self.high_speed_lane_shares.append(self._left_steps[idx] / max(self._steps[idx], 1))
-                self.failures.append(classify_failure(dict(info), str(info.get("maneuver", "flat")), reached,
+                driver = info.get("maneuver", registry.TASK_POLICIES[registry.BASELINE_POLICY].stage)
+                self.failures.append(classify_failure(dict(info), str(driver), reached,
                                                       bool(info.get("TimeLimit.truncated", False))))
                 self._lane[idx] = None
                 self._lane_changes[idx] = self._steps[idx] = self._left_steps[idx] = 0
