@@ -24,7 +24,7 @@ for the maneuvers, ``MlpPolicy`` for the master), in learner steps/s (the master
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -55,7 +55,8 @@ STOCK_CONFIG = {
     "policy_frequency": 40,  # [Hz]
 }
 #: the stages whose training envs ``bench-env`` measures (the master last)
-BENCH_STAGES = tuple(sorted(registry.STAGES, key=lambda name: registry.STAGES[name].option_policy))
+BENCH_STAGES: Mapping[str, registry.Stage] = registry.Derived(lambda: dict(
+    sorted(registry.STAGES.items(), key=lambda item: item[1].option_policy)))
 #: the stages whose training ``bench-train`` measures by default
 TRAIN_BENCH_STAGES = (registry.lane_keeping_stage(LANE_NAMES[LEFT]), *map(registry.lane_change_stage, LANE_NAMES),
                       registry.option_stage().name)

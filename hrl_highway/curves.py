@@ -93,7 +93,7 @@ import math
 import os
 import shutil
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -120,10 +120,11 @@ NETWORK_NAMES: dict[str, str] = {"lateral": "SP-Net", "longitudinal": "AP-Net"}
 #: TensorBoard tag of each role's episode return (logged by ``ManeuverA2C.dump_logs``)
 TAGS: dict[str, str] = {role: f"{role}/ep_rew_mean" for role in ROLES}
 #: Stages this experiment can train (every ManeuverA2C stage); the master is left out (module docstring)
-CURVE_STAGES: tuple[str, ...] = tuple(dict.fromkeys(
-    stage.name for stage in (*registry.maneuver_stages(), *registry.STAGES.values())
-    if stage.learner == registry.MANEUVER_LEARNER))
-DEFAULT_STAGES: tuple[str, ...] = tuple(stage.name for stage in registry.maneuver_stages())
+CURVE_STAGES: Mapping[str, registry.Stage] = registry.Derived(lambda: {
+    stage.name: stage for stage in (*registry.maneuver_stages(), *registry.STAGES.values())
+    if stage.learner == registry.MANEUVER_LEARNER})
+DEFAULT_STAGES: Mapping[str, registry.Stage] = registry.Derived(
+    lambda: {stage.name: stage for stage in registry.maneuver_stages()})
 #: Numbers of parallel learners (envs) compared
 SETTINGS: tuple[int, ...] = (32, 1)
 DEFAULT_SEEDS = 3

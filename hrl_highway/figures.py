@@ -21,12 +21,14 @@ import numpy as np
 from hrl_highway.envs import registry
 
 #: the maneuver a trace row's driving stage belongs to (the master's choice)
-MANEUVER_OF_STAGE = {stage.name: stage.maneuver for stage in registry.maneuver_stages()}
+MANEUVER_OF_STAGE = registry.Derived(
+    lambda: {stage.name: stage.maneuver for stage in registry.maneuver_stages()})
 MANEUVER_NAMES = registry.MANEUVER_LABELS
 #: the paper's lane limits [km/h], drawn behind the speed
 LANE_LIMITS_KMH = {"left": (100.0, 120.0), "right": (60.0, 100.0)}
 #: the figures' name of each network of the noise sensitivity: the maneuvers and the master
-NETWORK_LABELS = {stage.name: stage.label for stage in (*registry.maneuver_stages(), registry.option_stage())}
+NETWORK_LABELS = registry.Derived(
+    lambda: {stage.name: stage.label for stage in (*registry.maneuver_stages(), registry.option_stage())})
 #: the paper's two driving-task policies, H-RL and the flat baseline, and how the figures show them
 COMPARED = (registry.HIERARCHY_POLICY, registry.BASELINE_POLICY)
 POLICY_COLORS = dict(zip(COMPARED, ("tab:blue", "tab:orange"), strict=True))

@@ -48,7 +48,8 @@ from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 from hrl_highway.failures import FAILURES, classify_failure
 
 #: the stages that drive the whole task (their infos carry ``reached_destination``)
-TASK_STAGES = tuple(name for name, s in registry.STAGES.items() if s.evaluation == registry.TASK_EVALUATION)
+TASK_STAGES: Mapping[str, registry.Stage] = registry.Derived(
+    lambda: {name: s for name, s in registry.STAGES.items() if s.evaluation == registry.TASK_EVALUATION})
 #: old name -> the one name of an evaluated statistic (``evaluation.summarize`` still says ``crashed_rate``)
 RENAMED_STATISTICS: dict[str, str] = {"crashed_rate": "crash_rate"}
 #: what no TensorBoard format but TensorBoard's can show

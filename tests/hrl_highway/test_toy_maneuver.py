@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from gymnasium.envs.registration import EnvSpec
 
+from hrl_highway import benchmark, curves
 from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.cli import main
 from hrl_highway.envs import indicators, registry
@@ -72,6 +73,8 @@ def test_a_toy_maneuver_trains_evaluates_and_renders(toy_maneuver, tmp_path):
     assert main(["video", "--policy", TOY, "--run-dir", str(run_dir), "--episodes", "1", "--out", str(videos)]) == 0
     (video,) = videos.glob("*.mp4")
     assert video.name == f"{TOY}_seed0.mp4" and video.stat().st_size > 1000
+    # and the commands that measure stages offer it too (a ManeuverA2C stage with an env)
+    assert TOY in curves.CURVE_STAGES and TOY in curves.DEFAULT_STAGES and TOY in benchmark.BENCH_STAGES
 
 
 def test_without_its_entry_the_toy_is_unknown(tmp_path):
