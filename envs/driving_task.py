@@ -10,7 +10,7 @@ The lane rewards are per ``lane_reward_interval`` 40 Hz steps (config; 1 by defa
 step earns ``1 / lane_reward_interval`` or half that). The paper does not say which step its "+1 at each step"
 counts for the master, whose own step is a maneuver decision; per 40 Hz step, the lane rewards of a task
 (about 1200) outweigh the +200 so much that the reward-optimal master gives up the destination rather than
-leave the high-speed lane early enough (measured with rule-based masters, see the default profile), which
+leave the high-speed lane early enough (measured with rule-based masters, docs/decisions.md#d15), which
 contradicts the paper's results; per second (``lane_reward_interval = 40``, the master's driving-in-lane
 decision period) the +200 decides and the high-speed lane is still worth twice the low-speed one.
 
@@ -28,14 +28,14 @@ potential-based shaping (Ng, Harada & Russell 1999) ``gamma * phi(s') - phi(s)``
 (``gamma`` = config ``shaping_gamma``, the learner's discount). It rewards reaching the destination's lane in time
 without changing which policies are optimal; the scalar reward stays the task reward. Measured on the flat
 baseline, which drives the task at the actuator level: without it, the flat policy learned to drive at the
-high-speed lane's speeds but stayed in that lane and passed destinations in the low-speed lane (see the default
-profile).
+high-speed lane's speeds but stayed in that lane and passed destinations in the low-speed lane
+(docs/decisions.md#d18).
 
 Lane centring (config ``centring`` = c, 0 by default, beyond the paper): the lateral network's reward part adds
 ``-c * (offset / half lane width)^2`` per 40 Hz step, the offset from the centre of the lane the car is in. The
 task reward pays the high-speed lane by where the car's centre is, so without it a policy that straddles the
 middle line with its centre just left of it earns the high-speed lane's reward while it hedges; measured on the
-flat baseline (see the default profile).
+flat baseline (docs/decisions.md#d18) and on driving in lane (docs/decisions.md#d3).
 
 Both networks observe all 26 indicators and both learn from the task reward, so
 ``info["rewards"] = {"lateral": r, "longitudinal": r}``; the scalar reward is the task reward

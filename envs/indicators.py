@@ -27,15 +27,9 @@ Network inputs: an observation is the noisy indicator minus its :data:`INPUT_OFF
 :data:`INPUT_SCALE`: speeds ``(V - 90) / 30`` (60-120 km/h becomes -1..1, 10 km/h of closing speed 0.33),
 gaps to other cars ``/ 10`` m, ``D_D / 1000`` m, the rest as they are (:func:`network_input`;
 :func:`from_network_input` gives the paper's units back). The paper does not say how its inputs are
-scaled; these are measured choices (lane-keeping and lane-change learners, 32 envs, default profile):
-
-- unscaled, speeds of about 100 and gaps of up to 200 saturate the freshly initialised networks: the
-  lane-change SP-Net started at an entropy of 0.1 (uniform: ln 9 = 2.2) and had no success after 700k
-  steps; scaled it starts at 2.2 and succeeded in 89 % of its training episodes after 600k;
-- gaps divided by 100 leave the last 10 m before a rear-end collision a change of 0.1 in the input: the
-  driving-in-lane AP-Net then never learned to brake (every deterministic episode at 118 km/h into a
-  car ahead at 105 km/h); divided by 10 it drove 7 of 7 clean 5000-step episodes at 105-108 km/h in the
-  left lane after 1.2M steps.
+scaled; these scales were chosen by measurement (docs/decisions.md#d6): unscaled, speeds of about 100 and gaps
+of up to 200 saturate the freshly initialised networks, and gaps divided by 100 leave the last 10 m before a
+rear-end collision too small a change in the input for the AP-Net to learn to brake.
 """
 
 from __future__ import annotations

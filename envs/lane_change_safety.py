@@ -12,12 +12,8 @@ Two things, both read off the world (:class:`~hrl_highway.envs.highway.TwoLaneHi
   cuts in behind a much slower car either, and require time gaps of at least :data:`MASK_TIME_GAP` (1 s)
   behind and ahead, since the gaps shrink while the car moves over. MOBIL rather than a time-to-collision
   rule: it judges a change by the deceleration it imposes, which is what a courteous driver (and our
-  courtesy measure below) looks at, and highway-env users know its constants. Measured with the rule-based
-  master without gap acceptance of its own over the same maneuver networks (50 paper-protocol tasks, seeds
-  5000-5049): with the traffic's model and no time gaps, 29 of its lane changes were discourteous; with
-  0.75 s, 4; with 1 s, 2 of 43 (0 collisions, 90 % reached, 31 % of the time in the fast lane). Predicting
-  with highway-env's IDM (no time gaps) let few changes through: the same master made 5 lane changes in 20
-  tasks (shipped networks, seeds 500-519), and a master trained under it never changed to the fast lane.
+  courtesy measure below) looks at, and highway-env users know its constants. The prediction model and the
+  1 s time gaps were chosen by measurement (docs/decisions.md#d14).
 - :class:`LaneChangeCourtesy`, what a lane change actually did to the cars around it, measured at every
   40 Hz step from its start to the end of its hand-over while the ego car touches the target lane: the
   new follower's strongest deceleration and the smallest time gaps behind (gap / follower's speed) and

@@ -181,7 +181,7 @@ class BestModelSelection(PeriodicCallback):
 
     A2C with a constant learning rate does not converge to a fixed policy: the deterministic policy of a
     maneuver can be clean at one million steps and depart from its lane a few hundred thousand steps
-    later (measured on driving in lane, see the default profile). The selection seeds (``20000 + seed``
+    later (measured on driving in lane, docs/decisions.md#d2). The selection seeds (``20000 + seed``
     onwards) differ from the training envs' and from the final evaluation's (``10000 + seed``), so the
     final evaluation of the selected model is not the one that selected it.
 
