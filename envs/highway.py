@@ -1,7 +1,7 @@
 """The shared world of every scenario: road, traffic, ego car, indicators, rendering.
 
 :class:`TwoLaneHighwayEnv` is a highway-env ``AbstractEnv``; the scenarios subclass it and
-define which indicator subsets the two networks observe (``NETWORKS``), their rewards
+define which indicator subsets the two networks observe (``networks``), their rewards
 (``_rewards``, named parts ``lateral`` and ``longitudinal``), ``_is_terminated`` and the
 start state. One policy step is one 40 Hz simulation step.
 
@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 
-import gymnasium as gym
 import numpy as np
 import pygame
 from gymnasium import spaces
@@ -128,12 +127,14 @@ class IndicatorObservation(ObservationType):
 class TwoLaneHighwayEnv(AbstractEnv):
     """Base class of the scenarios on the paper's two-lane highway.
 
-    Scenario classes set ``NETWORKS = (lateral_subset, longitudinal_subset)`` (keys of
+    Scenario classes set ``networks = (lateral_subset, longitudinal_subset)`` (keys of
     :data:`hrl_highway.envs.indicators.SUBSETS`) and implement ``_rewards``, ``_is_terminated``
     and, where the start differs, ``_start_lane``.
     """
 
-    NETWORKS: tuple[str, str] = ("master", "master")
+    #: the indicator subsets (keys of :data:`~hrl_highway.envs.indicators.SUBSETS`) the lateral and the longitudinal
+    #: network observe; a property in the scenarios where they depend on the lane
+    networks: tuple[str, str] = ("master", "master")
     #: lowest D_D [m] when the episode ends at the destination (None: it may be passed by the road's length)
     DESTINATION_PASSED_BOUND: float | None = None
     #: highway-env keys we keep, checked only loosely (rendering)
@@ -253,7 +254,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
         )
 
     def define_spaces(self) -> None:
-        self.observation_type = IndicatorObservation(self, *self.NETWORKS)
+        self.observation_type = IndicatorObservation(self, *self.networks)
         self.action_type = IncrementAction(self)
         self.observation_space = self.observation_type.space()
         self.action_space = self.action_type.space()
@@ -318,7 +319,6 @@ class TwoLaneHighwayEnv(AbstractEnv):
         self.road.objects = [Landmark(self.road, [self.destination_x, self.road.lane_center(self.destination_lane)])]
         self.noise = IndicatorNoise(c["noise_scale"], self.np_random)
         self._indicator_step = -1
-        self._outcome_step = -1
         self.collision_kind: str | None = None
         self._scan()
 
@@ -561,10 +561,3 @@ class TwoLaneHighwayEnv(AbstractEnv):
         if self.config["status_line"]:
             _, y_pix = surface.pos2pix(self.vehicle.x, y_right)
             draw(self.status_text(), (surface.get_width() - 5, y_pix + 3), align="right")
-
-
-def make_env(env_id: str, **kwargs) -> gym.Env:
-    """``gymnasium.make`` after registering this project's ids (for subprocess workers)."""
-    import hrl_highway.envs  # noqa: F401  (registration)
-
-    return gym.make(env_id, **kwargs)

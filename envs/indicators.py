@@ -27,15 +27,9 @@ Network inputs: an observation is the noisy indicator minus its :data:`INPUT_OFF
 :data:`INPUT_SCALE`: speeds ``(V - 90) / 30`` (60-120 km/h becomes -1..1, 10 km/h of closing speed 0.33),
 gaps to other cars ``/ 10`` m, ``D_D / 1000`` m, the rest as they are (:func:`network_input`;
 :func:`from_network_input` gives the paper's units back). The paper does not say how its inputs are
-scaled; these are measured choices (lane-keeping and lane-change learners, 32 envs, default profile):
-
-- unscaled, speeds of about 100 and gaps of up to 200 saturate the freshly initialised networks: the
-  lane-change SP-Net started at an entropy of 0.1 (uniform: ln 9 = 2.2) and had no success after 700k
-  steps; scaled it starts at 2.2 and succeeded in 89 % of its training episodes after 600k;
-- gaps divided by 100 leave the last 10 m before a rear-end collision a change of 0.1 in the input: the
-  driving-in-lane AP-Net then never learned to brake (every deterministic episode at 118 km/h into a
-  car ahead at 105 km/h); divided by 10 it drove 7 of 7 clean 5000-step episodes at 105-108 km/h in the
-  left lane after 1.2M steps.
+scaled; these scales were chosen by measurement (docs/decisions.md#d6): unscaled, speeds of about 100 and gaps
+of up to 200 saturate the freshly initialised networks, and gaps divided by 100 leave the last 10 m before a
+rear-end collision too small a change in the input for the AP-Net to learn to brake.
 """
 
 from __future__ import annotations
@@ -64,14 +58,16 @@ SUBSETS: dict[str, np.ndarray] = {
     net: np.array([i for i, row in enumerate(TABLE) if row[net] == "1"], dtype=np.intp) for net in NETWORKS
 }
 NEIGHBOUR_SLOTS = (("L", "F"), ("L", "B"), ("R", "F"), ("R", "B"))
-#: what each indicator is divided by in a network's input (in the indicator's unit)
-#: network inputs: each indicator minus its offset, divided by its scale (in the indicator's unit)
+# the divisors by indicator name (an indicator not named is divided by 1)
 _INPUT_SCALES = {
     "D_D": 1000.0,
     **{name: 30.0 for name in NAMES if UNITS[name] == "km/h"},
     **{f"D_{lane}{side}": 10.0 for lane, side in NEIGHBOUR_SLOTS},
 }
+#: per indicator (table order), what a network's input divides it by after subtracting :data:`INPUT_OFFSET`
+#: (in the indicator's unit)
 INPUT_SCALE = np.array([_INPUT_SCALES.get(name, 1.0) for name in NAMES])
+#: per indicator (table order), what a network's input subtracts from it (in the indicator's unit)
 INPUT_OFFSET = np.array([90.0 if UNITS[name] == "km/h" else 0.0 for name in NAMES])
 
 

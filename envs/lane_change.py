@@ -22,6 +22,8 @@ from collections.abc import Generator
 from pathlib import Path
 from typing import Any
 
+from hrl_highway.agents.policy_store import ManeuverNetworks, load_network, pretrained_folder
+from hrl_highway.envs import registry
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.controllers import LaneKeepingController
 from hrl_highway.envs.highway import IndicatorObservation, TwoLaneHighwayEnv
@@ -77,9 +79,13 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         return rules
 
     @property
-    def NETWORKS(self) -> tuple[str, str]:
-        name = f"lane_change_{LANE_NAMES[self.TARGET_LANE]}"
-        return name, name
+    def networks(self) -> tuple[str, str]:
+        return self.stage.networks
+
+    @property
+    def stage(self) -> registry.Stage:
+        """The registry's entry of this lane change."""
+        return registry.STAGES[registry.lane_change_stage(LANE_NAMES[self.TARGET_LANE])]
 
     def _start_lane(self) -> int:
         return self.SOURCE_LANE
@@ -95,9 +101,8 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
             super()._reset()
             draws += 1
         self.start_draws = draws
-        target = LANE_NAMES[self.TARGET_LANE]
         self.handover_policy = self._resolve_handover(self.config["handover_policy"])
-        self._handover_observation = IndicatorObservation(self, f"lk_{target}_sp", f"lk_{target}_ap")
+        self._handover_observation = IndicatorObservation(self, *registry.STAGES[self.stage.handover].networks)
         self.status = RUNNING
         self.completed = False
         self.handover_steps_driven = 0
@@ -111,15 +116,13 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         cached = getattr(self, "_handover_cache", None)
         if cached is not None and cached[0] == value:
             return cached[1]
-        from hrl_highway.envs.maneuver_selection import ManeuverNetworks, load_network, pretrained_folder
-
         target = LANE_NAMES[self.TARGET_LANE]
-        stage = f"lane_keeping_{target}"
+        stage = self.stage.handover
         folder = Path(value) if value is not None else pretrained_folder()
         if value is None and not (folder / stage).is_dir():
             policy = LaneKeepingController(target, lane_width=self.config["lane_width"])
         else:
-            networks = [load_network(folder, stage, role)[0] for role in ("lateral", "longitudinal")]
+            networks = [load_network(folder, stage, role)[0] for role in registry.ROLES]
             policy = ManeuverNetworks(*networks)
         self._handover_cache = (value, policy)
         return policy

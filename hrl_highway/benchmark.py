@@ -24,7 +24,7 @@ for the maneuvers, ``MlpPolicy`` for the master), in learner steps/s (the master
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -32,6 +32,14 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 import hrl_highway.envs  # noqa: F401  (registration)
+from hrl_highway.agents.benchmark import _timed_learn
+from hrl_highway.agents.maneuver_a2c import ManeuverA2C, paper_policy_kwargs
+from hrl_highway.agents.policy_store import load_network, pretrained_folder
+from hrl_highway.agents.vec_env import make_maneuver_vec_env
+from hrl_highway.config import load_config
+from hrl_highway.envs import registry
+from hrl_highway.envs.road import LANE_NAMES, LEFT
+from hrl_highway.pipeline import learner_kwargs, master_class, stage_env_config
 
 SCENARIO_IDS = (
     "hrl_highway/LaneKeeping-v0",
@@ -47,13 +55,16 @@ STOCK_CONFIG = {
     "policy_frequency": 40,  # [Hz]
 }
 #: the stages whose training envs ``bench-env`` measures (the master last)
-BENCH_STAGES = ("lane_keeping_left", "lane_keeping_right", "lane_change_right", "lane_change_left", "flat", "master")
+BENCH_STAGES: Mapping[str, registry.Stage] = registry.Derived(lambda: dict(
+    sorted(registry.STAGES.items(), key=lambda item: item[1].option_policy)))
 #: the stages whose training ``bench-train`` measures by default
-TRAIN_BENCH_STAGES = ("lane_keeping_left", "lane_change_left", "lane_change_right", "master")
+TRAIN_BENCH_STAGES = (registry.lane_keeping_stage(LANE_NAMES[LEFT]), *map(registry.lane_change_stage, LANE_NAMES),
+                      registry.option_stage().name)
 #: layouts of the stage table: one env alone, and a worker's block of envs without and with batched networks
 ENV_LAYOUTS = ("single", "multi", "batched")
 
-Actor = Callable[[Any, Any], np.ndarray]
+#: how ``bench-env`` chooses a block's actions: ``policy(observations, masks) -> actions``, a batch at a time
+BatchPolicy = Callable[[Any, Any], np.ndarray]
 
 
 def steps_per_second(env: gym.Env, steps: int, seed: int = 0) -> float:
@@ -76,27 +87,22 @@ def stage_env(stage_name: str, profile: str = "default") -> tuple[str, dict[str,
     :param profile: the profile whose env config is used
     :return: ``(env_id, config)``
     """
-    from hrl_highway.config import load_config
-    from hrl_highway.envs.maneuver_selection import pretrained_folder
-    from hrl_highway.pipeline import stage_env_config
-
     stage = load_config(profile).stages[stage_name]
     return stage.env_id, stage_env_config(stage, pretrained_folder())
 
 
-def stage_actor(stage_name: str, seed: int) -> Actor:
-    """How ``bench-env`` drives a stage's env: ``actor(observations, masks) -> actions`` for a batch of
+def stage_batch_policy(stage_name: str, seed: int) -> BatchPolicy:
+    """How ``bench-env`` drives a stage's env: ``policy(observations, masks) -> actions`` for a batch of
     observations (a dict of arrays, or an array for the master) and the master's action masks.
 
     :param stage_name: the stage
     :param seed: seed of the master's random choices
     """
-    if stage_name == "master":
+    if registry.STAGES[stage_name].option_policy:
         rng = np.random.default_rng(seed)
         return lambda obs, masks: np.array([rng.choice(np.flatnonzero(m)) for m in masks])
-    from hrl_highway.envs.maneuver_selection import load_network, pretrained_folder
 
-    lateral, longitudinal = (load_network(pretrained_folder(), stage_name, role)[0] for role in ("lateral", "longitudinal"))
+    lateral, longitudinal = (load_network(pretrained_folder(), stage_name, role)[0] for role in registry.ROLES)
     return lambda obs, masks: np.stack([lateral.predict(obs["lateral"]), longitudinal.predict(obs["longitudinal"])], 1)
 
 
@@ -112,17 +118,15 @@ def env_throughput(stage_name: str, layout: str, n_envs: int, steps: int, seed: 
     :param profile: the profile whose env config is used
     :return: ``steps_per_s``, ``inner_steps_per_s`` (= ``steps_per_s`` but for the master) and ``episodes``
     """
-    from hrl_highway.agents.vec_env import make_maneuver_vec_env
-
     if layout not in ENV_LAYOUTS:
         raise ValueError(f"layout: got {layout!r}, allowed: {', '.join(ENV_LAYOUTS)}")
     env_id, config = stage_env(stage_name, profile)
-    actor = stage_actor(stage_name, seed)
-    master = stage_name == "master"
+    policy = stage_batch_policy(stage_name, seed)
+    master = registry.STAGES[stage_name].option_policy
     n = 1 if layout == "single" else n_envs
     venv = make_maneuver_vec_env(env_id, n_envs=n, n_workers=1, env_kwargs={"config": config}, seed=seed,
                                  vec_env="batched" if layout == "batched" else "multi")
-    # one BLAS thread, as in an env worker: OpenBLAS would split the actor's batched products over threads whose
+    # one BLAS thread, as in an env worker: OpenBLAS would split the policy's batched products over threads whose
     # spinning then slows the timed steps (measured: a block of 16 lane changes at half the steps/s of one env)
     limit = ThreadpoolController().limit(limits=1, user_api="blas")
     try:
@@ -130,7 +134,7 @@ def env_throughput(stage_name: str, layout: str, n_envs: int, steps: int, seed: 
         elapsed, done_steps, inner, episodes = 0.0, 0, 0, 0
         while done_steps < steps:
             masks = np.array(venv.env_method("action_masks")) if master else None
-            actions = actor(obs, masks)
+            actions = policy(obs, masks)
             start = time.perf_counter()
             obs, _, dones, infos = venv.step(actions)
             elapsed += time.perf_counter() - start
@@ -177,7 +181,7 @@ def run(steps: int = 20_000, stock_steps: int = 2_000, noise_scale: float = 1.0,
           f"{steps} steps per scenario, {stock_steps} for stock, one process, random actions)")
     measured: dict[str, dict[str, dict[str, float]]] = {}
     for stage in stages:
-        count = master_decisions if stage == "master" else stage_steps
+        count = master_decisions if registry.STAGES[stage].option_policy else stage_steps
         measured[stage] = {layout: env_throughput(stage, layout, n_envs, count, seed) for layout in layouts}
     print()
     print(format_stage_table(measured, reference, n_envs))
@@ -200,13 +204,13 @@ def format_stage_table(measured: dict[str, dict[str, dict[str, float]]], stock: 
         "| stage | " + " | ".join(layouts) + " | batched / multi | x stock (batched) |",
         "|---|" + "---:|" * (len(layouts) + 2),
     ]
-    lk = measured.get("lane_keeping_left", {}).get("batched", {}).get("steps_per_s")
+    lk = measured.get(registry.lane_keeping_stage(LANE_NAMES[LEFT]), {}).get("batched", {}).get("steps_per_s")
     for stage, rows in measured.items():
         cells = []
         for layout in layouts:
             row = rows[layout]
             cell = f"{row['steps_per_s']:.0f}"
-            if stage == "master":
+            if registry.STAGES[stage].option_policy:
                 cell += f" ({row['inner_steps_per_s']:.0f} inner)"
             cells.append(cell)
         ratio = (rows["batched"]["steps_per_s"] / rows["multi"]["steps_per_s"]
@@ -218,7 +222,7 @@ def format_stage_table(measured: dict[str, dict[str, dict[str, float]]], stock: 
         lines.append("")
         lines.append("lane changes / driving in lane (left), batched: " + ", ".join(
             f"{stage} {rows['batched']['steps_per_s'] / lk:.2f}" for stage, rows in measured.items()
-            if stage.startswith("lane_change") and "batched" in rows))
+            if registry.STAGES[stage].changes_lane and "batched" in rows))
     return "\n".join(lines)
 
 
@@ -247,12 +251,6 @@ def training_throughput(stage_name: str, layout: str, total_timesteps: int, warm
     import torch as th
     from stable_baselines3 import A2C
 
-    from hrl_highway.agents.benchmark import _timed_learn
-    from hrl_highway.agents.maneuver_a2c import ManeuverA2C, paper_policy_kwargs
-    from hrl_highway.agents.vec_env import make_maneuver_vec_env
-    from hrl_highway.config import load_config
-    from hrl_highway.pipeline import learner_kwargs, master_class
-
     th.set_num_threads(1)
     stage = load_config(profile).stages[stage_name]
     env_id, config = stage_env(stage_name, profile)
@@ -262,8 +260,6 @@ def training_throughput(stage_name: str, layout: str, total_timesteps: int, warm
         if start == "shipped":
             if stage.learner != "maneuver_a2c":
                 raise ValueError(f"start: 'shipped' is for the maneuver stages, not {stage_name!r}")
-            from hrl_highway.envs.maneuver_selection import pretrained_folder
-
             learner = ManeuverA2C.load(pretrained_folder() / stage_name, env=venv, seed=seed)
             return {"learner_fps": _timed_learn(learner, total_timesteps, warmup_timesteps), "a2c_fps": float("nan"),
                     "ratio": float("nan")}
@@ -304,12 +300,13 @@ def run_training(stages: Sequence[str] = TRAIN_BENCH_STAGES,
     """
     rows = []
     for stage in stages:
-        starts = ("fresh", "shipped") if shipped_start and stage.startswith("lane_change") else ("fresh",)
+        option_policy = registry.STAGES[stage].option_policy
+        starts = ("fresh", "shipped") if shipped_start and registry.STAGES[stage].changes_lane else ("fresh",)
         for start in starts:
             for layout in layouts:
-                timed = master_timesteps if stage == "master" else total_timesteps
+                timed = master_timesteps if option_policy else total_timesteps
                 warmup = warmup_timesteps if warmup_timesteps is not None else (
-                    2_048 if stage == "master" else total_timesteps // 4)
+                    2_048 if option_policy else total_timesteps // 4)
                 row = {"stage": stage, "start": start, "layout": layout,
                        **training_throughput(stage, layout, timed, warmup, n_envs=n_envs, seed=seed, start=start,
                                              n_workers=n_workers)}

@@ -35,30 +35,18 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import yaml
 
+import hrl_highway.envs  # noqa: F401  (registration)
+from hrl_highway.envs import registry
 from hrl_highway.envs import validation as check
 from hrl_highway.run_folder import display_path
 
-#: The stages of ``train-all``, in training order, with what each needs first.
-STAGES: dict[str, tuple[str, ...]] = {
-    "lane_keeping_left": (),
-    "lane_keeping_right": (),
-    "lane_change_right": ("lane_keeping_right",),
-    "lane_change_left": ("lane_keeping_left",),
-    "master": ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right"),
-    "flat": (),
-}
-#: The env and the learner of each stage (facts of the method, not settings).
-STAGE_ENVS = {
-    "lane_keeping_left": ("hrl_highway/LaneKeeping-v0", "maneuver_a2c"),
-    "lane_keeping_right": ("hrl_highway/LaneKeeping-v0", "maneuver_a2c"),
-    "lane_change_right": ("hrl_highway/LaneChangeRight-v0", "maneuver_a2c"),
-    "lane_change_left": ("hrl_highway/LaneChangeLeft-v0", "maneuver_a2c"),
-    "master": ("hrl_highway/ManeuverSelection-v0", "maskable_a2c"),
-    "flat": ("hrl_highway/DrivingTask-v0", "maneuver_a2c"),
-}
-MASTER_LEARNERS = ("maskable_a2c", "maskable_ppo")
+#: The stages of ``train-all``, in training order, with what each needs first (:mod:`hrl_highway.envs.registry`'s).
+STAGES: Mapping[str, tuple[str, ...]] = registry.Derived(
+    lambda: {name: stage.prerequisites for name, stage in registry.STAGES.items()})
+MASTER_LEARNERS = registry.MASTER_LEARNERS
 VEC_ENVS = ("multi", "batched", "subproc", "dummy")
 #: Stage keys with their rules; ``env_config`` and ``hyperparams`` are checked separately.
 STAGE_RULES: dict[str, check.Rule] = {
@@ -161,7 +149,12 @@ class StageConfig:
 
     @property
     def prerequisites(self) -> tuple[str, ...]:
-        return STAGES[self.name]
+        return self.entry.prerequisites
+
+    @property
+    def entry(self) -> registry.Stage:
+        """The stage's entry in :mod:`hrl_highway.envs.registry`."""
+        return registry.STAGES[self.name]
 
 
 @dataclass(frozen=True)
@@ -180,18 +173,6 @@ class PipelineConfig:
     seed: int
     stages: dict[str, StageConfig]
     overrides: tuple[str, ...] = ()
-
-    def as_dict(self) -> dict[str, Any]:
-        """Plain data for writing the resolved config next to a run."""
-        return {
-            "profile": self.profile,
-            "source": self.source,
-            "seed": self.seed,
-            "overrides": list(self.overrides),
-            "stages": {
-                name: {k: v for k, v in stage.__dict__.items() if k != "name"} for name, stage in self.stages.items()
-            },
-        }
 
 
 def profiles_dir() -> Path:
@@ -326,6 +307,7 @@ def _short(value: Any, limit: int = 80) -> str:
 
 
 def _learner_class(learner: str) -> type:
+    # deferred: torch and SB3 only when a profile's hyperparameters are checked, not on import (curves, the report)
     from hrl_highway.agents import ManeuverA2C
     from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
 
@@ -343,8 +325,7 @@ def _constructor_parameters(cls: type, excluded: frozenset[str] = _NOT_HYPERPARA
 
 
 def _learner_parameters(learner: str) -> dict[str, inspect.Parameter]:
-    """The constructor arguments a profile may set for ``learner`` (a key of :data:`STAGE_ENVS` or
-    :data:`MASTER_LEARNERS`)."""
+    """The constructor arguments a profile may set for ``learner`` (a stage's in :mod:`hrl_highway.envs.registry`)."""
     return _constructor_parameters(_learner_class(learner))
 
 
@@ -352,7 +333,7 @@ def _per_learner_parameters() -> dict[str, inspect.Parameter]:
     """The ``A2C`` arguments allowed in ``lateral_kwargs`` / ``longitudinal_kwargs`` of ``ManeuverA2C``."""
     from stable_baselines3 import A2C
 
-    from hrl_highway.agents import ManeuverA2C
+    from hrl_highway.agents import ManeuverA2C  # deferred as in _learner_class
 
     return _constructor_parameters(A2C, _NOT_HYPERPARAMS | _NOT_PER_LEARNER | set(ManeuverA2C.common_learner_args))
 
@@ -438,10 +419,6 @@ def _check_hyperparams(label: str, keys: str, learner: str, hyperparams: Mapping
 
 
 def _env_class(env_id: str) -> type:
-    import gymnasium as gym
-
-    import hrl_highway.envs  # noqa: F401  (registration)
-
     module, name = gym.spec(env_id).entry_point.split(":")
     return getattr(__import__(module, fromlist=[name]), name)
 
@@ -550,22 +527,22 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
             check.validate(section, STAGE_RULES, "a stage")
         if "total_timesteps" not in section:
             raise ValueError(f"{key_path}: key 'total_timesteps' is required")
-        env_id, learner = STAGE_ENVS[name]
+        entry = registry.STAGES[name]
+        env_id, learner = entry.env_id, entry.learner
         if "learner" in section:
-            if name != "master":
+            if not entry.learner_selectable:
                 raise ValueError(f"{key_path}.learner: only the master's learner is selectable")
             learner = section["learner"]
         env_config = _mapping_or_empty(section, "env_config")
-        if name.startswith("lane_keeping_"):
-            lane = name.removeprefix("lane_keeping_")
-            if env_config.setdefault("lane", lane) != lane:
-                raise ValueError(f"{key_path}.env_config.lane: got {env_config['lane']!r}, allowed: {lane!r}")
+        for key, fixed in entry.env_config.items():
+            if env_config.setdefault(key, fixed) != fixed:
+                raise ValueError(f"{key_path}.env_config.{key}: got {env_config[key]!r}, allowed: {fixed!r}")
         hyperparams = _mapping_or_empty(section, "hyperparams")
         _check_hyperparams(label, keys, learner, hyperparams)
         _check_env_config(label, keys, env_id, env_config)
         eval_env_config = _mapping_or_empty(section, "eval_env_config")
         _check_env_config(label, keys, env_id, {**env_config, **eval_env_config}, "eval_env_config")
-        if name == "master" and "gamma" not in env_config and "gamma" in hyperparams:
+        if entry.option_policy and "gamma" not in env_config and "gamma" in hyperparams:
             # the pipeline gives the options env the learner's gamma (pipeline.stage_env_config)
             with _reworded(label, f"{keys}.hyperparams.gamma", " (the pipeline gives the options env this gamma)"):
                 _env_class(env_id).config_rules()["gamma"]("gamma", hyperparams["gamma"])

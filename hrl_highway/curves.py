@@ -93,15 +93,18 @@ import math
 import os
 import shutil
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.cluster import RunExecutor, absolute, add_cluster_arguments, executor_from_args
 from hrl_highway.config import StageConfig, load_config
+from hrl_highway.envs import registry
+from hrl_highway.evaluation import layout_table
 from hrl_highway.extras import available, install_hint
 from hrl_highway.run_folder import RunFolderLock, write_atomic
 from hrl_highway.stats import (  # noqa: F401  (t_critical: part of this API)
@@ -112,14 +115,16 @@ from hrl_highway.stats import (  # noqa: F401  (t_critical: part of this API)
 )
 
 #: Learner roles and the paper's names of their policy networks
-ROLES: tuple[str, ...] = ("lateral", "longitudinal")
+ROLES: tuple[str, ...] = registry.ROLES
 NETWORK_NAMES: dict[str, str] = {"lateral": "SP-Net", "longitudinal": "AP-Net"}
 #: TensorBoard tag of each role's episode return (logged by ``ManeuverA2C.dump_logs``)
 TAGS: dict[str, str] = {role: f"{role}/ep_rew_mean" for role in ROLES}
 #: Stages this experiment can train (every ManeuverA2C stage); the master is left out (module docstring)
-CURVE_STAGES: tuple[str, ...] = ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right",
-                                 "flat")
-DEFAULT_STAGES: tuple[str, ...] = CURVE_STAGES[:4]
+CURVE_STAGES: Mapping[str, registry.Stage] = registry.Derived(lambda: {
+    stage.name: stage for stage in (*registry.maneuver_stages(), *registry.STAGES.values())
+    if stage.learner == registry.MANEUVER_LEARNER})
+DEFAULT_STAGES: Mapping[str, registry.Stage] = registry.Derived(
+    lambda: {stage.name: stage for stage in registry.maneuver_stages()})
 #: Numbers of parallel learners (envs) compared
 SETTINGS: tuple[int, ...] = (32, 1)
 DEFAULT_SEEDS = 3
@@ -167,11 +172,10 @@ def resolve_handover(stage: str, handover_policy: str | os.PathLike | None) -> t
         without hand-over
     :raises FileNotFoundError: if the run folder has no ``lane_keeping_<lane>/``
     """
-    if not stage.startswith("lane_change_"):
+    if not registry.STAGES[stage].changes_lane:
         return None, None
-    from hrl_highway.envs.maneuver_selection import pretrained_folder
 
-    needed = f"lane_keeping_{stage.removeprefix('lane_change_')}"
+    needed = registry.STAGES[stage].handover
     if handover_policy is not None:
         folder = Path(handover_policy).resolve()
         if not (folder / needed).is_dir():
@@ -219,6 +223,7 @@ def train_run(settings: dict[str, Any], folder: str | os.PathLike, progress: boo
     :param progress: SB3's progress bar
     :return: the content of ``done.json``
     """
+    # deferred: torch and SB3 only where a run trains (reading curves, as the report does, needs neither)
     from hrl_highway.agents.maneuver_a2c import ManeuverA2C
 
     folder = Path(folder)
@@ -256,7 +261,7 @@ def estimated_seconds(settings: Iterable[dict[str, Any]]) -> float | None:
     """
     total = 0.0
     for run in settings:
-        kind = "flat" if run["stage"] == "flat" else run["stage"].rsplit("_", 1)[0]
+        kind = registry.STAGES[run["stage"]].kind
         speed = MEASURED_UPDATES_PER_SECOND.get((kind, run["n_envs"]))
         if speed is None:
             return None
@@ -810,8 +815,6 @@ def final_iqm_table(curves: Sequence[RunCurves], reps: int = BOOTSTRAP_REPS, see
 
 def _table(settings: Sequence[int], rows: list[list[str]]) -> str:
     """Rows of ``network, epoch, one cell per setting`` under their header, the first column left-aligned."""
-    from hrl_highway.evaluation import layout_table
-
     return layout_table([["network", "epoch"] + [setting_label(n_envs) for n_envs in settings]] + rows)
 
 

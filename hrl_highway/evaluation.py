@@ -42,7 +42,7 @@ import shlex
 import shutil
 import sys
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import get_all_start_methods, get_context
@@ -54,10 +54,14 @@ import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.numpy_policy import NumpyPolicy
+from hrl_highway.agents.policy_store import ManeuverNetworks, load_network, pretrained_folder
+from hrl_highway.envs import registry
+from hrl_highway.envs.indicators import SUBSETS
 from hrl_highway.envs.lane_change import LaneChangeEnv
+from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, RuleBasedMaster
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 from hrl_highway.failures import COURTESY_KEYS, FAILURES, classify_failure, failure_counts, failure_table_rows
-from hrl_highway.run_folder import display_path, write_atomic
+from hrl_highway.run_folder import display_path, git_revision, write_atomic
 from hrl_highway.stats import mean_ci95
 
 #: start and destination of each protocol (DrivingTask config keys)
@@ -65,26 +69,17 @@ PROTOCOLS: dict[str, dict[str, Any]] = {
     "paper": {"start_lane": "right", "destination_lane": "same", "destination_distance": [800.0, 1000.0]},
     "random": {"start_lane": "random", "destination_lane": "random", "destination_distance": [500.0, 1000.0]},
 }
-#: the driving-task policies: env id and the stages whose models each needs
-TASK_POLICIES: dict[str, tuple[str, tuple[str, ...]]] = {
-    "hrl": ("hrl_highway/ManeuverSelection-v0",
-            ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right", "master")),
-    "flat": ("hrl_highway/DrivingTask-v0", ("flat",)),
-    # the maneuvers under a hand-written master (:data:`RULE_MASTER`): what they allow without a learned master
-    "rule": ("hrl_highway/ManeuverSelection-v0",
-             ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right")),
-}
+#: the driving-task policies (:class:`~hrl_highway.envs.registry.TaskPolicy`: env id, the stages whose models each
+#: needs); ``rule`` drives the maneuvers under a hand-written master (:data:`RULE_MASTER`): what they allow without a
+#: learned master
+TASK_POLICIES = registry.TASK_POLICIES
 #: the rule-based master of the ``rule`` policy (:class:`~hrl_highway.envs.maneuver_selection.RuleBasedMaster`):
 #: back to the destination lane from 450 m before it, to the left lane only with 750 m or more to go, gaps of
 #: at least 15 m (plus 2 s of closing speed) in the target lane
 RULE_MASTER = {"approach": 450.0, "gap": 15.0, "margin": 300.0}
-#: the maneuvers evaluated on their own: env id, extra env config and the stages each needs
-MANEUVERS: dict[str, tuple[str, dict[str, Any], tuple[str, ...]]] = {
-    "lane_keeping_left": ("hrl_highway/LaneKeeping-v0", {"lane": "left"}, ("lane_keeping_left",)),
-    "lane_keeping_right": ("hrl_highway/LaneKeeping-v0", {"lane": "right"}, ("lane_keeping_right",)),
-    "lane_change_left": ("hrl_highway/LaneChangeLeft-v0", {}, ("lane_keeping_left", "lane_change_left")),
-    "lane_change_right": ("hrl_highway/LaneChangeRight-v0", {}, ("lane_keeping_right", "lane_change_right")),
-}
+#: the maneuvers evaluated on their own: their registry entries (env id, fixed env config, prerequisites)
+MANEUVER_EVALUATIONS: Mapping[str, registry.Stage] = registry.Derived(
+    lambda: {stage.name: stage for stage in registry.maneuver_stages()})
 #: columns of ``tasks.csv``, one row per driving task
 TASK_COLUMNS = (
     "policy", "mask", "protocol", "task", "seed", "noise_scale", "reached_destination", "collision", "outcome",
@@ -108,6 +103,11 @@ TRACE_INDICATORS = ("delta", "V", "A", "D_M", "D_LF", "V_LF", "D_LB", "V_LB", "D
 TRACE_COLUMNS = ("policy", "protocol", "task", "t_s", "x_m", "y_m", "lane", "maneuver", "reward", *TRACE_INDICATORS)
 
 
+#: an actor, what an evaluation loop calls each env step: ``actor(observation, env) -> action`` (it may read the env,
+#: e.g. its action masks); a policy, ``policy(observation) -> action``, becomes one through :func:`policy_actor`
+Actor = Callable[[Any, gym.Env], Any]
+
+
 class EvaluationError(FileNotFoundError):
     """Policies or folders an evaluation needs are missing or unusable (the message says how to make them)."""
 
@@ -116,7 +116,7 @@ class EvaluationError(FileNotFoundError):
 def run_episodes(
     env_id: str,
     env_config: dict[str, Any],
-    act: Callable[[Any, gym.Env], Any],
+    actor: Actor,
     episodes: int,
     seed: int = 0,
 ) -> list[dict[str, Any]]:
@@ -124,7 +124,7 @@ def run_episodes(
 
     :param env_id: gymnasium id
     :param env_config: the env's config
-    :param act: ``act(observation, env) -> action``
+    :param actor: ``actor(observation, env) -> action``
     :param episodes: number of episodes
     :param seed: seed of the first episode
     :return: per episode: ``return``, ``length`` (env steps), ``duration_s`` (simulated), ``crashed``,
@@ -137,7 +137,7 @@ def run_episodes(
         obs, _ = env.reset(seed=seed + episode)
         total, length, speeds = 0.0, 0, []
         while True:
-            obs, reward, terminated, truncated, info = env.step(act(obs, env))
+            obs, reward, terminated, truncated, info = env.step(actor(obs, env))
             total += float(reward)
             length += 1
             speeds.append(float(info["speed"]) * 3.6)
@@ -174,23 +174,23 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, float]:
     return summary
 
 
-def policy_actor(policy: Callable[[Any], Any]) -> Callable[[Any, gym.Env], Any]:
+def policy_actor(policy: Callable[[Any], Any]) -> Actor:
     """Adapt ``policy(observation) -> action`` to :func:`run_episodes`."""
     return lambda obs, env: policy(obs)
 
 
-def masked_model_actor(model) -> Callable[[Any, gym.Env], Any]:
+def masked_model_actor(model) -> Actor:
     """Adapt a maskable master (an SB3 model or a :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy`;
     deterministic, with the env's action masks) to :func:`run_episodes`."""
 
-    def act(obs, env):
+    def actor(obs, env):
         masks = env.unwrapped.action_masks()
         if isinstance(model, NumpyPolicy):  # deterministic by construction
             return int(model.predict(obs, action_masks=masks))
         action, _ = model.predict(obs, deterministic=True, action_masks=masks)
         return int(action)
 
-    return act
+    return actor
 
 
 def simulation_env(env: gym.Env):
@@ -200,7 +200,7 @@ def simulation_env(env: gym.Env):
 
 
 # ---------------------------------------------------------------------- policies from a run folder
-def stage_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
+def recorded_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
     """The env config a stage is evaluated with (its ``config.yaml``: ``env_config`` updated by
     ``eval_env_config``), or ``{}`` without one."""
     import yaml
@@ -214,9 +214,9 @@ def stage_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
 
 def _stage_files(stage: str) -> tuple[tuple[str, ...], ...]:
     """Alternatives of files each model of a stage needs (any one of a tuple will do)."""
-    if stage == "master":
+    if registry.STAGES[stage].option_policy:
         return (("master.zip",),)
-    return tuple((f"{role}.npz", f"{role}.zip") for role in ("lateral", "longitudinal"))
+    return tuple((f"{role}.npz", f"{role}.zip") for role in registry.ROLES)
 
 
 def missing_stages(run_dir: Path, stages: Iterable[str]) -> list[tuple[str, str]]:
@@ -280,21 +280,21 @@ def check_writable(out: Path, error: type[Exception] = EvaluationError) -> None:
 
 def load_pair(run_dir: Path, stage: str):
     """A stage's two networks (a maneuver's or the flat baseline's) as a
-    :class:`~hrl_highway.envs.maneuver_selection.ManeuverNetworks`, by
-    :func:`~hrl_highway.envs.maneuver_selection.load_network` (spaces checked against the stage's env)."""
-    from hrl_highway.envs.maneuver_selection import ManeuverNetworks, load_network
-
-    return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in ("lateral", "longitudinal")))
+    :class:`~hrl_highway.agents.policy_store.ManeuverNetworks`, by
+    :func:`~hrl_highway.agents.policy_store.load_network` (spaces checked against the stage's env)."""
+    return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in registry.ROLES))
 
 
 def load_master(run_dir: Path):
     """The master's policy network as a :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` (masked argmax =
     ``predict(deterministic=True, action_masks=...)`` of the saved model), checked against the options env."""
-    path = run_dir / "master" / "master.zip"
+    master = registry.option_stage()
+    path = run_dir / master.name / "master.zip"
     policy = NumpyPolicy.from_zip(path)
-    if tuple(policy.obs_shape) != (26,) or list(policy.nvec) != [3]:
+    size, actions = len(SUBSETS[master.networks[0]]), len(registry.MANEUVERS)
+    if tuple(policy.obs_shape) != (size,) or list(policy.nvec) != [actions]:
         raise EvaluationError(f"{path}: observation shape {tuple(policy.obs_shape)} and actions {list(policy.nvec)}, "
-                              "but ManeuverSelection-v0 has Box(26) and Discrete(3)")
+                              f"but {master.env_id.split('/')[-1]} has Box({size}) and Discrete({actions})")
     return policy
 
 
@@ -360,11 +360,11 @@ def _outcome(info: dict[str, Any], truncated: bool) -> str:
     return "wrong_lane"
 
 
-def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSetting) -> tuple[dict, list[dict]]:
+def drive_task(env: gym.Env, actor: Actor, setting: TaskSetting) -> tuple[dict, list[dict]]:
     """Drive one task to its end; return its ``tasks.csv`` row and (if ``setting.trace``) its trace rows.
 
     :param env: ``ManeuverSelection-v0`` (H-RL) or ``DrivingTask-v0`` (flat), configured for the protocol
-    :param act: ``act(observation, env) -> action``
+    :param actor: ``actor(observation, env) -> action``
     :param setting: the task
     """
     tracer = _Tracer(setting.trace)
@@ -379,11 +379,11 @@ def drive_task(env: gym.Env, act: Callable[[Any, gym.Env], Any], setting: TaskSe
     courtesies: list[dict[str, Any]] = []  # of the changes that did not time out
     try:
         while True:
-            obs, reward, terminated, truncated, info = env.step(act(obs, env))
+            obs, reward, terminated, truncated, info = env.step(actor(obs, env))
             decisions += 1
             if not options_env:
-                tracer(sim, "flat", float(reward))
-            elif info["maneuver"].startswith("lane_change_") and info["option_end"] != "truncated":
+                tracer(sim, TASK_POLICIES[setting.policy].stage, float(reward))  # the network pair that drove
+            elif registry.STAGES[info["maneuver"]].changes_lane and info["option_end"] != "truncated":
                 attempts += 1
                 timeouts += info["option_end"] == "timeout"
                 unsafe = info["option_end"] == "left_lane" or (
@@ -490,25 +490,24 @@ _CACHE: dict[tuple, Any] = {}
 
 
 def _task_env_and_actor(run_dir: str, policy: str, protocol: str, noise_scale: float,
-                        overrides: dict[str, Any], mask: str | None = None) -> tuple[gym.Env, Callable]:
+                        overrides: dict[str, Any], mask: str | None = None) -> tuple[gym.Env, Actor]:
     key = ("task", run_dir, policy, protocol, noise_scale, json.dumps(overrides, sort_keys=True), mask)
     if key not in _CACHE:
         folder = Path(run_dir)
-        env_id = TASK_POLICIES[policy][0]
-        stage = "flat" if policy == "flat" else "master"  # the rule drives the master's task (its rewards)
-        config = stage_env_config(folder, stage)
+        task_policy = TASK_POLICIES[policy]
+        env_id = task_policy.env_id
+        config = recorded_env_config(folder, task_policy.stage)  # the rule drives the master's task (its rewards)
         config.update(PROTOCOLS[protocol])
         config.update(overrides)
         config["noise_scale"] = noise_scale
-        if policy == "flat":
-            actor = policy_actor(load_pair(folder, "flat"))
+        if task_policy.master is None:
+            actor = policy_actor(load_pair(folder, task_policy.stage))
         else:
-            from hrl_highway.envs.maneuver_selection import RuleBasedMaster
-
             config["maneuver_policies"] = str(folder)
             if mask is not None:
                 config["mask"] = mask
-            actor = masked_model_actor(load_master(folder)) if policy == "hrl" else RuleBasedMaster(**RULE_MASTER)
+            actor = (masked_model_actor(load_master(folder)) if task_policy.master == "network"
+                     else RuleBasedMaster(**RULE_MASTER))
         _CACHE[key] = (gym.make(env_id, config=config), actor)
     return _CACHE[key]
 
@@ -518,12 +517,13 @@ def _maneuver_env_and_policy(run_dir: str, stage: str, noise_scale: float,
     key = ("maneuver", run_dir, stage, noise_scale, json.dumps(overrides, sort_keys=True))
     if key not in _CACHE:
         folder = Path(run_dir)
-        env_id, extra, stages = MANEUVERS[stage]
-        config = stage_env_config(folder, stage)
-        config.update(extra)
+        entry = MANEUVER_EVALUATIONS[stage]
+        env_id = entry.env_id
+        config = recorded_env_config(folder, stage)
+        config.update(entry.env_config)
         config.update(overrides)
         config["noise_scale"] = noise_scale
-        if stage.startswith("lane_change_"):
+        if entry.changes_lane:
             config["handover_policy"] = str(folder)
             # success by the paper's rule, whatever the stage trained with; courtesy is judged beside it
             config["courteous_success"] = False
@@ -604,14 +604,15 @@ def paired_time_ratio(rows: list[dict[str, Any]], protocol: str, mask: str | Non
         ``time_saving`` = 1 - hrl / flat (the paper reports about 0.25) and ``time_saving_ci95``, the 95 %
         t-interval half-width of the mean per-task saving ``1 - hrl_i / flat_i`` (``time_saving_per_task``)
     """
+    hrl, flat = registry.HIERARCHY_POLICY, registry.BASELINE_POLICY
     if mask is None:
-        mask = next((row.get("mask") for row in rows if row["policy"] == "hrl"), None)
+        mask = next((row.get("mask") for row in rows if row["policy"] == hrl), None)
     by_task: dict[int, dict[str, dict]] = {}
     for row in rows:
-        if row["protocol"] == protocol and (row["policy"] != "hrl" or row.get("mask") == mask):
+        if row["protocol"] == protocol and (row["policy"] != hrl or row.get("mask") == mask):
             by_task.setdefault(row["task"], {})[row["policy"]] = row
-    pairs = [(t["hrl"]["driving_time_s"], t["flat"]["driving_time_s"]) for t in by_task.values()
-             if "hrl" in t and "flat" in t and t["hrl"]["reached_destination"] and t["flat"]["reached_destination"]]
+    pairs = [(t[hrl]["driving_time_s"], t[flat]["driving_time_s"]) for t in by_task.values()
+             if hrl in t and flat in t and t[hrl]["reached_destination"] and t[flat]["reached_destination"]]
     if not pairs:
         return {"pairs": 0, "hrl_time_s": float("nan"), "flat_time_s": float("nan"), "time_saving": float("nan"),
                 "time_saving_per_task": float("nan"), "time_saving_ci95": float("nan")}
@@ -702,7 +703,7 @@ def _write_csv(path: Path, rows: list[dict[str, Any]], columns: Sequence[str]) -
 
 def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int = 20,
              protocols: Sequence[str] = ("paper", "random"), policies: Sequence[str] = tuple(TASK_POLICIES),
-             maneuver_episodes: int = 20, maneuvers: Sequence[str] = tuple(MANEUVERS), noise_scale: float = 1.0,
+             maneuver_episodes: int = 20, maneuvers: Sequence[str] = tuple(MANEUVER_EVALUATIONS), noise_scale: float = 1.0,
              seed: int = 0, workers: int | None = None, traces: bool = True,
              overrides: dict[str, Any] | None = None, command: str | None = None,
              masks: Sequence[str | None] = (None,)) -> dict[str, Any]:
@@ -718,7 +719,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     :param protocols: keys of :data:`PROTOCOLS`
     :param policies: keys of :data:`TASK_POLICIES`
     :param maneuver_episodes: episodes per maneuver (0: none)
-    :param maneuvers: keys of :data:`MANEUVERS`
+    :param maneuvers: keys of :data:`MANEUVER_EVALUATIONS`
     :param noise_scale: M, the sensing noise relative to training's
     :param seed: first seed
     :param workers: worker processes (default: the available cores)
@@ -729,11 +730,8 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
         the same seeds); ``None``: the master stage's own
     :raises EvaluationError: a needed stage is missing, ``out`` is not writable, an unknown name
     """
-    from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, pretrained_folder
-    from hrl_highway.pipeline import git_revision
-
     for name, values, allowed in (("protocol", protocols, PROTOCOLS), ("policy", policies, TASK_POLICIES),
-                                  ("maneuver", maneuvers, MANEUVERS),
+                                  ("maneuver", maneuvers, MANEUVER_EVALUATIONS),
                                   ("mask", [m for m in masks if m is not None], ManeuverSelectionEnv.MASKS)):
         unknown = [v for v in values if v not in allowed]
         if unknown:
@@ -744,8 +742,8 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
         raise EvaluationError(f"--noise-scale must be >= 0, got {noise_scale:g}")
     shipped = run_dir is None
     folder = pretrained_folder() if shipped else Path(run_dir)
-    needed = [s for p in policies for s in TASK_POLICIES[p][1]] if tasks else []
-    needed += [s for m in maneuvers for s in MANEUVERS[m][2]] if maneuver_episodes else []
+    needed = [s for p in policies for s in TASK_POLICIES[p].stages] if tasks else []
+    needed += [s for m in maneuvers for s in (*MANEUVER_EVALUATIONS[m].prerequisites, m)] if maneuver_episodes else []
     check_stages(folder, dict.fromkeys(needed), "this evaluation", shipped=shipped)
     out = Path(out)
     check_writable(out)
@@ -755,7 +753,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     masks = list(dict.fromkeys(masks)) or [None]
     for protocol in protocols:
         for policy in policies:
-            for mask in masks if policy != "flat" else [None]:
+            for mask in masks if TASK_POLICIES[policy].master is not None else [None]:
                 for task in range(tasks):
                     setting = TaskSetting(policy, protocol, task, seed + task, noise_scale,
                                           trace=traces and task == 0 and mask in (None, masks[0]), mask=mask)
@@ -787,7 +785,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
         "seconds": round(elapsed, 1),
         "tasks": summarize_tasks(task_rows),
         "hrl_vs_flat": {p: paired_time_ratio(task_rows, p, masks[0]) for p in protocols}
-        if {"hrl", "flat"} <= set(policies) else {},
+        if {registry.HIERARCHY_POLICY, registry.BASELINE_POLICY} <= set(policies) else {},
         "maneuvers": summarize_maneuvers(maneuver_rows),
     }
     write_atomic(out / "evaluation.json", json.dumps(result, indent=2) + "\n")
@@ -821,20 +819,18 @@ def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), sca
     :param overrides: env config keys on top of the stages'
     :param command: the command line to record
     """
-    from hrl_highway.envs.maneuver_selection import pretrained_folder
-
     scales = sorted({0.0, *(float(m) for m in scales)})
     if scales[0] < 0 or episodes < 1:
         raise EvaluationError(f"noise scales must be >= 0 and episodes >= 1, got {scales} and {episodes}")
     shipped = run_dir is None
     folder = pretrained_folder() if shipped else Path(run_dir)
-    check_stages(folder, TASK_POLICIES["hrl"][1], "the noise sensitivity", shipped=shipped)
+    check_stages(folder, TASK_POLICIES[registry.HIERARCHY_POLICY].stages, "the noise sensitivity", shipped=shipped)
     out = Path(out)
     check_writable(out)
     overrides = dict(overrides or {})
     jobs: list[tuple] = []
     for m in scales:
-        for stage in MANEUVERS:
+        for stage in MANEUVER_EVALUATIONS:
             jobs += [("maneuver", str(folder), stage, i, seed + 200_000 + i, m, overrides) for i in range(episodes)]
         jobs += [("task", str(folder), TaskSetting("hrl", "paper", i, seed + 300_000 + i, m), overrides)
                  for i in range(episodes)]
@@ -847,10 +843,10 @@ def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), sca
                 (result["return"], not result["clean"]))
         else:
             row = result[0]
-            samples.setdefault(("master", row["noise_scale"]), []).append(
+            samples.setdefault((registry.option_stage().name, row["noise_scale"]), []).append(
                 (row["total_reward"], not row["reached_destination"]))
     rows = []
-    for network in (*MANEUVERS, "master"):
+    for network in (*MANEUVER_EVALUATIONS, registry.option_stage().name):
         reference = np.mean([r for r, _ in samples[(network, 0.0)]])
         for m in scales:
             returns = [r for r, _ in samples[(network, m)]]
@@ -970,8 +966,8 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.Argument
     parser.add_argument("--maneuver-episodes", type=int, default=20,
                         help="episodes of each maneuver on its own scenario (default 20; driving in lane runs "
                              "5000 steps)")
-    parser.add_argument("--maneuvers", type=_names(MANEUVERS), default=list(MANEUVERS),
-                        help=f"comma-separated, default all: {','.join(MANEUVERS)}")
+    parser.add_argument("--maneuvers", type=_names(MANEUVER_EVALUATIONS), default=list(MANEUVER_EVALUATIONS),
+                        help=f"comma-separated, default all: {','.join(MANEUVER_EVALUATIONS)}")
     parser.add_argument("--noise-scale", type=float, default=1.0, help="M, sensing noise relative to training (default 1)")
     parser.add_argument("--masks", type=_names(("lanes", "safe")), default=None,
                         help="comma-separated master masks to drive hrl and rule with: lanes (the paper's), safe (also "

@@ -31,7 +31,6 @@ import hashlib
 import os
 import shlex
 import shutil
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -42,8 +41,12 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from tqdm.auto import tqdm
 
 from hrl_highway.agents import ManeuverA2C, NumpyPolicy
+from hrl_highway.agents.maneuver_a2c import paper_policy_kwargs
+from hrl_highway.agents.policy_store import ManeuverNetworks
+from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
+from hrl_highway.agents.vec_env import make_maneuver_vec_env
 from hrl_highway.config import STAGES, PipelineConfig, StageConfig, learner_defaults
-from hrl_highway.envs.maneuver_selection import ManeuverNetworks
+from hrl_highway.envs import registry
 from hrl_highway.evaluation import (
     layout_table,
     masked_model_actor,
@@ -57,6 +60,7 @@ from hrl_highway.run_folder import (
     check_run_dir,
     copy_folder,
     crash_point,
+    git_revision,
     read_json,
     replace_folder,
     temporary_name,
@@ -73,7 +77,7 @@ from hrl_highway.stage_logs import (
 )
 
 DONE = "done.json"
-ROLES = ("lateral", "longitudinal")
+ROLES = registry.ROLES
 
 
 class StageError(RuntimeError):
@@ -81,19 +85,6 @@ class StageError(RuntimeError):
 
 
 # ---------------------------------------------------------------------- files
-def git_revision() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, cwd=Path(__file__).parent
-        )
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain"], capture_output=True, text=True, timeout=10, cwd=Path(__file__).parent
-        )
-        return out.stdout.strip() + (" (with uncommitted changes)" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def is_done(run_dir: Path, stage: str) -> bool:
     return (run_dir / stage / DONE).is_file()
 
@@ -190,7 +181,7 @@ class BestModelSelection(PeriodicCallback):
 
     A2C with a constant learning rate does not converge to a fixed policy: the deterministic policy of a
     maneuver can be clean at one million steps and depart from its lane a few hundred thousand steps
-    later (measured on driving in lane, see the default profile). The selection seeds (``20000 + seed``
+    later (measured on driving in lane, docs/decisions.md#d2). The selection seeds (``20000 + seed``
     onwards) differ from the training envs' and from the final evaluation's (``10000 + seed``), so the
     final evaluation of the selected model is not the one that selected it.
 
@@ -380,9 +371,9 @@ def stage_env_config(stage: StageConfig, run_dir: Path, evaluation: bool = False
     :param evaluation: the config the stage is evaluated with: ``env_config`` updated by ``eval_env_config``
     """
     config = {**stage.env_config, **stage.eval_env_config} if evaluation else dict(stage.env_config)
-    if stage.name.startswith("lane_change_"):
-        config["handover_policy"] = str(run_dir)  # the run's lane_keeping_<lane> networks
-    if stage.name == "master":
+    if stage.entry.changes_lane:
+        config["handover_policy"] = str(run_dir)  # the run's networks of the stage's hand-over
+    if stage.entry.option_policy:
         config["maneuver_policies"] = str(run_dir)
         config.setdefault("gamma", stage.hyperparams.get("gamma", 0.99))
     return config
@@ -392,8 +383,6 @@ def learner_kwargs(stage: StageConfig) -> dict[str, Any]:
     """The constructor arguments the pipeline gives a new learner of the stage besides env, seed and logging: the
     profile's ``hyperparams``, and the paper's network (:func:`~hrl_highway.agents.maneuver_a2c.paper_policy_kwargs`)
     where the profile does not name ``policy_kwargs`` (``ManeuverA2C``'s own default; the masters' would be SB3's)."""
-    from hrl_highway.agents.maneuver_a2c import paper_policy_kwargs
-
     hyperparams = dict(stage.hyperparams)
     hyperparams.setdefault("policy_kwargs", paper_policy_kwargs())
     return hyperparams
@@ -412,9 +401,6 @@ def stage_callbacks(stage: StageConfig, pipeline: PipelineConfig) -> list[BaseCa
 
 def build_model(stage: StageConfig, run_dir: Path, seed: int, resume_from: Path | None = None):
     """The stage's learner on its vectorised env, new or loaded from a checkpoint."""
-    from hrl_highway.agents.maneuver_a2c import ManeuverA2C
-    from hrl_highway.agents.vec_env import make_maneuver_vec_env
-
     tensorboard = str(run_dir / stage.name / "tensorboard")
     env_kwargs = {"config": stage_env_config(stage, run_dir)}
     if stage.learner == "maneuver_a2c":
@@ -444,7 +430,6 @@ def master_class(learner: str):
         from sb3_contrib import MaskablePPO
 
         return MaskablePPO
-    from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
 
     return SemiMDPMaskableA2C
 
@@ -460,7 +445,7 @@ def master_learner(folder: Path) -> str:
 def load_stage_policy(run_dir: Path, stage: str):
     """The finished stage's deterministic policy: ``ManeuverNetworks`` or the master model."""
     folder = run_dir / stage
-    if stage == "master":
+    if registry.STAGES[stage].option_policy:
         return master_class(master_learner(folder)).load(folder / "master.zip", device="cpu")
     return ManeuverNetworks(*(NumpyPolicy.load_npz(folder / f"{role}.npz") for role in ROLES))
 
@@ -469,7 +454,7 @@ def evaluate_stage(stage: StageConfig, run_dir: Path, seed: int) -> dict[str, fl
     """The stage's short evaluation on its own env (seeds apart from training's)."""
     policy = load_stage_policy(run_dir, stage.name)
     config = stage_env_config(stage, run_dir, evaluation=True)
-    actor = masked_model_actor(policy) if stage.name == "master" else policy_actor(policy)
+    actor = masked_model_actor(policy) if stage.entry.option_policy else policy_actor(policy)
     records = run_episodes(stage.env_id, config, actor, stage.eval_episodes, seed=10_000 + seed)
     return canonical_statistics(summarize(records))
 

@@ -22,7 +22,11 @@ from typing import Any
 
 import yaml
 
-from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, pretrained_folder
+from hrl_highway import figures
+from hrl_highway.agents.policy_store import pretrained_folder
+from hrl_highway.curves import final_table, load_curves, plot_curves
+from hrl_highway.envs import registry
+from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv
 from hrl_highway.evaluation import (
     MANEUVER_FAILURE_TABLE,
     MANEUVER_TABLE,
@@ -33,11 +37,14 @@ from hrl_highway.evaluation import (
     evaluate,
     format_table,
     noise_sensitivity,
-    stage_env_config,
+    recorded_env_config,
     time_saving_interval,
 )
 from hrl_highway.failures import failure_table_rows
-from hrl_highway.run_folder import display_path, read_json
+from hrl_highway.run_folder import display_path, read_json, write_atomic
+
+#: the flat baseline, the driving-task policy H-RL is compared with
+BASELINE = registry.BASELINE_POLICY
 
 
 def _failure_lines(summary: list[dict[str, Any]], columns: tuple[str, ...], keys: int) -> list[str]:
@@ -90,7 +97,7 @@ def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summ
     summary = {(s["policy"], s["protocol"]): s for s in evaluation.get("tasks", [])
                if first_mask is None or s.get("mask") in (first_mask, "-")}
     for policy, name, paper in (("hrl", "H-RL", "safe and smooth (no rate given)"),
-                                ("flat", "flat", "safe and smooth (no rate given)"),
+                                (BASELINE, BASELINE, "safe and smooth (no rate given)"),
                                 ("rule", "the rule-based master over the trained maneuvers", "not in the paper: a reference")):
         s = summary.get((policy, "paper"))
         if s:
@@ -114,12 +121,12 @@ def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summ
                        f"{changed} of {len(hrl)} tasks with two or more lane changes; "
                        f"{_pct(share)} of the time in the high-speed lane",
                        "hrl-highway eval; traces.csv"))
-        flat = [r for r in tasks if r["policy"] == "flat" and r["protocol"] == "paper"]
+        flat = [r for r in tasks if r["policy"] == BASELINE and r["protocol"] == "paper"]
         if flat:
             share = sum(r["high_speed_lane_share"] for r in flat) / len(flat)
             claims.append(("the flat policy does not learn to use the high-speed lane", "stays in its lane",
                            f"{_pct(share)} of the time in the high-speed lane", "hrl-highway eval"))
-    for network in ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right", "master"):
+    for network in (*registry.MANEUVER_STAGES, registry.option_stage().name):
         at7 = _noise_at(noise, network, 7.0)
         if at7:
             claims.append((f"robust to sensing noise up to M = 7: {network}", "little affected for M <= 7",
@@ -134,7 +141,7 @@ def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summ
 def _maneuver_claims(evaluation: dict[str, Any]) -> list[tuple[str, str, str, str]]:
     rows = []
     for s in evaluation.get("maneuvers", []):
-        if s["stage"].startswith("lane_keeping_"):
+        if registry.STAGES[s["stage"]].keeps_lane:
             measured = (f"{_pct(s['clean_rate'])} clean ({_pct(s['collision_rate'])} collisions, "
                         f"{_pct(s['lane_departure_rate'])} departures), {s['mean_speed_kmh']:.0f} km/h")
             rows.append((f"{s['stage']}: 5000-step episodes without departure or collision", "trained to it",
@@ -163,7 +170,7 @@ def _noise_table(rows: list[dict[str, Any]], scales: tuple[float, ...] = (0, 1, 
 
 def _run_seed(folder: Path) -> Any:
     """The training seed of a run folder's stages (its master's ``config.yaml``), ``"?"`` if unknown."""
-    path = folder / "master" / "config.yaml"
+    path = folder / registry.option_stage().name / "config.yaml"
     if not path.is_file():
         return "?"
     return (yaml.safe_load(path.read_text()) or {}).get("seed", "?")
@@ -177,7 +184,7 @@ def headline(evaluation: dict[str, Any]) -> dict[str, str]:
              if first_mask is None or s.get("mask") in (first_mask, "-")}
     row: dict[str, str] = {}
     for protocol in ("paper", "random"):
-        h, f = tasks.get(("hrl", protocol)), tasks.get(("flat", protocol))
+        h, f = tasks.get(("hrl", protocol)), tasks.get((BASELINE, protocol))
         if h:
             row[f"H-RL {protocol}: reached / collisions"] = f"{_pct(h['reached_rate'])} / {_pct(h['collision_rate'])}"
             row[f"H-RL {protocol}: fast lane / as in the paper"] = (
@@ -190,7 +197,7 @@ def headline(evaluation: dict[str, Any]) -> dict[str, str]:
                                                      + (f"; {time_saving_interval(pair)}" if time_saving_interval(pair)
                                                         else ""))
     for m in evaluation.get("maneuvers", []):
-        if m["stage"].startswith("lane_keeping_"):
+        if registry.STAGES[m["stage"]].keeps_lane:
             row[f"{m['stage']}: clean / offset"] = f"{_pct(m['clean_rate'])} / {m['mean_abs_offset_m']:.2f} m"
         else:
             row[f"{m['stage']}: success / courteous"] = (f"{_pct(m['success_rate'])} / "
@@ -225,15 +232,14 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     :param seed_runs: run folders of further training seeds: each evaluated like the main policies (into
         ``out/data/<folder name>/``, unless there already) for the report's per-seed headline table
     """
-    from hrl_highway import figures
-
     out = Path(out)
     check_writable(out)
     data = out / "data"
     source = "--run-dir " + display_path(run_dir) if run_dir else ""
     if refresh or not (data / "evaluation.json").is_file():
         # the master's own mask first (its tasks are the ones compared with the flat baseline), then the other
-        own = stage_env_config(pretrained_folder() if run_dir is None else Path(run_dir), "master").get("mask", "lanes")
+        own = recorded_env_config(pretrained_folder() if run_dir is None else Path(run_dir),
+                                  registry.option_stage().name).get("mask", "lanes")
         masks = [own] + [m for m in ManeuverSelectionEnv.MASKS if m != own]
         evaluate(run_dir, data, tasks=tasks, maneuver_episodes=maneuver_episodes, seed=seed, workers=workers,
                  masks=masks, command=f"hrl-highway eval {source} --tasks {tasks} --maneuver-episodes "
@@ -249,7 +255,7 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
              _run_seed(pretrained_folder() if run_dir is None else Path(run_dir)), evaluation)]
     for extra in map(Path, seed_runs):
         extra_data = data / extra.name
-        own = stage_env_config(extra, "master").get("mask", "lanes")
+        own = recorded_env_config(extra, registry.option_stage().name).get("mask", "lanes")
         extra_masks = [own] + [m for m in ManeuverSelectionEnv.MASKS if m != own]
         if refresh or not (extra_data / "evaluation.json").is_file():
             evaluate(extra, extra_data, tasks=tasks, maneuver_episodes=maneuver_episodes, seed=seed, workers=workers,
@@ -265,7 +271,7 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     noise = figures.read_csv(data / "noise.csv")
     images = []
     for protocol in evaluation["settings"]["protocols"]:
-        for policy in (p for p in evaluation["settings"]["policies"] if p in ("hrl", "flat")):  # the paper's two
+        for policy in (p for p in evaluation["settings"]["policies"] if p in (registry.HIERARCHY_POLICY, BASELINE)):  # the paper's two
             name = f"timeline_{policy}_{protocol}.png"
             figures.plot_timeline(traces, out / name, policy, protocol)
             images.append((name, f"simulation timeline, {policy}, {protocol} protocol"))
@@ -277,8 +283,6 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     curves_summary = None
     curves_note = f"No training curves yet: `make curves` (`hrl-highway curves --out {curves_dir}`) trains them."
     if curves_dir.is_dir():
-        from hrl_highway.curves import final_table, load_curves, plot_curves
-
         runs = load_curves(curves_dir)
         if runs:
             plot_curves(runs, out / "curves.png")
@@ -344,8 +348,6 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     if discussion.is_file():
         lines += ["## Discussion", "", discussion.read_text().strip(), ""]
     report = out / "REPORT.md"
-    from hrl_highway.run_folder import write_atomic
-
     write_atomic(report, "\n".join(lines) + "\n")
     return report
 

@@ -40,7 +40,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,6 +49,8 @@ import gymnasium as gym
 import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
+from hrl_highway.agents.policy_store import pretrained_folder
+from hrl_highway.envs import registry
 from hrl_highway.envs.driving_task import DrivingTaskEnv
 from hrl_highway.envs.highway import format_distance
 from hrl_highway.envs.lane_change import LaneChangeEnv
@@ -57,36 +59,32 @@ from hrl_highway.envs.maneuver_selection import (
     DRIVING_IN_LANE,
     LEFT_LANE_CHANGE,
     MANEUVERS,
-    RIGHT_LANE_CHANGE,
     ManeuverSelectionEnv,
     RuleBasedMaster,
+    stand_in_policies,
 )
-from hrl_highway.envs.road import LANE_NAMES, LEFT
+from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 from hrl_highway.evaluation import (
     PROTOCOLS,
+    Actor,
     check_stages,
     check_writable,
     load_pair,
+    masked_model_actor,
+    policy_actor,
+    recorded_env_config,
     simulation_env,
-    stage_env_config,
 )
 
-#: ``act(observation, env) -> action``, as :func:`hrl_highway.evaluation.run_episodes` takes it
-Actor = Callable[[Any, gym.Env], Any]
-
-#: policies the ``video`` command records: env id and the stages whose models it needs
-POLICIES: dict[str, tuple[str, tuple[str, ...]]] = {
-    "hrl": ("hrl_highway/ManeuverSelection-v0",
-            ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right", "master")),
-    "flat": ("hrl_highway/DrivingTask-v0", ("flat",)),
-    "lane_keeping_left": ("hrl_highway/LaneKeeping-v0", ("lane_keeping_left",)),
-    "lane_keeping_right": ("hrl_highway/LaneKeeping-v0", ("lane_keeping_right",)),
-    "lane_change_left": ("hrl_highway/LaneChangeLeft-v0", ("lane_keeping_left", "lane_change_left")),
-    "lane_change_right": ("hrl_highway/LaneChangeRight-v0", ("lane_keeping_right", "lane_change_right")),
-}
+#: policies the ``video`` command records: env id and the stages whose models it needs; the driving-task policies
+#: with a trained master or none (:data:`~hrl_highway.envs.registry.TASK_POLICIES`), then each maneuver on its own
+POLICIES: Mapping[str, tuple[str, tuple[str, ...]]] = registry.Derived(lambda: {
+    **{name: (task.env_id, task.stages) for name, task in registry.TASK_POLICIES.items() if task.master != "rule"},
+    **{stage.name: (stage.env_id, (*stage.prerequisites, stage.name)) for stage in registry.maneuver_stages()},
+})
 #: start and destination of each ``--protocol`` (DrivingTask config keys)
 #: what the panel calls each maneuver, and its colour
-MANEUVER_LABELS = ("driving in lane", "left lane change", "right lane change")
+MANEUVER_LABELS = registry.MANEUVER_LABELS
 MANEUVER_COLORS = ((110, 190, 255), (255, 175, 60), (235, 115, 235))
 MASK_LABELS = ("in lane", "left change", "right change")
 PANEL_HEIGHT = 76  # [px] below highway-env's view
@@ -164,14 +162,13 @@ def live_state(env: gym.Env, state: PanelState) -> PanelState:
     hand-over to driving in lane, the maneuver of a single-maneuver env)."""
     sim = env.unwrapped
     if isinstance(sim, LaneChangeEnv):
-        target = LANE_NAMES[sim.TARGET_LANE]
         if sim.completed:
-            return PanelState(DRIVING_IN_LANE, f"hand-over to lane_keeping_{target}", None, state.decisions,
+            return PanelState(DRIVING_IN_LANE, f"hand-over to {sim.stage.handover}", None, state.decisions,
                               state.title)
-        maneuver = LEFT_LANE_CHANGE if sim.TARGET_LANE == LEFT else RIGHT_LANE_CHANGE
-        return PanelState(maneuver, f"lane_change_{target}", None, state.decisions, state.title)
+        return PanelState(sim.stage.maneuver, sim.stage.name, None, state.decisions, state.title)
     if isinstance(sim, LaneKeepingEnv):
-        return PanelState(DRIVING_IN_LANE, f"lane_keeping_{sim.config['lane']}", None, state.decisions, state.title)
+        return PanelState(DRIVING_IN_LANE, registry.lane_keeping_stage(sim.config["lane"]), None, state.decisions,
+                          state.title)
     return state
 
 
@@ -295,9 +292,9 @@ def open_writer(path: str | os.PathLike, fps: float):
     )
 
 
-def record_episode(env: gym.Env, act: Actor, path: str | os.PathLike, fps: float = 40.0,
+def record_episode(env: gym.Env, actor: Actor, path: str | os.PathLike, fps: float = 40.0,
                    seed: int | None = None, title: str = "") -> VideoInfo:
-    """Run one episode of ``env`` with ``act`` and write every 40 Hz frame of it to an MP4 file.
+    """Run one episode of ``env`` with ``actor`` and write every 40 Hz frame of it to an MP4 file.
 
     The frame of the state after each simulation step is written (an episode of ``n`` steps gives
     ``n`` frames), with the info panel of :func:`draw_panel` below the env's view, whose own status line is off
@@ -306,7 +303,7 @@ def record_episode(env: gym.Env, act: Actor, path: str | os.PathLike, fps: float
     file of that name); on an error the temporary file is removed.
 
     :param env: an env of this project made with ``render_mode="rgb_array"`` (wrappers allowed)
-    :param act: ``act(observation, env) -> action``
+    :param actor: ``actor(observation, env) -> action``
     :param path: the MP4 file to write (its folder must exist)
     :param fps: frame rate of the file; 40 plays in real time
     :param seed: seed of the episode's reset
@@ -353,14 +350,15 @@ def record_episode(env: gym.Env, act: Actor, path: str | os.PathLike, fps: float
         terminated = truncated = False
         info: dict[str, Any] = {}
         while not (terminated or truncated):
-            action = act(obs, env)
+            action = actor(obs, env)
             if master:
                 mask = unwrapped.action_masks()
                 choice = int(np.asarray(action).reshape(-1)[0])
                 state.maneuver = choice if 0 <= choice < len(mask) and mask[choice] else DRIVING_IN_LANE
                 lane = LANE_NAMES[unwrapped.task.current_lane()]
-                state.detail = (f"lane_keeping_{lane}" if state.maneuver == DRIVING_IN_LANE
-                                else f"lane_change_{'left' if state.maneuver == LEFT_LANE_CHANGE else 'right'}")
+                state.detail = (registry.lane_keeping_stage(lane) if state.maneuver == DRIVING_IN_LANE else
+                                registry.lane_change_stage(LANE_NAMES[LEFT if state.maneuver == LEFT_LANE_CHANGE
+                                                                      else RIGHT]))
                 state.mask = mask
             state.decisions += 1
             obs, _, terminated, truncated, info = env.step(action)
@@ -418,41 +416,41 @@ def build_episode(policy: str, run_dir: Path | None, protocol: str = "paper") ->
     :param protocol: a key of :data:`PROTOCOLS` (for ``hrl`` and ``flat``)
     :raises VideoError: ``flat`` with stand-ins (there is no stand-in flat policy)
     """
-    from hrl_highway.envs.controllers import LaneChangeController, LaneKeepingController
-    from hrl_highway.envs.maneuver_selection import pretrained_folder, stand_in_policies
-    from hrl_highway.evaluation import masked_model_actor, policy_actor
-
     env_id, stages = POLICIES[policy]
     if run_dir is None:
         source = "stand-ins"
     else:
         source = "shipped policies" if Path(run_dir) == pretrained_folder() else str(run_dir)
     main_stage = stages[-1]
-    config = {} if run_dir is None else stage_env_config(run_dir, main_stage)
-    if policy in ("hrl", "flat"):
+    task = registry.TASK_POLICIES.get(policy)  # a driving-task policy, or None: one maneuver on its own
+    entry = registry.STAGES[main_stage]
+    config = {} if run_dir is None else recorded_env_config(run_dir, main_stage)
+    if task is not None:
         config.update(PROTOCOLS[protocol])
         title = f"{policy} ({source}), {protocol} protocol"
     else:
         title = f"{policy} ({source})"
-    if policy.startswith("lane_keeping_"):
-        config["lane"] = policy.removeprefix("lane_keeping_")
+    config.update(entry.env_config)
     if run_dir is None:
-        if policy == "flat":
-            raise VideoError("--stand-ins has no flat policy: record the flat baseline from a run folder "
-                             "(--run-dir, made by `hrl-highway train flat`), or use --stand-ins with --policy hrl")
-        if policy == "hrl":
+        if task is not None and task.master is None:
+            raise VideoError(f"--stand-ins has no {policy} policy: record the {policy} baseline from a run folder "
+                             f"(--run-dir, made by `hrl-highway train {task.stage}`), or use --stand-ins with "
+                             f"--policy {registry.HIERARCHY_POLICY}")
+        if task is not None:
             config["maneuver_policies"] = stand_in_policies(config.get("lane_width", 3.75))
             return env_id, config, RuleBasedMaster(), title
-        lane = policy.rsplit("_", 1)[1]
-        controller = (LaneKeepingController if policy.startswith("lane_keeping_") else LaneChangeController)(lane)
-        return env_id, config, policy_actor(controller), title
-    if policy == "hrl":
+        stand_ins = stand_in_policies()
+        if policy not in stand_ins:
+            raise VideoError(f"--stand-ins has no {policy} policy: record it from a run folder (--run-dir)")
+        return env_id, config, policy_actor(stand_ins[policy]), title
+    if task is not None and task.master is not None:
+        # deferred: torch and SB3 (through the pipeline) only for a master from a run folder
         from hrl_highway.pipeline import load_stage_policy
 
         config["maneuver_policies"] = str(run_dir)
-        return env_id, config, masked_model_actor(load_stage_policy(run_dir, "master")), title
-    if policy.startswith("lane_change_"):
-        config["handover_policy"] = load_pair(run_dir, stages[0])
+        return env_id, config, masked_model_actor(load_stage_policy(run_dir, task.stage)), title
+    if entry.changes_lane:
+        config["handover_policy"] = load_pair(run_dir, entry.handover)
     return env_id, config, policy_actor(load_pair(run_dir, main_stage)), title
 
 
@@ -474,8 +472,6 @@ def make_videos(policy: str = "hrl", run_dir: Path | None = None, stand_ins: boo
     :param fps: frame rate of the files (40 = real time)
     :raises VideoError: naming what is missing or unwritable
     """
-    from hrl_highway.envs.maneuver_selection import pretrained_folder
-
     if policy not in POLICIES:
         raise VideoError(f"unknown policy {policy!r}; allowed: {list(POLICIES)}")
     if protocol not in PROTOCOLS:
@@ -492,7 +488,7 @@ def make_videos(policy: str = "hrl", run_dir: Path | None = None, stand_ins: boo
         shipped = run_dir is None
         run_dir = pretrained_folder() if shipped else Path(run_dir)
         check_policies(run_dir, policy, shipped=shipped)
-    env_id, config, act, title = build_episode(policy, run_dir, protocol)
+    env_id, config, actor, title = build_episode(policy, run_dir, protocol)
     try:
         import imageio_ffmpeg
 
@@ -503,13 +499,13 @@ def make_videos(policy: str = "hrl", run_dir: Path | None = None, stand_ins: boo
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise VideoError(f"cannot write videos to {out}: {error}") from error
-    name = policy + ("-stand-ins" if stand_ins else "") + (f"_{protocol}" if policy in ("hrl", "flat") else "")
+    name = policy + ("-stand-ins" if stand_ins else "") + (f"_{protocol}" if policy in registry.TASK_POLICIES else "")
     env = gym.make(env_id, config=config, render_mode="rgb_array")
     written = []
     try:
         for episode in range(episodes):
             episode_seed = seed + episode
-            written.append(record_episode(env, act, out / f"{name}_seed{episode_seed}.mp4", fps=fps,
+            written.append(record_episode(env, actor, out / f"{name}_seed{episode_seed}.mp4", fps=fps,
                                           seed=episode_seed, title=f"{title}, seed {episode_seed}"))
     finally:
         env.close()
