@@ -60,7 +60,14 @@ from hrl_highway.envs.indicators import SUBSETS
 from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, RuleBasedMaster
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
-from hrl_highway.failures import COURTESY_KEYS, FAILURES, classify_failure, failure_counts, failure_table_rows
+from hrl_highway.failures import (
+    COURTESY_KEYS,
+    FAILURES,
+    classify_failure,
+    episode_outcome,
+    failure_counts,
+    failure_table_rows,
+)
 from hrl_highway.run_folder import display_path, git_revision, write_atomic
 from hrl_highway.stats import mean_ci95
 
@@ -348,18 +355,6 @@ class _Tracer:
             self.rows.append(row)
 
 
-def _outcome(info: dict[str, Any], truncated: bool) -> str:
-    if info.get("reached_destination"):
-        return "reached"
-    if info.get("crashed"):
-        return "collision"
-    if info.get("lane_departure"):
-        return "off_road"
-    if truncated:
-        return "time_limit"
-    return "wrong_lane"
-
-
 def drive_task(env: gym.Env, actor: Actor, setting: TaskSetting) -> tuple[dict, list[dict]]:
     """Drive one task to its end; return its ``tasks.csv`` row and (if ``setting.trace``) its trace rows.
 
@@ -412,7 +407,7 @@ def drive_task(env: gym.Env, actor: Actor, setting: TaskSetting) -> tuple[dict, 
         "noise_scale": setting.noise_scale,
         "reached_destination": reached,
         "collision": bool(info.get("crashed", False)),
-        "outcome": _outcome(info, truncated),
+        "outcome": episode_outcome(info, terminated, truncated),
         "failure": classify_failure(info, tracer.maneuver, reached, truncated),
         "driving_time_s": sim.steps / frequency,
         "mean_speed_kmh": float(np.mean(tracer.speeds)),

@@ -1,4 +1,9 @@
-"""The failure taxonomy of the evaluations: what went wrong in every failed task and maneuver episode.
+"""How episodes ended: the one outcome classifier, and the failure taxonomy of every failed task and maneuver.
+
+Every episode gets an *outcome* (:func:`episode_outcome`; ``outcome`` in ``tasks.csv``, the words of a video's
+title line from :data:`OUTCOME_WORDS`): ``reached``, ``collision``, ``off_road``, ``wrong_lane``, ``time_limit``
+for a driving task, ``lane_change_succeeded`` / ``lane_change_failed`` for a lane change, and ``terminated`` or
+``stopped`` for an episode that ended otherwise.
 
 Every failed driving task or maneuver episode gets exactly one class (``failure`` in ``tasks.csv`` and
 ``maneuvers.csv``; empty for a success):
@@ -32,6 +37,48 @@ FAILURES = ("rear_end", "hit_from_behind", "side_lane_change", "side_in_lane", "
             "wrong_lane")
 #: the per-change courtesy measures a lane-change info carries
 COURTESY_KEYS = ("follower_max_braking", "min_time_gap_behind_s", "min_time_gap_ahead_s")
+
+
+#: the words a video prints for each outcome of :func:`episode_outcome`
+OUTCOME_WORDS = {
+    "reached": "reached the destination",
+    "collision": "collision",
+    "off_road": "lane departure",
+    "wrong_lane": "passed the destination in the wrong lane",
+    "time_limit": "time limit",
+    "lane_change_succeeded": "lane change succeeded",
+    "lane_change_failed": "lane change failed",
+    "terminated": "terminated",
+    "stopped": "stopped",
+}
+
+
+def episode_outcome(info: dict[str, Any], terminated: bool, truncated: bool) -> str:
+    """How an episode that ended with ``info`` ended (a key of :data:`OUTCOME_WORDS`).
+
+    A driving task (its info carries ``reached_destination``) that neither reached its destination, collided
+    nor left the road ended by its time limit or by passing its destination in the other lane; a lane change
+    (its info carries ``success``) succeeded or failed.
+
+    :param info: the env's info at the episode's last step
+    :param terminated: whether the episode's last step was terminal
+    :param truncated: whether it ended by its time limit
+    """
+    if info.get("reached_destination"):
+        return "reached"
+    if info.get("crashed"):
+        return "collision"
+    if info.get("lane_departure"):
+        return "off_road"
+    if "reached_destination" in info:
+        if truncated:
+            return "time_limit"
+        return "wrong_lane" if terminated else "stopped"
+    if "success" in info:
+        return "lane_change_succeeded" if info["success"] else "lane_change_failed"
+    if truncated:
+        return "time_limit"
+    return "terminated" if terminated else "stopped"
 
 
 def classify_failure(info: dict[str, Any], maneuver: str, succeeded: bool, truncated: bool) -> str:

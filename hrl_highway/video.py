@@ -75,6 +75,7 @@ from hrl_highway.evaluation import (
     recorded_env_config,
     simulation_env,
 )
+from hrl_highway.failures import OUTCOME_WORDS, episode_outcome
 
 #: policies the ``video`` command records: env id and the stages whose models it needs; the driving-task policies
 #: with a trained master or none (:data:`~hrl_highway.envs.registry.TASK_POLICIES`), then each maneuver on its own
@@ -266,22 +267,6 @@ class _FrameHook:
             self._capture()
 
 
-def _outcome(info: dict[str, Any], terminated: bool, truncated: bool) -> str:
-    if info.get("crashed"):
-        return "collision"
-    if info.get("reached_destination"):
-        return "reached the destination"
-    if info.get("lane_departure"):
-        return "lane departure"
-    if "success" in info:
-        return "lane change succeeded" if info["success"] else "lane change failed"
-    if terminated and "reached_destination" in info:
-        return "passed the destination in the wrong lane"
-    if truncated:
-        return "time limit"
-    return "terminated" if terminated else "stopped"
-
-
 def open_writer(path: str | os.PathLike, fps: float):
     """imageio's ffmpeg writer for H.264 (libx264) in yuv420p at ``fps``, frames kept at their size."""
     import imageio
@@ -379,7 +364,7 @@ def record_episode(env: gym.Env, actor: Actor, path: str | os.PathLike, fps: flo
         sim.config["status_line"] = status_line
     return VideoInfo(path=path, frames=frames[0], width=size[1], height=size[0], fps=float(fps),
                      steps=int(simulation_env(env).steps), decisions=state.decisions,
-                     outcome=_outcome(info, terminated, truncated), maneuvers=tuple(shown))
+                     outcome=OUTCOME_WORDS[episode_outcome(info, terminated, truncated)], maneuvers=tuple(shown))
 
 
 # ---------------------------------------------------------------------- policies and checks

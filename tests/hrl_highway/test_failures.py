@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from hrl_highway.evaluation import summarize_maneuvers, summarize_tasks
-from hrl_highway.failures import FAILURES, classify_failure, failure_counts
+from hrl_highway.failures import FAILURES, OUTCOME_WORDS, classify_failure, episode_outcome, failure_counts
 
 
 @pytest.mark.parametrize(("info", "maneuver", "succeeded", "truncated", "expected"), [
@@ -22,6 +22,30 @@ from hrl_highway.failures import FAILURES, classify_failure, failure_counts
 def test_every_failure_gets_one_class(info, maneuver, succeeded, truncated, expected):
     assert classify_failure(info, maneuver, succeeded, truncated) == expected
     assert expected == "" or expected in FAILURES
+
+
+_TASK = {"reached_destination": False, "crashed": False, "lane_departure": False}
+
+
+@pytest.mark.parametrize(("info", "terminated", "truncated", "expected"), [
+    ({**_TASK, "reached_destination": True}, True, False, "reached"),
+    ({**_TASK, "crashed": True}, True, False, "collision"),
+    ({**_TASK, "lane_departure": True}, True, False, "off_road"),
+    (_TASK, True, False, "wrong_lane"),
+    (_TASK, False, True, "time_limit"),
+    (_TASK, False, False, "stopped"),
+    # the options env's info also carries its last maneuver's keys: a task is judged as a task
+    ({**_TASK, "success": True}, True, False, "wrong_lane"),
+    ({"crashed": False, "lane_departure": False, "success": True}, True, False, "lane_change_succeeded"),
+    ({"crashed": False, "lane_departure": False, "success": False}, False, True, "lane_change_failed"),
+    ({"crashed": True, "success": False}, True, False, "collision"),
+    ({"crashed": False, "lane_departure": False}, False, True, "time_limit"),
+    ({"crashed": False, "lane_departure": False}, True, False, "terminated"),
+])
+def test_every_episode_gets_one_outcome_with_words(info, terminated, truncated, expected):
+    outcome = episode_outcome(info, terminated, truncated)
+    assert outcome == expected
+    assert OUTCOME_WORDS[outcome]
 
 
 def test_summaries_count_failures_per_class_and_the_courteous_changes():
