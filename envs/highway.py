@@ -368,6 +368,25 @@ class TwoLaneHighwayEnv(AbstractEnv):
         self.action_type.act(action)
         self._advance()
 
+    def drive_step(self, action) -> tuple[bool, bool]:
+        """One 40 Hz step driven from outside :meth:`step` (the options env drives its maneuvers' steps so):
+        the clock, the action's increments and the world advance as in :meth:`step`, with no observation,
+        reward or info.
+
+        :param action: ``[steering index, acceleration index]``
+        :return: ``(terminated, truncated)`` after the step
+        """
+        self.time += 1 / self.config["policy_frequency"]
+        self._simulate(action)
+        return self._is_terminated(), self._is_truncated()
+
+    def step_info(self, action=None) -> dict:
+        """The info :meth:`step` would return in the current state (for a caller that drove :meth:`drive_step`).
+
+        :param action: the last action driven
+        """
+        return self._info(None, action)
+
     def _simulation(self, action) -> StepRequests:
         """:meth:`_simulate` as a generator of requests (scenarios whose step drives frozen policies override it)."""
         self._simulate(action)

@@ -436,7 +436,6 @@ class ManeuverSelectionEnv(gym.Env):
         policy = self.policies[stage]
         lateral_index, longitudinal_index = self._stage_index[stage]
         gamma = self.config["gamma"]
-        dt = 1.0 / task.config["policy_frequency"]
         rewards: list[float] = []
         noisy = self._noisy
         terminated = truncated = False
@@ -450,14 +449,12 @@ class ManeuverSelectionEnv(gym.Env):
                 policy,
                 {"lateral": network_input(noisy, lateral_index), "longitudinal": network_input(noisy, longitudinal_index)},
             )
-            task.time += dt
-            task._simulate(inner_action)
+            terminated, truncated = task.drive_step(inner_action)
             if courtesy is not None:
                 courtesy.update(task)
             rewards.append(task.task_reward())
             if self.step_observer is not None:
                 self.step_observer(task, stage, rewards[-1])
-            terminated, truncated = task._is_terminated(), task._is_truncated()
             noisy = task.noisy_indicators()
             if terminated:
                 end = TERMINATED
@@ -485,7 +482,7 @@ class ManeuverSelectionEnv(gym.Env):
         self._noisy = noisy
         k = len(rewards)
         discounted = float(np.dot(gamma ** np.arange(k), rewards)) * self.config["reward_scale"]
-        info = task._info(None, inner_action)
+        info = task.step_info(inner_action)
         info.update(
             {
                 "option_steps": k,

@@ -265,3 +265,18 @@ def test_driving_task_centring_penalises_the_lateral_part_only(offset, expected)
     scene(paper, FAR, ego_y=W + offset, ego_speed=25.0)
     _, reward, _, _, info = paper.step(KEEP)
     assert info["rewards"]["lateral"] == reward
+
+
+def test_drive_step_advances_as_step_and_step_info_is_steps_info():
+    # the options env drives its maneuvers' 40 Hz steps through drive_step and step_info, not step
+    stepped, driven = make(DRIVING_TASK, seed=3), make(DRIVING_TASK, seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(120):
+        action = rng.integers(0, stepped.action_space.nvec)
+        _, _, terminated, truncated, info = stepped.step(action)
+        assert driven.drive_step(action) == (terminated, truncated)
+        assert driven.step_info(action) == info
+        assert driven.time == stepped.time and driven.steps == stepped.steps
+        np.testing.assert_array_equal(driven.indicator_values(), stepped.indicator_values())
+        if terminated or truncated:
+            break
