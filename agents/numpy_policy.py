@@ -94,6 +94,8 @@ class NumpyPolicy:
         # Weights are kept transposed, (in, out), so that a forward pass is `x @ w + b` for (b, in) inputs
         self._weights_t = [np.ascontiguousarray(np.asarray(w, dtype=self.dtype).T) for w in weights]
         self._biases = [np.asarray(b, dtype=self.dtype).reshape(-1) for b in biases]
+        # the weights the products are accumulated with (float64 for a float32 computation, see _forward)
+        self._products = [_accumulation_weights(w) for w in self._weights_t]
         n_in = int(np.prod(self.obs_shape))
         for i, (w, b) in enumerate(zip(self._weights_t, self._biases, strict=True)):
             if w.shape[0] != n_in or b.shape != (w.shape[1],):
@@ -395,16 +397,20 @@ class NumpyPolicy:
     def _forward(self, x: np.ndarray) -> np.ndarray:
         """Logits of a flattened batch ``(b, prod(obs_shape))``.
 
-        A batch of one row is evaluated as two copies of it: BLAS multiplies a single row by a matrix-vector
-        kernel that rounds differently from its matrix-matrix kernel, and with this each row's logits are the
-        same whatever the batch it comes in (so that envs batched over a worker act exactly as one env alone,
-        :mod:`hrl_highway.envs.policy_requests`).
+        Each row's logits are the same whatever the batch it comes in, so that envs batched over a worker act
+        exactly as one env alone (:mod:`hrl_highway.envs.policy_requests`). BLAS does not give that by itself:
+        its kernels depend on the number of rows (a matrix-vector kernel for one row; OpenBLAS's small-matrix
+        kernels, on some CPUs, up to a few dozen rows), and each kernel sums the products in its own order. So
+        a float32 computation accumulates its products in float64 and rounds each layer's result to float32
+        (:func:`_accumulated_product`): the kernels' float64 sums differ by a few float64 units, far below
+        float32's resolution, and round to the same float32. A batch of one row is evaluated as two copies of
+        it (the matrix-matrix kernel).
         """
         if x.shape[0] == 1:
             return self._forward(np.concatenate([x, x]))[:1]
         last = len(self._weights_t) - 1
-        for i, (w, b) in enumerate(zip(self._weights_t, self._biases, strict=True)):
-            x = x @ w
+        for i, (w, b) in enumerate(zip(self._products, self._biases, strict=True)):
+            x = _accumulated_product(x, w, self.dtype)
             x += b
             if i < last:
                 x = self._activate(x)
@@ -417,6 +423,17 @@ class NumpyPolicy:
         sizes = [w.shape[0] for w in self._weights_t] + [self._weights_t[-1].shape[1]]
         space = f"Discrete({self.nvec[0]})" if self.discrete else f"MultiDiscrete({self.nvec.tolist()})"
         return f"NumpyPolicy(layers={sizes}, activation={self.activation!r}, actions={space}, dtype={self.dtype})"
+
+
+def _accumulation_weights(w: np.ndarray) -> np.ndarray:
+    """The weights a product with ``w`` is accumulated with: float64 for float32 weights (see
+    :meth:`NumpyPolicy._forward`), ``w`` itself otherwise."""
+    return w.astype(np.float64) if w.dtype == np.float32 else w
+
+
+def _accumulated_product(x: np.ndarray, w: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    """``x @ w`` in ``w``'s precision (float32 inputs are exact in float64), rounded to ``dtype``."""
+    return np.matmul(x, w).astype(dtype, copy=False)
 
 
 def _activate(x: np.ndarray, activation: str, elu_alpha: float) -> np.ndarray:
@@ -443,8 +460,8 @@ class StackedPolicies:
     product per network. The networks must have the same hidden sizes, activation, action space and dtype; their
     inputs may differ in size (the first layer's weights are padded with zero rows, and so are the inputs).
 
-    As in :meth:`NumpyPolicy._forward`, one observation is evaluated as two copies of it, so that a row's actions
-    are the same whatever the batch it comes in.
+    As in :meth:`NumpyPolicy._forward`, the products are accumulated in float64 and one observation is evaluated as
+    two copies of it, so that a row's actions are the same whatever the batch it comes in.
 
     :param policies: the networks
     :raises ValueError: naming what differs if the networks cannot be stacked (see :meth:`incompatibility`)
@@ -463,7 +480,9 @@ class StackedPolicies:
         first_layer = np.zeros((len(policies), width, first._weights_t[0].shape[1]), dtype=self.dtype)
         for i, p in enumerate(policies):
             first_layer[i, : self.n_inputs[i]] = p._weights_t[0]
-        self._weights = [first_layer] + [np.stack([p._weights_t[j] for p in policies]) for j in range(1, len(first._weights_t))]
+        self._weights = [_accumulation_weights(first_layer)] + [
+            np.stack([p._products[j] for p in policies]) for j in range(1, len(first._weights_t))
+        ]
         self._biases = [np.stack([p._biases[j] for p in policies])[:, None, :] for j in range(len(first._biases))]
         self._width = width
         self._n_actions = int(first.nvec[0])
@@ -501,7 +520,7 @@ class StackedPolicies:
             x[:, 1] = x[:, 0]
         last = len(self._weights) - 1
         for j, (w, b) in enumerate(zip(self._weights, self._biases, strict=True)):
-            x = np.matmul(x, w)
+            x = _accumulated_product(x, w, self.dtype)
             x += b
             if j < last:
                 x = _activate(x, self.activation, self.elu_alpha)

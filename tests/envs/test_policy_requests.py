@@ -146,6 +146,11 @@ def test_a_row_of_a_batch_is_bitwise_the_single_observations_answer():
     for i in range(len(x)):
         assert np.array_equal(policy.logits(x[i]), batch[i])
         assert np.array_equal(policy.logits(x[i : i + 2]), batch[i : i + 2])
+    # BLAS kernels change with the number of rows (OpenBLAS's small-matrix kernels on some CPUs up to a few dozen)
+    x = np.random.default_rng(3).normal(size=(96, policy.obs_shape[0])).astype(np.float32)
+    batch = policy.logits(x)
+    for rows in range(1, len(x) + 1):
+        assert np.array_equal(policy.logits(x[:rows]), batch[:rows]), rows
 
 
 def test_networks_are_loaded_once_per_process_and_shared():
