@@ -33,9 +33,7 @@ stages:
     # and a success must also be courteous to the new follower (docs/decisions.md#d9)
     env_config: {start_in_acceptable_gap: true, courteous_success: true}
     hyperparams:
-      # the acceleration network's discount as driving in lane: at 0.99 seed 1 entered the low-speed lane too fast
-      # and rear-ended its new leader after the change (docs/decisions.md#d19)
-      longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}
+      longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
   lane_change_left:
     total_timesteps: 600000    # as the right lane change
     checkpoint_freq: 200000
