@@ -22,13 +22,12 @@ Supported: ``MlpPolicy`` of A2C / PPO / MaskableA2C / MaskablePPO (``ActorCritic
 to those besides a cast to float32). Observation normalisation done by a ``VecNormalize`` wrapper is not
 part of the policy and must be applied by the caller.
 
-Run ``python -m hrl_highway.agents.numpy_policy`` for a timing comparison with ``model.predict``.
+``python -m hrl_highway.benchmarks.inference`` compares its timing with ``model.predict``.
 """
 
 from __future__ import annotations
 
 import os
-import time
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -546,84 +545,3 @@ def _check_spaces(observation_space: Any, action_space: Any) -> None:
         raise ValueError(
             f"Only one-dimensional MultiDiscrete spaces with start 0 are supported, got {action_space}"
         )
-
-
-def benchmark_numpy_vs_torch(n_calls: int = 2000, seed: int = 0, torch_threads: int = 1) -> dict[str, float]:
-    """
-    Time one deterministic action on a single observation, NumpyPolicy vs SB3, for the maneuver-network shape:
-    17 inputs, policy net 2 x 256 ELU, ``MultiDiscrete([9, 9])`` actions (an untrained ``A2C`` ``MlpPolicy``).
-
-    Run with ``python -m hrl_highway.agents.numpy_policy``. Prints and returns mean microseconds per call for
-    ``NumpyPolicy.predict``, ``model.predict(obs, deterministic=True)`` and, as a lower bound for any torch path,
-    the raw actor forward ``action_net(policy_net(x)).argmax`` under ``torch.inference_mode()``.
-
-    :param n_calls: Timed calls per variant (after 100 warm-up calls)
-    :param seed: Seed of the model and of the observations
-    :param torch_threads: ``torch.set_num_threads`` value (env workers use 1)
-    :return: ``{"numpy_us": ..., "sb3_predict_us": ..., "torch_forward_us": ...}``
-    """
-    import gymnasium as gym
-    import torch as th
-    from gymnasium import spaces
-    from stable_baselines3 import A2C
-
-    th.set_num_threads(torch_threads)
-
-    class _ManeuverShapedEnv(gym.Env):
-        observation_space = spaces.Box(-np.inf, np.inf, (17,), np.float32)
-        action_space = spaces.MultiDiscrete([9, 9])
-
-        def reset(self, *, seed: int | None = None, options: dict | None = None):
-            super().reset(seed=seed)
-            return np.zeros(17, np.float32), {}
-
-        def step(self, action):
-            return np.zeros(17, np.float32), 0.0, True, False, {}
-
-    model = A2C(
-        "MlpPolicy",
-        _ManeuverShapedEnv(),
-        policy_kwargs=dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=th.nn.ELU),
-        seed=seed,
-        device="cpu",
-    )
-    np_policy = NumpyPolicy.from_model(model)
-    observations = np.random.default_rng(seed).normal(size=(n_calls, 17)).astype(np.float32)
-
-    def time_per_call(fn) -> float:
-        for obs in observations[:100]:
-            fn(obs)
-        start = time.perf_counter()
-        for obs in observations:
-            fn(obs)
-        return (time.perf_counter() - start) / n_calls * 1e6
-
-    policy = model.policy
-
-    def torch_forward(obs: np.ndarray) -> np.ndarray:
-        with th.inference_mode():
-            logits = policy.action_net(policy.mlp_extractor.policy_net(th.from_numpy(obs)[None]))
-            return th.stack([s.argmax(dim=1) for s in th.split(logits, [9, 9], dim=1)], dim=1)[0].numpy()
-
-    # Sanity check before timing: same actions
-    for obs in observations[:200]:
-        assert np.array_equal(np_policy.predict(obs), model.predict(obs, deterministic=True)[0])
-    results = {
-        "numpy_us": time_per_call(np_policy.predict),
-        "sb3_predict_us": time_per_call(lambda obs: model.predict(obs, deterministic=True)),
-        "torch_forward_us": time_per_call(torch_forward),
-    }
-    print(
-        f"Single observation, 17 -> 256 -> 256 (ELU) -> MultiDiscrete([9, 9]), {n_calls} calls, "
-        f"torch threads={torch_threads}, numpy {np.__version__}, torch {th.__version__}:\n"
-        f"  NumpyPolicy.predict                      {results['numpy_us']:8.1f} us/call\n"
-        f"  model.predict(deterministic=True)        {results['sb3_predict_us']:8.1f} us/call"
-        f"  ({results['sb3_predict_us'] / results['numpy_us']:.1f}x)\n"
-        f"  raw torch actor forward (inference_mode) {results['torch_forward_us']:8.1f} us/call"
-        f"  ({results['torch_forward_us'] / results['numpy_us']:.1f}x)"
-    )
-    return results
-
-
-if __name__ == "__main__":
-    benchmark_numpy_vs_torch()

@@ -86,11 +86,9 @@ from gymnasium import spaces
 
 from hrl_highway.agents.policy_store import (
     MANEUVER_STAGES,
-    ROLES,
     STAGE_SUBSETS,
     load_maneuver_policies,
     pretrained_folder,
-    stage_spaces,
 )
 from hrl_highway.envs import registry
 from hrl_highway.envs import validation as check
@@ -530,83 +528,3 @@ class ManeuverSelectionEnv(gym.Env):
     def close(self) -> None:
         if self.task is not None:
             self.task.close()
-
-
-
-# ---------------------------------------------------------------------- benchmark
-def benchmark_inference(n_inner_steps: int = 20_000, seed: int = 0, torch_threads: int = 1) -> dict[str, float]:
-    """Time per 40 Hz option step with the maneuver networks run by NumpyPolicy vs SB3's ``model.predict``.
-
-    Untrained A2C pairs with the paper's networks (2 x 256 ELU, separate policy and value nets) for the four
-    stages are saved to a temporary run folder; the env loads them (NumpyPolicy), and a second env gets the
-    same models as callables around ``model.predict(obs, deterministic=True)``. Both run the same seeded
-    master steps (alternately driving in lane and the available lane change) until ``n_inner_steps`` 40 Hz
-    steps are done; the stand-in controllers give the cost of the env itself.
-
-    :param n_inner_steps: 40 Hz steps per variant
-    :param seed: seed of the models and of the env resets
-    :param torch_threads: ``torch.set_num_threads`` for SB3's predict
-    :return: microseconds per 40 Hz step, keys ``numpy``, ``torch`` and ``stand_in``
-    """
-    import tempfile
-    import time
-
-    import torch as th
-    from stable_baselines3 import A2C
-
-    th.set_num_threads(torch_threads)
-
-    class _SpacesEnv(gym.Env):
-        def __init__(self, n_obs: int, n_actions: int) -> None:
-            self.observation_space = spaces.Box(-np.inf, np.inf, (n_obs,), np.float32)
-            self.action_space = spaces.Discrete(n_actions)
-
-    def sb3_pair(lateral: A2C, longitudinal: A2C) -> ManeuverPolicy:
-        def policy(observation: dict[str, np.ndarray]) -> np.ndarray:
-            return np.array([int(lateral.predict(observation["lateral"], deterministic=True)[0]),
-                             int(longitudinal.predict(observation["longitudinal"], deterministic=True)[0])])
-
-        return policy
-
-    def run(policies: Any) -> float:
-        env = ManeuverSelectionEnv({"maneuver_policies": policies})
-        env.reset(seed=seed)
-        inner, decision, start = 0, 0, time.perf_counter()
-        while inner < n_inner_steps:
-            masks = env.action_masks()
-            action = DRIVING_IN_LANE if decision % 2 == 0 else int(np.flatnonzero(masks[1:])[0]) + 1
-            _, _, terminated, truncated, info = env.step(action)
-            inner += info["option_steps"]
-            decision += 1
-            if terminated or truncated:
-                env.reset()
-        return (time.perf_counter() - start) / inner * 1e6
-
-    kwargs = dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=th.nn.ELU)
-    with tempfile.TemporaryDirectory() as folder:
-        models = {}
-        for stage in MANEUVER_STAGES:
-            os.makedirs(os.path.join(folder, stage))
-            for role in ROLES:
-                models[stage, role] = A2C("MlpPolicy", _SpacesEnv(*stage_spaces(stage, role)), seed=seed,
-                                          device="cpu", policy_kwargs=kwargs)
-                models[stage, role].save(os.path.join(folder, stage, f"{role}.zip"))
-        return {
-            "numpy": run(folder),
-            "torch": run({stage: sb3_pair(models[stage, "lateral"], models[stage, "longitudinal"]) for stage in MANEUVER_STAGES}),
-            "stand_in": run(stand_in_policies()),
-        }
-
-
-if __name__ == "__main__":
-    import argparse
-
-    parser = argparse.ArgumentParser(description="NumpyPolicy vs SB3 predict inside ManeuverSelection-v0")
-    parser.add_argument("--steps", type=int, default=20_000, help="40 Hz steps per variant (default 20000)")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
-    times = benchmark_inference(args.steps, args.seed)
-    for name, us in times.items():
-        print(f"{name:>9}: {us:7.1f} us per 40 Hz option step ({1e6 / us:8.0f} steps/s)")
-    print(f"NumpyPolicy saves {times['torch'] - times['numpy']:.1f} us per step "
-          f"({times['torch'] / times['numpy']:.1f}x faster than model.predict)")

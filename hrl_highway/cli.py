@@ -20,8 +20,9 @@ import shlex
 import sys
 from pathlib import Path
 
-from hrl_highway import __version__, benchmark
+from hrl_highway import __version__
 from hrl_highway.agents.vec_env import VEC_ENV_LAYOUTS
+from hrl_highway.benchmarks import simulation, training
 from hrl_highway.config import STAGES, available_profiles, load_config, profiles_dir
 from hrl_highway.curves import add_curves_parser
 from hrl_highway.evaluation import add_eval_parser, add_noise_parser, terminal_width
@@ -71,14 +72,14 @@ def _export_pretrained(args: argparse.Namespace) -> int:
 
 
 def _bench_env(args: argparse.Namespace) -> int:
-    benchmark.run(steps=args.steps, stock_steps=args.stock_steps, noise_scale=args.noise_scale,
+    simulation.run(steps=args.steps, stock_steps=args.stock_steps, noise_scale=args.noise_scale,
                   stage_steps=args.stage_steps, master_decisions=args.master_decisions, n_envs=args.n_envs,
                   stages=args.stages)
     return 0
 
 
 def _bench_train(args: argparse.Namespace) -> int:
-    benchmark.run_training(stages=args.stages, layouts=args.layouts, total_timesteps=args.timesteps,
+    training.run_training(stages=args.stages, layouts=args.layouts, total_timesteps=args.timesteps,
                            master_timesteps=args.master_timesteps, shipped_start=not args.no_shipped_start,
                            n_workers=args.n_workers)
     return 0
@@ -111,15 +112,15 @@ def build_parser() -> argparse.ArgumentParser:
                        help="learner steps per training env and layout (default 4000)")
     bench.add_argument("--master-decisions", type=int, default=400, help="master decisions per layout (default 400)")
     bench.add_argument("--n-envs", type=int, default=16, help="envs of a worker's block (default 16)")
-    bench.add_argument("--stages", nargs="+", default=list(benchmark.BENCH_STAGES),
-                       choices=list(benchmark.BENCH_STAGES),
+    bench.add_argument("--stages", nargs="+", default=list(simulation.BENCH_STAGES),
+                       choices=list(simulation.BENCH_STAGES),
                        help="training envs to measure (default: all)")
     bench.set_defaults(func=_bench_env)
     bench_train = commands.add_parser("bench-train", help="training throughput of each stage's learner beside plain "
                                                           "SB3 A2C on the same vec env")
-    bench_train.add_argument("--stages", nargs="+", default=list(benchmark.TRAIN_BENCH_STAGES),
-                             choices=list(benchmark.BENCH_STAGES),
-                             help=f"stages (default: {' '.join(benchmark.TRAIN_BENCH_STAGES)})")
+    bench_train.add_argument("--stages", nargs="+", default=list(training.TRAIN_BENCH_STAGES),
+                             choices=list(simulation.BENCH_STAGES),
+                             help=f"stages (default: {' '.join(training.TRAIN_BENCH_STAGES)})")
     bench_train.add_argument("--layouts", nargs="+", default=["multi", "batched"], choices=list(VEC_ENV_LAYOUTS),
                              help="vec-env layouts (default: multi batched)")
     bench_train.add_argument("--timesteps", type=int, default=16_000,

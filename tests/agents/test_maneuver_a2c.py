@@ -14,7 +14,6 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv
 from toy_envs import N_ACTIONS, TOY_ENV_ID, ToyManeuverEnv
 
-from hrl_highway.agents.benchmark import benchmark_training_throughput, main
 from hrl_highway.agents.maneuver_a2c import (
     LATERAL,
     LONGITUDINAL,
@@ -378,17 +377,6 @@ def test_multi_env_worker_vec_env_matches_dummy(step_in_process):
     finally:
         multi.close()
         dummy.close()
-
-
-def test_benchmark_reports_both_algorithms(capsys):
-    rows = benchmark_training_throughput(ToyManeuverEnv, n_envs=4, total_timesteps=80, warmup_timesteps=0,
-                                         layouts=("dummy",), verbose=False)
-    assert [row["layout"] for row in rows] == ["dummy"]
-    assert rows[0]["maneuver_a2c_fps"] > 0 and rows[0]["a2c_fps"] > 0 and rows[0]["env_fps"] > 0
-    assert rows[0]["ratio"] == pytest.approx(rows[0]["maneuver_a2c_fps"] / rows[0]["a2c_fps"])
-    main(["--env-id", TOY_ENV_ID, "--env-kwargs", '{"episode_length": 4}', "--n-envs", "4", "--total-timesteps", "80",
-          "--warmup-timesteps", "0", "--layouts", "dummy"])
-    assert "| dummy | 0 |" in capsys.readouterr().out
 
 
 def test_worker_errors_are_reraised_with_their_type():

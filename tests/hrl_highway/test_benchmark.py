@@ -2,9 +2,18 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
+import numpy as np
 import pytest
 
-from hrl_highway.benchmark import env_throughput, format_stage_table, run_training, stage_env
+from hrl_highway.benchmarks.inference import benchmark_inference, benchmark_numpy_vs_torch
+from hrl_highway.benchmarks.simulation import env_throughput, format_stage_table, stage_env
+from hrl_highway.benchmarks.training import benchmark_training_throughput, main, run_training
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "agents"))  # the toy maneuver env of the learners' tests
+from toy_envs import TOY_ENV_ID, ToyManeuverEnv  # noqa: E402
 
 
 def test_stage_envs_use_the_shipped_networks_of_earlier_stages():
@@ -44,7 +53,7 @@ def test_training_table_has_the_plain_a2c_ceiling(capsys):
 
 
 def test_training_from_the_shipped_networks_of_a_lane_change():
-    from hrl_highway.benchmark import training_throughput
+    from hrl_highway.benchmarks.training import training_throughput
 
     row = training_throughput("lane_change_left", "batched", 40, 0, n_envs=2, start="shipped")
     assert row["learner_fps"] > 0 and row["a2c_fps"] != row["a2c_fps"]  # nan: no plain A2C then
@@ -52,3 +61,24 @@ def test_training_from_the_shipped_networks_of_a_lane_change():
         training_throughput("master", "batched", 4, 0, n_envs=2, start="shipped")
     with pytest.raises(ValueError, match="start: got 'warm', allowed: fresh, shipped"):
         training_throughput("master", "batched", 4, 0, n_envs=2, start="warm")
+
+
+def test_benchmark_reports_both_algorithms(capsys):
+    rows = benchmark_training_throughput(ToyManeuverEnv, n_envs=4, total_timesteps=80, warmup_timesteps=0,
+                                         layouts=("dummy",), verbose=False)
+    assert [row["layout"] for row in rows] == ["dummy"]
+    assert rows[0]["maneuver_a2c_fps"] > 0 and rows[0]["a2c_fps"] > 0 and rows[0]["env_fps"] > 0
+    assert rows[0]["ratio"] == pytest.approx(rows[0]["maneuver_a2c_fps"] / rows[0]["a2c_fps"])
+    main(["--env-id", TOY_ENV_ID, "--env-kwargs", '{"episode_length": 4}', "--n-envs", "4", "--total-timesteps", "80",
+          "--warmup-timesteps", "0", "--layouts", "dummy"])
+    assert "| dummy | 0 |" in capsys.readouterr().out
+
+
+def test_inference_benchmarks_time_every_variant_on_the_same_actions(capsys):
+    # benchmark_numpy_vs_torch checks that NumpyPolicy and SB3's predict choose the same actions before timing
+    times = benchmark_numpy_vs_torch(n_calls=120)
+    assert set(times) == {"numpy_us", "sb3_predict_us", "torch_forward_us"}
+    assert all(np.isfinite(t) and t > 0 for t in times.values())
+    assert "NumpyPolicy.predict" in capsys.readouterr().out
+    steps = benchmark_inference(n_inner_steps=200)
+    assert set(steps) == {"numpy", "torch", "stand_in"} and all(t > 0 for t in steps.values())

@@ -179,7 +179,7 @@ def test_the_graph_reads_every_kind_of_import():
     """The reader sees module-level, function-local, relative and package imports (so a cycle cannot hide)."""
     graph = import_graph()
     assert "hrl_highway.envs.road" in graph["hrl_highway.envs.highway"]  # module level
-    assert "hrl_highway.agents.maneuver_a2c" in graph["hrl_highway.agents.benchmark"]  # relative
+    assert "hrl_highway.agents.maskable_a2c" in graph["hrl_highway.agents.semi_mdp"]  # relative
     assert "hrl_highway.pipeline" in graph["hrl_highway.video"]  # inside a function
     assert "hrl_highway.envs" in graph["hrl_highway.config"]  # `import hrl_highway.envs`: the package
     assert "hrl_highway.figures" in graph["hrl_highway.report"]  # `from hrl_highway import figures`: the module

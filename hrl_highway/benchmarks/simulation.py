@@ -1,6 +1,6 @@
-"""Simulation and training speed benchmarks: ``hrl-highway bench-env`` (``make bench``) and ``bench-train``.
+"""Simulation speed: ``hrl-highway bench-env`` (``make bench``, :func:`run`).
 
-``bench-env`` (:func:`run`) prints two tables measured in one run, in this one process (one core):
+:func:`run` prints two tables measured in one run, in this one process (one core):
 
 1. every scenario with uniformly random actions, resets included, against stock highway-env's ``highway-v0``
    configured like our world (2 lanes, 20 cars, 40 Hz simulation and 40 Hz policy steps): steps/s and the
@@ -14,11 +14,6 @@
    stage (a lane change's own networks complete their changes, so that the hand-overs are driven as in
    training); the master's decisions are random among the allowed maneuvers. Only the env's step is timed,
    not the choice of the action.
-
-``bench-train`` (:func:`run_training`) prints each stage's training throughput: its learner (``ManeuverA2C``, the
-master's ``MaskablePPO`` or ``SemiMDPMaskableA2C``) with the profile's hyperparameters on its training vec env (32
-envs, each layout asked for), beside SB3's plain ``A2C`` on the same vec env as the ceiling (``MultiInputPolicy``
-for the maneuvers, ``MlpPolicy`` for the master), in learner steps/s (the master's: decisions/s).
 """
 
 from __future__ import annotations
@@ -32,14 +27,12 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 import hrl_highway.envs  # noqa: F401  (registration)
-from hrl_highway.agents.benchmark import _timed_learn
-from hrl_highway.agents.maneuver_a2c import ManeuverA2C, paper_policy_kwargs
 from hrl_highway.agents.policy_store import load_network, pretrained_folder
 from hrl_highway.agents.vec_env import make_maneuver_vec_env
 from hrl_highway.config import load_config
 from hrl_highway.envs import registry
 from hrl_highway.envs.road import LANE_NAMES, LEFT
-from hrl_highway.pipeline import learner_kwargs, master_class, stage_env_config
+from hrl_highway.pipeline import stage_env_config
 
 SCENARIO_IDS = (
     "hrl_highway/LaneKeeping-v0",
@@ -57,9 +50,6 @@ STOCK_CONFIG = {
 #: the stages whose training envs ``bench-env`` measures (the master last)
 BENCH_STAGES: Mapping[str, registry.Stage] = registry.Derived(lambda: dict(
     sorted(registry.STAGES.items(), key=lambda item: item[1].option_policy)))
-#: the stages whose training ``bench-train`` measures by default
-TRAIN_BENCH_STAGES = (registry.lane_keeping_stage(LANE_NAMES[LEFT]), *map(registry.lane_change_stage, LANE_NAMES),
-                      registry.option_stage().name)
 #: layouts of the stage table: one env alone, and a worker's block of envs without and with batched networks
 ENV_LAYOUTS = ("single", "multi", "batched")
 
@@ -224,118 +214,3 @@ def format_stage_table(measured: dict[str, dict[str, dict[str, float]]], stock: 
             f"{stage} {rows['batched']['steps_per_s'] / lk:.2f}" for stage, rows in measured.items()
             if registry.STAGES[stage].changes_lane and "batched" in rows))
     return "\n".join(lines)
-
-
-# ---------------------------------------------------------------------- training throughput
-def training_throughput(stage_name: str, layout: str, total_timesteps: int, warmup_timesteps: int,
-                        n_envs: int = 32, seed: int = 0, profile: str = "default",
-                        start: str = "fresh", n_workers: int | None = None) -> dict[str, float]:
-    """Learner steps/s of a stage's learner and of plain SB3 ``A2C`` on the same vec env (layout ``layout``).
-
-    :param stage_name: the stage
-    :param layout: a layout of :data:`hrl_highway.agents.vec_env.VEC_ENV_LAYOUTS`
-    :param total_timesteps: timed learner steps (the master's: decisions), all envs together
-    :param warmup_timesteps: untimed steps before (process start-up, first rollout)
-    :param n_envs: envs of the vec env
-    :param seed: seed of envs and learners
-    :param profile: the profile whose env config and hyperparameters are used
-    :param start: ``"fresh"``: new learners (the start of a training); ``"shipped"``: a maneuver stage's
-        ``ManeuverA2C`` continues from the shipped networks of the stage, so that its envs meet what late training
-        meets (a lane change completes every 30 or so steps and drives its 200-step hand-over); no plain A2C then,
-        since a fresh one would meet another env load
-    :param n_workers: blocks of the ``multi`` and ``batched`` layouts (``None``: one per core)
-    :return: ``learner_fps``, ``a2c_fps`` (nan with ``start="shipped"``), ``ratio``
-    """
-    if start not in ("fresh", "shipped"):
-        raise ValueError(f"start: got {start!r}, allowed: fresh, shipped")
-    import torch as th
-    from stable_baselines3 import A2C
-
-    th.set_num_threads(1)
-    stage = load_config(profile).stages[stage_name]
-    env_id, config = stage_env(stage_name, profile)
-    venv = make_maneuver_vec_env(env_id, n_envs=n_envs, env_kwargs={"config": config}, seed=seed, vec_env=layout,
-                                 n_workers=n_workers)
-    try:
-        if start == "shipped":
-            if stage.learner != "maneuver_a2c":
-                raise ValueError(f"start: 'shipped' is for the maneuver stages, not {stage_name!r}")
-            learner = ManeuverA2C.load(pretrained_folder() / stage_name, env=venv, seed=seed)
-            return {"learner_fps": _timed_learn(learner, total_timesteps, warmup_timesteps), "a2c_fps": float("nan"),
-                    "ratio": float("nan")}
-        if stage.learner == "maneuver_a2c":
-            learner = ManeuverA2C(venv, seed=seed, **learner_kwargs(stage))
-            plain = A2C("MultiInputPolicy", venv, learning_rate=1e-4, n_steps=10, gamma=0.99, gae_lambda=1.0,
-                        ent_coef=0.01, policy_kwargs=paper_policy_kwargs(), seed=seed)
-        else:
-            learner = master_class(stage.learner)("MlpPolicy", venv, seed=seed, **learner_kwargs(stage))
-            plain = A2C("MlpPolicy", venv, learning_rate=1e-4, n_steps=10, gamma=0.99, gae_lambda=1.0, ent_coef=0.01,
-                        policy_kwargs=paper_policy_kwargs(), seed=seed)
-        learner_fps = _timed_learn(learner, total_timesteps, warmup_timesteps)
-        plain_fps = _timed_learn(plain, total_timesteps, warmup_timesteps)
-    finally:
-        venv.close()
-    return {"learner_fps": learner_fps, "a2c_fps": plain_fps, "ratio": learner_fps / plain_fps}
-
-
-def run_training(stages: Sequence[str] = TRAIN_BENCH_STAGES,
-                 layouts: Sequence[str] = ("multi", "batched"), total_timesteps: int = 16_000,
-                 master_timesteps: int = 4_096, n_envs: int = 32, seed: int = 0,
-                 shipped_start: bool = True, warmup_timesteps: int | None = None,
-                 n_workers: int | None = None) -> list[dict[str, Any]]:
-    """Measure and print the training-throughput table of ``bench-train`` (module docstring).
-
-    :param stages: stages to measure
-    :param layouts: vec-env layouts to measure each on
-    :param total_timesteps: timed learner steps of the maneuver stages
-    :param master_timesteps: timed decisions of the master
-    :param n_envs: envs of the vec env (the profiles' 32)
-    :param seed: seed of envs and learners
-    :param shipped_start: also measure the lane changes continuing from their shipped networks (late training's
-        hand-over load, :func:`training_throughput`'s ``start="shipped"``)
-    :param warmup_timesteps: untimed steps before each measurement (default: a quarter of the maneuvers' timed
-        steps, one 2048-decision rollout of the master)
-    :param n_workers: blocks of the ``multi`` and ``batched`` layouts (``None``: one per core)
-    :return: one row per stage, start and layout
-    """
-    rows = []
-    for stage in stages:
-        option_policy = registry.STAGES[stage].option_policy
-        starts = ("fresh", "shipped") if shipped_start and registry.STAGES[stage].changes_lane else ("fresh",)
-        for start in starts:
-            for layout in layouts:
-                timed = master_timesteps if option_policy else total_timesteps
-                warmup = warmup_timesteps if warmup_timesteps is not None else (
-                    2_048 if option_policy else total_timesteps // 4)
-                row = {"stage": stage, "start": start, "layout": layout,
-                       **training_throughput(stage, layout, timed, warmup, n_envs=n_envs, seed=seed, start=start,
-                                             n_workers=n_workers)}
-                rows.append(row)
-                print(f"  measured {stage} ({start}) on {layout}: {row['learner_fps']:.0f} learner steps/s, plain A2C "
-                      f"{row['a2c_fps']:.0f}", flush=True)
-    print(format_training_table(rows, n_envs))
-    return rows
-
-
-def format_training_table(rows: list[dict[str, Any]], n_envs: int) -> str:
-    """The table of ``bench-train`` (Markdown).
-
-    :param rows: rows of :func:`run_training`
-    :param n_envs: envs of the vec env
-    """
-    lines = [f"Training throughput, learner steps/s over {n_envs} envs (master: decisions/s), plain SB3 A2C on the "
-             "same vec env as the ceiling", "",
-             "| stage | start | layout | stage learner | plain A2C | learner / A2C |", "|---|---|---|---:|---:|---:|"]
-    for row in rows:
-        plain = "-" if row["a2c_fps"] != row["a2c_fps"] else f"{row['a2c_fps']:.0f}"  # nan: not measured
-        ratio = "-" if row["ratio"] != row["ratio"] else f"{row['ratio']:.2f}"
-        lines.append(f"| {row['stage']} | {row.get('start', 'fresh')} | {row['layout']} | {row['learner_fps']:.0f} | "
-                     f"{plain} | {ratio} |")
-    lines.append("")
-    lines.append("fresh: new learners (the start of a training); shipped: ManeuverA2C continuing from the shipped "
-                 "networks (late training: a lane change completes every 30 or so steps and drives its hand-over)")
-    return "\n".join(lines)
-
-
-if __name__ == "__main__":
-    run()
