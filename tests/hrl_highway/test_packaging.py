@@ -103,10 +103,10 @@ def test_the_wheel_carries_the_profiles_the_indicator_table_and_every_shipped_po
     assert {p.parent.name for p in pretrained} >= {"lane_keeping_left", "master", "flat"}
     for path in pretrained:
         assert path.relative_to(REPO).as_posix() in members
-    # every module of the three folders, installed inside the package
+    # every module of the three folders and their subpackages, installed inside the package
     for folder, package in (("hrl_highway", "hrl_highway"), ("envs", "hrl_highway/envs"), ("agents", "hrl_highway/agents")):
-        for module in (REPO / folder).glob("*.py"):
-            assert f"{package}/{module.name}" in members
+        for module in (REPO / folder).rglob("*.py"):
+            assert f"{package}/{module.relative_to(REPO / folder).as_posix()}" in members
 
 
 def test_the_wheel_holds_the_package_only(wheel):
