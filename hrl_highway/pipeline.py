@@ -37,7 +37,12 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.callbacks import (
+    BaseCallback,
+    CallbackList,
+    EveryNTimesteps,
+    ProgressBarCallback,
+)
 from tqdm.auto import tqdm
 
 from hrl_highway.agents import ManeuverA2C, NumpyPolicy
@@ -119,31 +124,30 @@ def weights_digest(*models: Any) -> str:
 
 
 # ---------------------------------------------------------------------- callbacks
-class StageProgress(BaseCallback):
-    """A progress bar with the stage's name, steps, steps/s and time left."""
+class StageProgress(ProgressBarCallback):
+    """SB3's progress bar with the stage's name, counting from the step a resumed stage starts at, with steps/s
+    and time left (a plain tqdm bar on stderr: ``tqdm.rich``'s does not show in a log file)."""
 
     def __init__(self, name: str, total: int, start: int = 0) -> None:
         super().__init__()
         self.name, self.total, self.start = name, total, start
-        self.bar: tqdm | None = None
 
-    def _on_training_start(self) -> None:
-        self.bar = tqdm(total=self.total, initial=self.start, desc=self.name, unit="step", unit_scale=True,
-                        dynamic_ncols=True, file=sys.stderr)
+    def _on_training_start(self) -> None:  # changed: the stage's total and start, not learn()'s
+        self.pbar = tqdm(total=self.total, initial=self.start, desc=self.name, unit="step", unit_scale=True,
+                         dynamic_ncols=True, file=sys.stderr)
 
-    def _on_step(self) -> bool:
-        self.bar.update(self.model.num_timesteps - self.bar.n)
+    def _on_step(self) -> bool:  # changed: to the model's step count (a resumed stage starts past 0)
+        self.pbar.update(self.model.num_timesteps - self.pbar.n)
         return True
 
     def _on_training_end(self) -> None:
-        if self.bar is not None:
-            self.bar.update(self.model.num_timesteps - self.bar.n)
-            self.bar.close()
+        self.pbar.update(self.model.num_timesteps - self.pbar.n)
+        super()._on_training_end()
 
 
-class PeriodicCallback(BaseCallback):
-    """Calls :meth:`fire` once per multiple of ``every`` env steps, at the start of the first rollout that
-    begins at or past it.
+class PeriodicCallback(EveryNTimesteps):
+    """SB3's ``EveryNTimesteps`` that calls :meth:`fire` once per multiple of ``n_steps`` env steps, at the start
+    of the first rollout that begins at or past it (SB3's fires inside a rollout, ``n_steps`` after its last call).
 
     At a rollout's start the weights are the ones learned from every step counted so far, so
     ``num_timesteps`` labels them exactly (inside a rollout, SB3 has counted steps that no update has used
@@ -154,19 +158,25 @@ class PeriodicCallback(BaseCallback):
     """
 
     def __init__(self, every: int) -> None:
-        super().__init__()
-        self.every = every
-        self._fired = 0
+        super().__init__(n_steps=every, callback=None)
+
+    @property
+    def every(self) -> int:
+        return self.n_steps
 
     def _on_training_start(self) -> None:
-        self._fired = self.model.num_timesteps  # what happened at the resume point is in its checkpoint
+        self.last_time_trigger = self.model.num_timesteps  # what happened at the resume point is in its checkpoint
 
     def _on_rollout_start(self) -> None:
-        if self.model.num_timesteps // self.every > self._fired // self.every:
-            self._fired = self.model.num_timesteps
-            self.fire()
+        if self.model.num_timesteps // self.n_steps > self.last_time_trigger // self.n_steps:
+            self.last_time_trigger = self.model.num_timesteps
+            self._on_event()
 
     def _on_step(self) -> bool:
+        return True  # never inside a rollout
+
+    def _on_event(self) -> bool:
+        self.fire()
         return True
 
     def fire(self) -> Any:
