@@ -54,9 +54,8 @@ import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.numpy_policy import NumpyPolicy
-from hrl_highway.agents.policy_store import ManeuverNetworks, load_network, pretrained_folder
+from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.envs import registry
-from hrl_highway.envs.indicators import SUBSETS
 from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, RuleBasedMaster
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
@@ -68,7 +67,15 @@ from hrl_highway.failures import (
     failure_counts,
     failure_table_rows,
 )
-from hrl_highway.run_folder import display_path, git_revision, write_atomic
+from hrl_highway.run_folder import (
+    display_path,
+    git_revision,
+    load_master,
+    load_pair,
+    missing_stages,
+    recorded_env_config,
+    write_atomic,
+)
 from hrl_highway.stats import mean_ci95
 
 #: start and destination of each protocol (DrivingTask config keys)
@@ -206,40 +213,7 @@ def simulation_env(env: gym.Env):
     return getattr(unwrapped, "task", None) or unwrapped
 
 
-# ---------------------------------------------------------------------- policies from a run folder
-def recorded_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
-    """The env config a stage is evaluated with (its ``config.yaml``: ``env_config`` updated by
-    ``eval_env_config``), or ``{}`` without one."""
-    import yaml
-
-    path = Path(run_dir) / stage / "config.yaml"
-    if not path.is_file():
-        return {}
-    section = (yaml.safe_load(path.read_text()) or {}).get("stage") or {}
-    return {**(section.get("env_config") or {}), **(section.get("eval_env_config") or {})}
-
-
-def _stage_files(stage: str) -> tuple[tuple[str, ...], ...]:
-    """Alternatives of files each model of a stage needs (any one of a tuple will do)."""
-    if registry.STAGES[stage].option_policy:
-        return (("master.zip",),)
-    return tuple((f"{role}.npz", f"{role}.zip") for role in registry.ROLES)
-
-
-def missing_stages(run_dir: Path, stages: Iterable[str]) -> list[tuple[str, str]]:
-    """``(stage, what is missing)`` for every stage of ``stages`` whose models ``run_dir`` lacks."""
-    missing = []
-    for stage in stages:
-        if not (run_dir / stage).is_dir():
-            missing.append((stage, f"the folder {run_dir / stage}"))
-            continue
-        for alternatives in _stage_files(stage):
-            if not any((run_dir / stage / name).is_file() for name in alternatives):
-                missing.append((stage, " or ".join(str(run_dir / stage / name) for name in alternatives)))
-                break
-    return missing
-
-
+# ---------------------------------------------------------------------- run-folder checks
 def check_stages(run_dir: Path, stages: Iterable[str], what: str, shipped: bool = False,
                  error: type[Exception] = EvaluationError) -> None:
     """Fail at once, naming every missing stage and the command that makes it.
@@ -283,26 +257,6 @@ def check_writable(out: Path, error: type[Exception] = EvaluationError) -> None:
         raise error(f"cannot write to {out}: {ancestor} is a file, not a folder")
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise error(f"cannot write to {out}: {ancestor} is not writable")
-
-
-def load_pair(run_dir: Path, stage: str):
-    """A stage's two networks (a maneuver's or the flat baseline's) as a
-    :class:`~hrl_highway.agents.policy_store.ManeuverNetworks`, by
-    :func:`~hrl_highway.agents.policy_store.load_network` (spaces checked against the stage's env)."""
-    return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in registry.ROLES))
-
-
-def load_master(run_dir: Path):
-    """The master's policy network as a :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` (masked argmax =
-    ``predict(deterministic=True, action_masks=...)`` of the saved model), checked against the options env."""
-    master = registry.option_stage()
-    path = run_dir / master.name / "master.zip"
-    policy = NumpyPolicy.from_zip(path)
-    size, actions = len(SUBSETS[master.networks[0]]), len(registry.MANEUVERS)
-    if tuple(policy.obs_shape) != (size,) or list(policy.nvec) != [actions]:
-        raise EvaluationError(f"{path}: observation shape {tuple(policy.obs_shape)} and actions {list(policy.nvec)}, "
-                              f"but {master.env_id.split('/')[-1]} has Box({size}) and Discrete({actions})")
-    return policy
 
 
 # ---------------------------------------------------------------------- one driving task, one maneuver episode

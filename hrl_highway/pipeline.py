@@ -61,13 +61,19 @@ from hrl_highway.evaluation import (
     terminal_width,
 )
 from hrl_highway.run_folder import (
+    DONE,
     RunFolderLock,
     check_run_dir,
+    checkpoint_record,
+    checkpoints,
     copy_folder,
     crash_point,
     git_revision,
+    is_done,
+    load_stage_policy,
     read_json,
     replace_folder,
+    save_model,
     temporary_name,
     write_atomic,
     write_json,
@@ -81,7 +87,6 @@ from hrl_highway.stage_logs import (
     stage_metrics,
 )
 
-DONE = "done.json"
 ROLES = registry.ROLES
 
 
@@ -90,10 +95,6 @@ class StageError(RuntimeError):
 
 
 # ---------------------------------------------------------------------- files
-def is_done(run_dir: Path, stage: str) -> bool:
-    return (run_dir / stage / DONE).is_file()
-
-
 def check_prerequisites(run_dir: Path, stage: StageConfig) -> None:
     """Fail at once, naming the missing stage and the command that makes it."""
     for needed in stage.prerequisites:
@@ -319,12 +320,6 @@ class AtomicCheckpoint(PeriodicCallback):
         return self.fire()
 
 
-def checkpoint_record(checkpoint: Path) -> dict[str, Any]:
-    """``checkpoint.json`` of a checkpoint folder (``{}`` for a checkpoint written before it existed)."""
-    record = checkpoint / "checkpoint.json"
-    return read_json(record) if record.is_file() else {}
-
-
 def save_checkpoint(model, folder: Path, selection: BestModelSelection | None = None, keep: int = 2) -> Path:
     """Save ``model`` into ``folder/step_<num_timesteps>``, complete before it is renamed in.
 
@@ -349,30 +344,6 @@ def save_checkpoint(model, folder: Path, selection: BestModelSelection | None = 
         shutil.rmtree(old, ignore_errors=True)
     crash_point("checkpoint", step)
     return final
-
-
-def checkpoints(folder: Path) -> list[Path]:
-    """Complete checkpoints, oldest first."""
-    if not folder.is_dir():
-        return []
-    found = [p for p in folder.glob("step_*") if p.is_dir() and p.name.split("_")[1].isdigit()]
-    return sorted(found, key=lambda p: int(p.name.split("_")[1]))
-
-
-# ---------------------------------------------------------------------- models
-def save_model(model, folder: Path) -> None:
-    """Save a stage's model into ``folder``: the pair (plus ``.npz`` exports) or ``master.zip``."""
-    folder.mkdir(parents=True, exist_ok=True)
-    if isinstance(model, ManeuverA2C):
-        model.save(folder)
-        for role in ROLES:
-            tmp = temporary_name(folder / role, ".npz")
-            NumpyPolicy.from_model(model.learners[role]).save_npz(tmp)
-            os.replace(tmp, folder / f"{role}.npz")
-    else:
-        tmp = temporary_name(folder / "master", ".zip")
-        model.save(tmp)
-        os.replace(tmp, folder / "master.zip")
 
 
 def stage_env_config(stage: StageConfig, run_dir: Path, evaluation: bool = False) -> dict[str, Any]:
@@ -442,22 +413,6 @@ def master_class(learner: str):
         return MaskablePPO
 
     return SemiMDPMaskableA2C
-
-
-def master_learner(folder: Path) -> str:
-    """The master learner recorded in a stage folder's ``config.yaml`` (default ``maskable_a2c``)."""
-    config = folder / "config.yaml"
-    if not config.is_file():
-        return "maskable_a2c"
-    return yaml.safe_load(config.read_text()).get("stage", {}).get("learner", "maskable_a2c")
-
-
-def load_stage_policy(run_dir: Path, stage: str):
-    """The finished stage's deterministic policy: ``ManeuverNetworks`` or the master model."""
-    folder = run_dir / stage
-    if registry.STAGES[stage].option_policy:
-        return master_class(master_learner(folder)).load(folder / "master.zip", device="cpu")
-    return ManeuverNetworks(*(NumpyPolicy.load_npz(folder / f"{role}.npz") for role in ROLES))
 
 
 def evaluate_stage(stage: StageConfig, run_dir: Path, seed: int) -> dict[str, float]:

@@ -37,11 +37,10 @@ from hrl_highway.evaluation import (
     evaluate,
     format_table,
     noise_sensitivity,
-    recorded_env_config,
     time_saving_interval,
 )
 from hrl_highway.failures import failure_table_rows
-from hrl_highway.run_folder import display_path, read_json, write_atomic
+from hrl_highway.run_folder import display_path, read_json, recorded_env_config, write_atomic
 
 #: the flat baseline, the driving-task policy H-RL is compared with
 BASELINE = registry.BASELINE_POLICY

@@ -10,7 +10,11 @@ temporary names that the next writer recognises and removes:
   by the kernel when its process dies; a second writer refuses at once, naming the holder. Readers
   (``eval``, ``report``) take no lock.
 
-It also holds what a run folder records about its origin (:func:`git_revision`), for training and evaluation alike.
+It also holds what a run folder records about its origin (:func:`git_revision`), for training and evaluation alike,
+and everything about a stage's folder: ``done.json`` (:func:`is_done`), the checkpoints (:func:`checkpoints`), the
+models (:func:`save_model`; one loader per artifact: :func:`load_pair` for a pair of networks, :func:`load_master`
+for ``master.zip``, :func:`load_stage_policy` for either), the recorded env config (:func:`recorded_env_config`)
+and what a stage's folder must hold (:func:`missing_stages`).
 """
 
 from __future__ import annotations
@@ -21,8 +25,16 @@ import json
 import os
 import shutil
 import subprocess
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
+
+import yaml
+
+from hrl_highway.agents.numpy_policy import NumpyPolicy
+from hrl_highway.agents.policy_store import ManeuverNetworks, load_network
+from hrl_highway.envs import registry
+from hrl_highway.envs.indicators import SUBSETS
 
 LOCK_FILE = ".lock"
 
@@ -221,3 +233,110 @@ def git_revision() -> str:
         return out.stdout.strip() + (" (with uncommitted changes)" if dirty.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
+
+
+# ---------------------------------------------------------------------- stage folders
+# A finished stage's folder holds its models (``lateral.zip``/``.npz`` and ``longitudinal.zip``/``.npz``, or
+# ``master.zip``), ``config.yaml`` (its resolved settings) and, written last, ``done.json``; its checkpoints are
+# ``checkpoints/step_<n>``. These are the only readers and the one writer of those files.
+DONE = "done.json"
+
+
+def is_done(run_dir: Path, stage: str) -> bool:
+    return (run_dir / stage / DONE).is_file()
+
+
+def checkpoint_record(checkpoint: Path) -> dict[str, Any]:
+    """``checkpoint.json`` of a checkpoint folder (``{}`` for a checkpoint written before it existed)."""
+    record = checkpoint / "checkpoint.json"
+    return read_json(record) if record.is_file() else {}
+
+
+def checkpoints(folder: Path) -> list[Path]:
+    """Complete checkpoints, oldest first."""
+    if not folder.is_dir():
+        return []
+    found = [p for p in folder.glob("step_*") if p.is_dir() and p.name.split("_")[1].isdigit()]
+    return sorted(found, key=lambda p: int(p.name.split("_")[1]))
+
+
+def save_model(model, folder: Path) -> None:
+    """Save a stage's model into ``folder``: the pair (plus ``.npz`` exports) or ``master.zip``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    if hasattr(model, "learners"):  # a ManeuverA2C pair (duck-typed: this module imports no learner)
+        model.save(folder)
+        for role in registry.ROLES:
+            tmp = temporary_name(folder / role, ".npz")
+            NumpyPolicy.from_model(model.learners[role]).save_npz(tmp)
+            os.replace(tmp, folder / f"{role}.npz")
+    else:
+        tmp = temporary_name(folder / "master", ".zip")
+        model.save(tmp)
+        os.replace(tmp, folder / "master.zip")
+
+
+def recorded_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
+    """The env config a stage is evaluated with (its ``config.yaml``: ``env_config`` updated by
+    ``eval_env_config``), or ``{}`` without one."""
+    path = Path(run_dir) / stage / "config.yaml"
+    if not path.is_file():
+        return {}
+    section = (yaml.safe_load(path.read_text()) or {}).get("stage") or {}
+    return {**(section.get("env_config") or {}), **(section.get("eval_env_config") or {})}
+
+
+def stage_files(stage: str) -> tuple[tuple[str, ...], ...]:
+    """Alternatives of files each model of a stage needs (any one of a tuple will do)."""
+    if registry.STAGES[stage].option_policy:
+        return (("master.zip",),)
+    return tuple((f"{role}.npz", f"{role}.zip") for role in registry.ROLES)
+
+
+def missing_stages(run_dir: Path, stages: Iterable[str]) -> list[tuple[str, str]]:
+    """``(stage, what is missing)`` for every stage of ``stages`` whose models ``run_dir`` lacks."""
+    missing = []
+    for stage in stages:
+        if not (run_dir / stage).is_dir():
+            missing.append((stage, f"the folder {run_dir / stage}"))
+            continue
+        for alternatives in stage_files(stage):
+            if not any((run_dir / stage / name).is_file() for name in alternatives):
+                missing.append((stage, " or ".join(str(run_dir / stage / name) for name in alternatives)))
+                break
+    return missing
+
+
+def master_learner(folder: Path) -> str:
+    """The master learner recorded in a stage folder's ``config.yaml`` (default ``maskable_a2c``)."""
+    config = folder / "config.yaml"
+    if not config.is_file():
+        return "maskable_a2c"
+    return yaml.safe_load(config.read_text()).get("stage", {}).get("learner", "maskable_a2c")
+
+
+def load_pair(run_dir: Path, stage: str):
+    """A stage's two networks (a maneuver's or the flat baseline's) as a
+    :class:`~hrl_highway.agents.policy_store.ManeuverNetworks`, by
+    :func:`~hrl_highway.agents.policy_store.load_network` (spaces checked against the stage's env)."""
+    return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in registry.ROLES))
+
+
+def load_master(run_dir: Path):
+    """The master's policy network as a :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` (masked argmax =
+    ``predict(deterministic=True, action_masks=...)`` of the saved model), checked against the options env (``ValueError`` naming the file otherwise, as :func:`load_network`)."""
+    master = registry.option_stage()
+    path = run_dir / master.name / "master.zip"
+    policy = NumpyPolicy.from_zip(path)
+    size, actions = len(SUBSETS[master.networks[0]]), len(registry.MANEUVERS)
+    if tuple(policy.obs_shape) != (size,) or list(policy.nvec) != [actions]:
+        raise ValueError(f"{path}: observation shape {tuple(policy.obs_shape)} and actions {list(policy.nvec)}, "
+                              f"but {master.env_id.split('/')[-1]} has Box({size}) and Discrete({actions})")
+    return policy
+
+
+def load_stage_policy(run_dir: Path, stage: str):
+    """A finished stage's deterministic policy, as evaluation drives it: the master's network
+    (:func:`load_master`) or the stage's two networks (:func:`load_pair`)."""
+    if registry.STAGES[stage].option_policy:
+        return load_master(run_dir)
+    return load_pair(run_dir, stage)

@@ -25,7 +25,8 @@ from hrl_highway.agents.maskable_a2c import MaskableA2C
 from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.config import STAGES
 from hrl_highway.envs import registry
-from hrl_highway.pipeline import DONE, ROLES, master_class, master_learner
+from hrl_highway.pipeline import master_class
+from hrl_highway.run_folder import DONE, master_learner
 
 
 def pretrained_dir() -> Path:
@@ -87,7 +88,7 @@ def export_run(run_dir: Path, destination: Path | None = None) -> Path:
             _for_shipping(model)
             model.save(target / "master.zip")
         else:
-            for role in ROLES:
+            for role in registry.ROLES:
                 model = A2C.load(source / f"{role}.zip", device="cpu")
                 _for_shipping(model)
                 model.save(target / f"{role}.zip")

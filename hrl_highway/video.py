@@ -69,13 +69,12 @@ from hrl_highway.evaluation import (
     Actor,
     check_stages,
     check_writable,
-    load_pair,
     masked_model_actor,
     policy_actor,
-    recorded_env_config,
     simulation_env,
 )
 from hrl_highway.failures import OUTCOME_WORDS, episode_outcome
+from hrl_highway.run_folder import load_pair, load_stage_policy, recorded_env_config
 
 #: policies the ``video`` command records: env id and the stages whose models it needs; the driving-task policies
 #: with a trained master or none (:data:`~hrl_highway.envs.registry.TASK_POLICIES`), then each maneuver on its own
@@ -429,9 +428,6 @@ def build_episode(policy: str, run_dir: Path | None, protocol: str = "paper") ->
             raise VideoError(f"--stand-ins has no {policy} policy: record it from a run folder (--run-dir)")
         return env_id, config, policy_actor(stand_ins[policy]), title
     if task is not None and task.master is not None:
-        # deferred: torch and SB3 (through the pipeline) only for a master from a run folder
-        from hrl_highway.pipeline import load_stage_policy
-
         config["maneuver_policies"] = str(run_dir)
         return env_id, config, masked_model_actor(load_stage_policy(run_dir, task.stage)), title
     if entry.changes_lane:

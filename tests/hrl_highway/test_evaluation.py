@@ -245,7 +245,7 @@ def test_a_model_for_the_wrong_env_is_named(smoke_run, tmp_path):
     run_dir = tmp_path / "wrong"
     shutil.copytree(smoke_run, run_dir)
     shutil.copy(run_dir / "lane_keeping_left" / "lateral.zip", run_dir / "master" / "master.zip")
-    with pytest.raises(EvaluationError, match="master.zip.*Discrete\\(3\\)"):
+    with pytest.raises(ValueError, match="master.zip.*Discrete\\(3\\)"):  # as load_network for a pair
         evaluate(run_dir, tmp_path / "out", tasks=1, policies=("hrl",), protocols=("paper",), maneuver_episodes=0,
                  workers=1, overrides=SHORT)
     for name in ("lateral.zip", "lateral.npz"):
