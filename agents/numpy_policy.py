@@ -22,7 +22,7 @@ Supported: ``MlpPolicy`` of A2C / PPO / MaskableA2C / MaskablePPO (``ActorCritic
 to those besides a cast to float32). Observation normalisation done by a ``VecNormalize`` wrapper is not
 part of the policy and must be applied by the caller.
 
-``python -m hrl_highway.benchmarks.inference`` compares its timing with ``model.predict``.
+``hrl-highway bench-inference`` compares its timing with ``model.predict``.
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ Four layouts build the same ``VecEnv`` API (auto-reset, ``terminal_observation``
   of ``"multi"``.
 
 :func:`make_maneuver_vec_env` builds any of them with SB3's :func:`~stable_baselines3.common.env_util.make_vec_env`
-(every env is wrapped in a ``Monitor``). ``python -m hrl_highway.benchmarks.training`` measures them.
+(every env is wrapped in a ``Monitor``). ``hrl-highway bench-layouts`` measures them.
 """
 
 import importlib
@@ -47,7 +47,7 @@ from hrl_highway.envs.policy_requests import drive_lockstep
 
 #: Layout used by :func:`make_maneuver_vec_env` (and ``ManeuverA2C`` given an env id) by default: the fastest
 #: or tied for ManeuverA2C training with 32 envs on the shared 2-core machine in
-#: ``python -m hrl_highway.benchmarks.training`` (LaneKeeping-v0: about 4,200-5,300 env steps/s, "dummy"
+#: ``hrl-highway bench-layouts`` (LaneKeeping-v0: about 4,200-5,300 env steps/s, "dummy"
 #: 3,200-5,100 depending on the other load of the machine, "subproc" about 1,400-2,400: its 32 processes
 #: mostly wait for the 2 cores).
 DEFAULT_VEC_ENV = "multi"

@@ -27,6 +27,7 @@ stage moves the previous folder aside, never deletes it. One process at a time w
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import os
 import shlex
@@ -50,7 +51,7 @@ from hrl_highway.agents.maneuver_a2c import paper_policy_kwargs
 from hrl_highway.agents.policy_store import ManeuverNetworks
 from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
 from hrl_highway.agents.vec_env import make_maneuver_vec_env
-from hrl_highway.config import STAGES, PipelineConfig, StageConfig, learner_defaults
+from hrl_highway.config import STAGES, PipelineConfig, StageConfig, learner_defaults, load_config
 from hrl_highway.envs import registry
 from hrl_highway.evaluation import (
     layout_table,
@@ -556,3 +557,46 @@ def summary_table(results: dict[str, dict[str, Any]], width: int | None = None) 
     header = ["stage"] + [name for name, _ in SUMMARY_COLUMNS]
     rows = [[stage] + [fmt(record) for _, fmt in SUMMARY_COLUMNS] for stage, record in results.items()]
     return layout_table([header] + rows, width)
+
+
+# ---------------------------------------------------------------------- command line
+def _pipeline_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--profile", default="default",
+                        help="profile name in configs/ (default, paper, smoke) or a path to a YAML file")
+    parser.add_argument("--run-dir", type=Path, default=Path("runs"), help="run folder (default: runs)")
+    parser.add_argument("--force", action="store_true", help="retrain finished stages (old folders are kept aside)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
+    parser.add_argument("--seed", type=int, default=None, metavar="N", help="seed of the run (default: the profile's)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="STAGE.KEY=VALUE",
+                        help="override a setting of the profile, VALUE read as YAML and checked like the profile "
+                             "(e.g. master.total_timesteps=1000, master.env_config.mask=lanes, "
+                             "flat.hyperparams.gamma=0.995); repeatable; recorded in each stage's config.yaml")
+
+
+def _profile(args: argparse.Namespace):
+    return load_config(args.profile, overrides=args.overrides, seed=args.seed)
+
+
+def _train_all(args: argparse.Namespace) -> int:
+    train_all(_profile(args), args.run_dir, force=args.force, progress=not args.no_progress,
+              command=args.command_line)
+    return 0
+
+
+def _train(args: argparse.Namespace) -> int:
+    config = _profile(args)
+    record = train_stage(config.stages[args.stage], config, args.run_dir, force=args.force,
+                         progress=not args.no_progress, command=args.command_line)
+    print(summary_table({args.stage: record}, terminal_width()))
+    return 0
+
+
+def add_train_parsers(subparsers: argparse._SubParsersAction) -> None:
+    """The commands ``train-all`` and ``train``."""
+    train_all_parser = subparsers.add_parser("train-all", help="train every stage in order, evaluate, print a summary")
+    _pipeline_arguments(train_all_parser)
+    train_all_parser.set_defaults(func=_train_all)
+    train = subparsers.add_parser("train", help="train one stage (its prerequisites must be finished)")
+    train.add_argument("stage", choices=list(STAGES))
+    _pipeline_arguments(train)
+    train.set_defaults(func=_train)

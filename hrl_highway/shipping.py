@@ -14,6 +14,7 @@ keeps the run's ``config.yaml``, ``evaluation.json`` and ``done.json``.
 
 from __future__ import annotations
 
+import argparse
 import shutil
 from pathlib import Path
 
@@ -100,3 +101,17 @@ def export_run(run_dir: Path, destination: Path | None = None) -> Path:
         shutil.rmtree(destination)
     staging.rename(destination)
     return destination
+
+
+# ---------------------------------------------------------------------- command line
+def _export_pretrained(args: argparse.Namespace) -> int:
+    print(export_run(args.run_dir))
+    return 0
+
+
+def add_export_parser(subparsers: argparse._SubParsersAction) -> None:
+    """The command ``export-pretrained``."""
+    export = subparsers.add_parser("export-pretrained",
+                                 help="copy a finished run's policies into the package (hrl_highway/pretrained)")
+    export.add_argument("--run-dir", type=Path, default=Path("runs"), help="the finished run (default: runs)")
+    export.set_defaults(func=_export_pretrained)

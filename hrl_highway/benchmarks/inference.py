@@ -5,7 +5,7 @@
 - :func:`benchmark_inference`: a 40 Hz option step of ``ManeuverSelection-v0`` with its maneuver networks run by
   NumpyPolicy, by SB3's ``model.predict`` and by the stand-in controllers (the env's own cost).
 
-Run with ``python -m hrl_highway.benchmarks.inference [--steps N] [--seed S] [--calls N]``.
+Run with ``hrl-highway bench-inference [--steps N] [--seed S] [--calls N]``.
 """
 
 from __future__ import annotations
@@ -164,20 +164,20 @@ def benchmark_inference(n_inner_steps: int = 20_000, seed: int = 0, torch_thread
         }
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Command-line entry point (see the module docstring)."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--steps", type=int, default=20_000, help="40 Hz option steps per variant (default 20000)")
-    parser.add_argument("--calls", type=int, default=2_000, help="single-observation calls per variant (default 2000)")
-    parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
+def _bench_inference(args: argparse.Namespace) -> int:
     benchmark_numpy_vs_torch(args.calls, args.seed)
     times = benchmark_inference(args.steps, args.seed)
     for name, us in times.items():
         print(f"{name:>9}: {us:7.1f} us per 40 Hz option step ({1e6 / us:8.0f} steps/s)")
     print(f"NumpyPolicy saves {times['torch'] - times['numpy']:.1f} us per step "
           f"({times['torch'] / times['numpy']:.1f}x faster than model.predict)")
+    return 0
 
 
-if __name__ == "__main__":
-    main()
+def add_bench_inference_parser(subparsers: argparse._SubParsersAction) -> None:
+    """The command ``bench-inference``."""
+    parser = subparsers.add_parser("bench-inference", help="the frozen networks' NumpyPolicy against SB3's predict")
+    parser.add_argument("--steps", type=int, default=20_000, help="40 Hz option steps per variant (default 20000)")
+    parser.add_argument("--calls", type=int, default=2_000, help="single-observation calls per variant (default 2000)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.set_defaults(func=_bench_inference)

@@ -18,6 +18,7 @@
 
 from __future__ import annotations
 
+import argparse
 import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -214,3 +215,27 @@ def format_stage_table(measured: dict[str, dict[str, dict[str, float]]], stock: 
             f"{stage} {rows['batched']['steps_per_s'] / lk:.2f}" for stage, rows in measured.items()
             if registry.STAGES[stage].changes_lane and "batched" in rows))
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- command line
+def _bench_env(args: argparse.Namespace) -> int:
+    run(steps=args.steps, stock_steps=args.stock_steps, noise_scale=args.noise_scale,
+                  stage_steps=args.stage_steps, master_decisions=args.master_decisions, n_envs=args.n_envs,
+                  stages=args.stages)
+    return 0
+
+
+def add_bench_env_parser(subparsers: argparse._SubParsersAction) -> None:
+    """The command ``bench-env`` (``make bench``)."""
+    bench = subparsers.add_parser("bench-env", help="steps/s of every scenario against stock highway-env")
+    bench.add_argument("--steps", type=int, default=20_000, help="steps per scenario (default 20000)")
+    bench.add_argument("--stock-steps", type=int, default=2_000, help="steps of stock highway-v0 (default 2000)")
+    bench.add_argument("--noise-scale", type=float, default=1.0, help="M of the scenarios (default 1)")
+    bench.add_argument("--stage-steps", type=int, default=4_000,
+                       help="learner steps per training env and layout (default 4000)")
+    bench.add_argument("--master-decisions", type=int, default=400, help="master decisions per layout (default 400)")
+    bench.add_argument("--n-envs", type=int, default=16, help="envs of a worker's block (default 16)")
+    bench.add_argument("--stages", nargs="+", default=list(BENCH_STAGES),
+                       choices=list(BENCH_STAGES),
+                       help="training envs to measure (default: all)")
+    bench.set_defaults(func=_bench_env)

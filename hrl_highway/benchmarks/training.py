@@ -1,5 +1,5 @@
 """Training speed: ``hrl-highway bench-train`` (:func:`run_training`) and the vec-env layouts' throughput
-(:func:`benchmark_training_throughput`, ``python -m hrl_highway.benchmarks.training``).
+(:func:`benchmark_training_throughput`, ``hrl-highway bench-layouts``).
 
 :func:`run_training` prints each stage's training throughput: its learner (``ManeuverA2C``, the master's
 ``MaskablePPO`` or ``SemiMDPMaskableA2C``) with the profile's hyperparameters on its training vec env (32 envs,
@@ -10,7 +10,7 @@ maneuvers, ``MlpPolicy`` for the master), in learner steps/s (the master's: deci
 SB3 ``A2C`` (``MultiInputPolicy``) on any maneuver env, for each vectorized-env layout of
 :mod:`hrl_highway.agents.vec_env`::
 
-    python -m hrl_highway.benchmarks.training --env-id hrl_highway/LaneKeeping-v0 --env-kwargs '{"config": {"lane": "right"}}'
+    hrl-highway bench-layouts --env-id hrl_highway/LaneKeeping-v0 --env-kwargs '{"config": {"lane": "right"}}'
 
 ``--env-id`` also takes gymnasium's ``module:EnvId`` form, e.g. the toy env of the tests (from the repository
 root): ``--env-id tests.agents.toy_envs:hrl_highway_toy/ToyManeuver-v0 --env-kwargs '{"step_cost_us": 175}'``.
@@ -34,7 +34,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from hrl_highway.agents.maneuver_a2c import ManeuverA2C, paper_policy_kwargs
 from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.agents.vec_env import VEC_ENV_LAYOUTS, make_maneuver_vec_env
-from hrl_highway.benchmarks.simulation import stage_env
+from hrl_highway.benchmarks.simulation import BENCH_STAGES, stage_env
 from hrl_highway.config import load_config
 from hrl_highway.envs import registry
 from hrl_highway.envs.road import LANE_NAMES, LEFT
@@ -274,9 +274,47 @@ def format_training_table(rows: list[dict[str, Any]], n_envs: int) -> str:
 
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    """Command-line entry point (see the module docstring)."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+# ---------------------------------------------------------------------- command line
+def _bench_train(args: argparse.Namespace) -> int:
+    run_training(stages=args.stages, layouts=args.layouts, total_timesteps=args.timesteps,
+                           master_timesteps=args.master_timesteps, shipped_start=not args.no_shipped_start,
+                           n_workers=args.n_workers)
+    return 0
+
+
+def add_bench_train_parser(subparsers: argparse._SubParsersAction) -> None:
+    """The command ``bench-train``."""
+    bench_train = subparsers.add_parser("bench-train", help="training throughput of each stage's learner beside plain "
+                                                          "SB3 A2C on the same vec env")
+    bench_train.add_argument("--stages", nargs="+", default=list(TRAIN_BENCH_STAGES),
+                             choices=list(BENCH_STAGES),
+                             help=f"stages (default: {' '.join(TRAIN_BENCH_STAGES)})")
+    bench_train.add_argument("--layouts", nargs="+", default=["multi", "batched"], choices=list(VEC_ENV_LAYOUTS),
+                             help="vec-env layouts (default: multi batched)")
+    bench_train.add_argument("--timesteps", type=int, default=16_000,
+                             help="timed learner steps of a maneuver stage (default 16000)")
+    bench_train.add_argument("--master-timesteps", type=int, default=4_096,
+                             help="timed decisions of the master (default 4096)")
+    bench_train.add_argument("--n-workers", type=int, default=None,
+                             help="blocks of the multi and batched layouts (default: one per core)")
+    bench_train.add_argument("--no-shipped-start", action="store_true",
+                             help="skip the lane changes continuing from their shipped networks (late training's load)")
+    bench_train.set_defaults(func=_bench_train)
+
+
+def _bench_layouts(args: argparse.Namespace) -> int:
+    benchmark_training_throughput(
+        args.env_id, env_kwargs=args.env_kwargs, n_envs=args.n_envs, total_timesteps=args.total_timesteps,
+        layouts=args.layouts, n_workers=args.n_workers, warmup_timesteps=args.warmup_timesteps, repeats=args.repeats,
+        seed=args.seed, step_in_process=not args.no_step_in_process,
+    )
+    return 0
+
+
+def add_bench_layouts_parser(subparsers: argparse._SubParsersAction) -> None:
+    """The command ``bench-layouts``: :func:`benchmark_training_throughput` on any maneuver env."""
+    parser = subparsers.add_parser("bench-layouts", help="ManeuverA2C against plain SB3 A2C on one env, for each "
+                                                         "vec-env layout")
     parser.add_argument("--env-id", required=True, help="gymnasium env id, optionally as module:EnvId")
     parser.add_argument("--env-kwargs", type=json.loads, default=None, help="env constructor arguments as JSON")
     parser.add_argument("--n-envs", type=int, default=32)
@@ -288,13 +326,4 @@ def main(argv: Sequence[str] | None = None) -> None:
                         help="multi layout: step every block in a subprocess (none in this process)")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
-    benchmark_training_throughput(
-        args.env_id, env_kwargs=args.env_kwargs, n_envs=args.n_envs, total_timesteps=args.total_timesteps,
-        layouts=args.layouts, n_workers=args.n_workers, warmup_timesteps=args.warmup_timesteps, repeats=args.repeats,
-        seed=args.seed, step_in_process=not args.no_step_in_process,
-    )
-
-
-if __name__ == "__main__":
-    main()
+    parser.set_defaults(func=_bench_layouts)

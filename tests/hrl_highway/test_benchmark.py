@@ -10,7 +10,8 @@ import pytest
 
 from hrl_highway.benchmarks.inference import benchmark_inference, benchmark_numpy_vs_torch
 from hrl_highway.benchmarks.simulation import env_throughput, format_stage_table, stage_env
-from hrl_highway.benchmarks.training import benchmark_training_throughput, main, run_training
+from hrl_highway.benchmarks.training import benchmark_training_throughput, run_training
+from hrl_highway.cli import main
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "agents"))  # the toy maneuver env of the learners' tests
 from toy_envs import TOY_ENV_ID, ToyManeuverEnv  # noqa: E402
@@ -69,8 +70,8 @@ def test_benchmark_reports_both_algorithms(capsys):
     assert [row["layout"] for row in rows] == ["dummy"]
     assert rows[0]["maneuver_a2c_fps"] > 0 and rows[0]["a2c_fps"] > 0 and rows[0]["env_fps"] > 0
     assert rows[0]["ratio"] == pytest.approx(rows[0]["maneuver_a2c_fps"] / rows[0]["a2c_fps"])
-    main(["--env-id", TOY_ENV_ID, "--env-kwargs", '{"episode_length": 4}', "--n-envs", "4", "--total-timesteps", "80",
-          "--warmup-timesteps", "0", "--layouts", "dummy"])
+    assert main(["bench-layouts", "--env-id", TOY_ENV_ID, "--env-kwargs", '{"episode_length": 4}', "--n-envs", "4", "--total-timesteps", "80",
+          "--warmup-timesteps", "0", "--layouts", "dummy"]) == 0
     assert "| dummy | 0 |" in capsys.readouterr().out
 
 
