@@ -104,7 +104,6 @@ from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.cluster import RunExecutor, absolute, add_cluster_arguments, executor_from_args
 from hrl_highway.config import StageConfig, load_config
 from hrl_highway.envs import registry
-from hrl_highway.evaluation import layout_table
 from hrl_highway.extras import available, install_hint
 from hrl_highway.run_folder import RunFolderLock, write_atomic
 from hrl_highway.stats import (  # noqa: F401  (t_critical: part of this API)
@@ -113,6 +112,7 @@ from hrl_highway.stats import (  # noqa: F401  (t_critical: part of this API)
     mean_and_interval,
     t_critical,
 )
+from hrl_highway.tables import layout_table
 
 #: Learner roles and the paper's names of their policy networks
 ROLES: tuple[str, ...] = registry.ROLES

@@ -54,7 +54,6 @@ from hrl_highway.agents.vec_env import make_maneuver_vec_env
 from hrl_highway.config import STAGES, PipelineConfig, StageConfig, learner_defaults, load_config
 from hrl_highway.envs import registry
 from hrl_highway.evaluation import (
-    layout_table,
     masked_model_actor,
     policy_actor,
     run_episodes,
@@ -87,6 +86,7 @@ from hrl_highway.stage_logs import (
     stage_hparams,
     stage_metrics,
 )
+from hrl_highway.tables import layout_table
 
 ROLES = registry.ROLES
 

@@ -35,12 +35,12 @@ from hrl_highway.evaluation import (
     add_common_arguments,
     check_writable,
     evaluate,
-    format_table,
     noise_sensitivity,
     time_saving_interval,
 )
 from hrl_highway.failures import failure_table_rows
 from hrl_highway.run_folder import display_path, read_json, recorded_env_config, write_atomic
+from hrl_highway.tables import format_table, markdown_from_text, markdown_table
 
 #: the flat baseline, the driving-task policy H-RL is compared with
 BASELINE = registry.BASELINE_POLICY
@@ -54,20 +54,11 @@ def _failure_lines(summary: list[dict[str, Any]], columns: tuple[str, ...], keys
     return ["Failures per class (hrl_highway/failures.py: rear_end = the ego car ran into its leader, "
             "side_lane_change = a side collision during a lane change or its hand-over, line_crossing = a lane "
             "departure, timeout = time ran out, wrong_lane = the destination passed in the other lane):", "",
-            _markdown_table(table), ""]
+            markdown_from_text(table), ""]
 
 
 def _pct(value: float) -> str:
     return "-" if value is None or value != value else f"{100 * value:.0f} %"
-
-
-def _markdown_table(text_table: str) -> str:
-    """A fixed-width table of :func:`~hrl_highway.evaluation.format_table` as a Markdown table."""
-    lines = [line.split() for line in text_table.splitlines()]
-    header, rows = lines[0], lines[1:]
-    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    out += ["| " + " | ".join(row) + " |" for row in rows]
-    return "\n".join(out)
 
 
 def _code(text: str) -> str:
@@ -156,15 +147,15 @@ def _maneuver_claims(evaluation: dict[str, Any]) -> list[tuple[str, str, str, st
 def _noise_table(rows: list[dict[str, Any]], scales: tuple[float, ...] = (0, 1, 3, 5, 7, 10)) -> str:
     """Markdown: one row per network, normalised reward ± interval [failure rate] per M."""
     scales = tuple(m for m in scales if any(float(r["noise_scale"]) == m for r in rows))
-    lines = ["| network | " + " | ".join(f"M = {m:g}" for m in scales) + " |", "|---|" + "---|" * len(scales)]
+    table = []
     for network in dict.fromkeys(r["network"] for r in rows):
-        cells = []
+        cells = [network]
         for m in scales:
             r = _noise_at(rows, network, m)
             cells.append("-" if r is None else
                          f"{r['normalized_reward']:.2f} ± {r['normalized_ci95']:.2f} [{_pct(r['failure_rate'])}]")
-        lines.append(f"| {network} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        table.append(cells)
+    return "\n".join(markdown_table(["network", *(f"M = {m:g}" for m in scales)], table))
 
 
 def _run_seed(folder: Path) -> Any:
@@ -208,10 +199,8 @@ def _seeds_lines(runs: list[tuple[str, Any, dict[str, Any]]]) -> list[str]:
     """The headline figures of every run (a column each) as Markdown lines."""
     rows = [headline(evaluation) for _, _, evaluation in runs]
     keys = list(dict.fromkeys(k for row in rows for k in row))
-    lines = ["| figure | " + " | ".join(f"seed {seed} (`{name}`)" for name, seed, _ in runs) + " |",
-             "|---|" + "---|" * len(runs)]
-    lines += [f"| {key} | " + " | ".join(row.get(key, "-") for row in rows) + " |" for key in keys]
-    return lines
+    return markdown_table(["figure", *(f"seed {seed} (`{name}`)" for name, seed, _ in runs)],
+                          [[key, *(row.get(key, "-") for row in rows)] for key in keys])
 
 
 def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves_dir: Path = Path("runs/curves"),
@@ -308,11 +297,10 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
         "",
         "## Claims",
         "",
-        "| claim | paper | this project | command |",
-        "|---|---|---|---|",
     ]
     claims = _claims(evaluation, noise_info["rows"], curves_summary, task_rows) + _maneuver_claims(evaluation)
-    lines += [f"| {c} | {p} | {m} | `{cmd}` |" for c, p, m, cmd in claims]
+    lines += markdown_table(["claim", "paper", "this project", "command"],
+                            [(c, p, m, f"`{cmd}`") for c, p, m, cmd in claims])
     lines += ["", "## Training seeds", "",
               "The headline figures of every trained run on the same evaluation seeds (H-RL under its master's own "
               "mask; fast lane = share of the driving time in the high-speed lane; as in the paper = tasks driven to "
@@ -323,13 +311,13 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
               f"(seeds {evaluation['settings']['task_seeds']}), noise M = {evaluation['settings']['noise_scale']:g}. "
               "Driving time over the tasks that reached the destination. "
               f"Command: `{evaluation['command']}` ({evaluation['seconds']:.0f} s on {evaluation['workers']} workers).",
-              "", _markdown_table(format_table(evaluation["tasks"], TASK_TABLE)), "",
+              "", markdown_from_text(format_table(evaluation["tasks"], TASK_TABLE)), "",
               *_failure_lines(evaluation["tasks"], TASK_FAILURE_TABLE, 4),
               "## Maneuvers on their own", "",
               f"{evaluation['settings']['maneuver_episodes']} episodes each (seeds "
               f"{evaluation['settings']['maneuver_seeds']}); driving in lane runs up to 5000 steps (t_max), a "
               "lane change to its success or failure after the 200-step hand-over.", "",
-              _markdown_table(format_table(evaluation["maneuvers"], MANEUVER_TABLE)), "",
+              markdown_from_text(format_table(evaluation["maneuvers"], MANEUVER_TABLE)), "",
               *_failure_lines(evaluation["maneuvers"], MANEUVER_FAILURE_TABLE, 2),
               "## Noise sensitivity", "",
               f"Normalised reward = mean return at M / mean return at M = 0, {noise_info['settings']['episodes']} "

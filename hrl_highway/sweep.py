@@ -29,8 +29,9 @@ from typing import Any
 
 from hrl_highway.cluster import RunExecutor, absolute, add_cluster_arguments, executor_from_args
 from hrl_highway.config import STAGES, load_config
-from hrl_highway.evaluation import layout_table, terminal_width
+from hrl_highway.evaluation import terminal_width
 from hrl_highway.pipeline import train_all
+from hrl_highway.tables import layout_table
 
 
 def run_name(profile: str, seed: int) -> str:

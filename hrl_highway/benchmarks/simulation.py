@@ -34,6 +34,7 @@ from hrl_highway.config import load_config
 from hrl_highway.envs import registry
 from hrl_highway.envs.road import LANE_NAMES, LEFT
 from hrl_highway.pipeline import stage_env_config
+from hrl_highway.tables import markdown_table
 
 SCENARIO_IDS = (
     "hrl_highway/LaneKeeping-v0",
@@ -192,10 +193,9 @@ def format_stage_table(measured: dict[str, dict[str, dict[str, float]]], stock: 
         f"single = 1 env, multi/batched = a block of {n_envs} envs (batched: frozen networks batched); stock "
         f"highway-v0 {stock:.0f} steps/s",
         "",
-        "| stage | " + " | ".join(layouts) + " | batched / multi | x stock (batched) |",
-        "|---|" + "---:|" * (len(layouts) + 2),
     ]
     lk = measured.get(registry.lane_keeping_stage(LANE_NAMES[LEFT]), {}).get("batched", {}).get("steps_per_s")
+    table = []
     for stage, rows in measured.items():
         cells = []
         for layout in layouts:
@@ -208,7 +208,9 @@ def format_stage_table(measured: dict[str, dict[str, dict[str, float]]], stock: 
                  if "batched" in rows and "multi" in rows else float("nan"))
         best = rows.get("batched", rows[layouts[-1]])
         cells += [f"{ratio:.2f}", f"{best['inner_steps_per_s'] / stock:.1f}"]
-        lines.append(f"| {stage} | " + " | ".join(cells) + " |")
+        table.append([stage, *cells])
+    lines += markdown_table(["stage", *layouts, "batched / multi", "x stock (batched)"], table,
+                            ["---"] + ["---:"] * (len(layouts) + 2))
     if lk:
         lines.append("")
         lines.append("lane changes / driving in lane (left), batched: " + ", ".join(

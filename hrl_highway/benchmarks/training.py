@@ -39,6 +39,7 @@ from hrl_highway.config import load_config
 from hrl_highway.envs import registry
 from hrl_highway.envs.road import LANE_NAMES, LEFT
 from hrl_highway.pipeline import learner_kwargs, master_class
+from hrl_highway.tables import markdown_table
 
 #: the stages whose training ``bench-train`` measures by default
 TRAIN_BENCH_STAGES = (registry.lane_keeping_stage(LANE_NAMES[LEFT]), *map(registry.lane_change_stage, LANE_NAMES),
@@ -154,14 +155,12 @@ def format_layout_table(rows: list[dict[str, Any]], n_envs: int) -> str:
     lines = [
         f"Training throughput, env steps/s over all {n_envs} envs",
         "",
-        "| layout | env subprocesses | env only (random actions) | ManeuverA2C | A2C MultiInputPolicy | ratio |",
-        "|---|---:|---:|---:|---:|---:|",
     ]
-    for row in rows:
-        lines.append(
-            f"| {row['layout']} | {row['workers']} | {row['env_fps']:.0f} | {row['maneuver_a2c_fps']:.0f} "
-            f"| {row['a2c_fps']:.0f} | {row['ratio']:.2f} |"
-        )
+    lines += markdown_table(
+        ["layout", "env subprocesses", "env only (random actions)", "ManeuverA2C", "A2C MultiInputPolicy", "ratio"],
+        [[row["layout"], row["workers"], f"{row['env_fps']:.0f}", f"{row['maneuver_a2c_fps']:.0f}",
+          f"{row['a2c_fps']:.0f}", f"{row['ratio']:.2f}"] for row in rows],
+        ["---"] + ["---:"] * 5)
     return "\n".join(lines)
 
 
@@ -260,13 +259,14 @@ def format_training_table(rows: list[dict[str, Any]], n_envs: int) -> str:
     :param n_envs: envs of the vec env
     """
     lines = [f"Training throughput, learner steps/s over {n_envs} envs (master: decisions/s), plain SB3 A2C on the "
-             "same vec env as the ceiling", "",
-             "| stage | start | layout | stage learner | plain A2C | learner / A2C |", "|---|---|---|---:|---:|---:|"]
+             "same vec env as the ceiling", ""]
+    table = []
     for row in rows:
         plain = "-" if row["a2c_fps"] != row["a2c_fps"] else f"{row['a2c_fps']:.0f}"  # nan: not measured
         ratio = "-" if row["ratio"] != row["ratio"] else f"{row['ratio']:.2f}"
-        lines.append(f"| {row['stage']} | {row.get('start', 'fresh')} | {row['layout']} | {row['learner_fps']:.0f} | "
-                     f"{plain} | {ratio} |")
+        table.append([row["stage"], row.get("start", "fresh"), row["layout"], f"{row['learner_fps']:.0f}", plain, ratio])
+    lines += markdown_table(["stage", "start", "layout", "stage learner", "plain A2C", "learner / A2C"], table,
+                            ["---"] * 3 + ["---:"] * 3)
     lines.append("")
     lines.append("fresh: new learners (the start of a training); shipped: ManeuverA2C continuing from the shipped "
                  "networks (late training: a lane change completes every 30 or so steps and drives its hand-over)")

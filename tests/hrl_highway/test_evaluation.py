@@ -23,13 +23,13 @@ from hrl_highway.evaluation import (
     TaskSetting,
     drive_task,
     evaluate,
-    layout_table,
     paired_time_ratio,
     report_tables,
     summarize_tasks,
     time_saving_interval,
 )
 from hrl_highway.failures import FAILURES
+from hrl_highway.tables import layout_table
 
 SHORT = {"duration": 120}  # 3 s tasks and episodes: the plumbing, not the driving
 
