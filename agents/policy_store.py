@@ -128,8 +128,49 @@ def load_network(folder: str | os.PathLike, stage: str, role: str) -> tuple[Nump
     :raises FileNotFoundError: naming the file when neither exists
     :raises ValueError: naming both spaces and the file when the network does not fit the stage
     """
+    policy, path = _load_file(folder, stage, role, f"the {role} network")
+    n_obs, n_actions = stage_spaces(stage, role)
+    if policy.obs_shape != (n_obs,) or not policy.discrete or int(policy.nvec[0]) != n_actions:
+        got_obs, got_action = _describe(policy)
+        raise ValueError(
+            f"{path}: the {role} network of stage {stage!r} must take Box(shape=({n_obs},)) and output "
+            f"Discrete({n_actions}), but this model takes {got_obs} and outputs {got_action}"
+        )
+    return policy, path
+
+
+#: the file name (``.zip`` / ``.npz``) of a stage learned as one network deciding both increments
+SINGLE_NETWORK = "policy"
+
+
+def load_single_network(folder: str | os.PathLike, stage: str) -> tuple[NumpyPolicy, Path]:
+    """Load and check the one network of a stage learned as a single network (``<folder>/<stage>/policy.npz`` or
+    ``policy.zip``, chosen as :func:`load_network` chooses): ``Box`` of the stage's indicator subset ->
+    ``MultiDiscrete([steering, acceleration])``, a policy ``observation -> [steer, accel]``.
+
+    :param folder: the run folder
+    :param stage: a key of :data:`NETWORK_SUBSETS` whose two subsets are the same (the flat baseline's)
+    :return: the policy and the file it came from
+    :raises FileNotFoundError: naming the file when neither exists
+    :raises ValueError: naming both spaces and the file when the network does not fit the stage
+    """
+    policy, path = _load_file(folder, stage, SINGLE_NETWORK, "the network")
+    n_obs = len(SUBSETS[NETWORK_SUBSETS[stage][0]])
+    nvec = [ROLE_ACTIONS[role] for role in ROLES]
+    if policy.obs_shape != (n_obs,) or policy.discrete or policy.nvec.tolist() != nvec:
+        got_obs, got_action = _describe(policy)
+        raise ValueError(
+            f"{path}: the network of stage {stage!r} must take Box(shape=({n_obs},)) and output "
+            f"MultiDiscrete({nvec}), but this model takes {got_obs} and outputs {got_action}"
+        )
+    return policy, path
+
+
+def _load_file(folder: str | os.PathLike, stage: str, name: str, what: str) -> tuple[NumpyPolicy, Path]:
+    """``<folder>/<stage>/<name>.npz`` or ``.zip`` as a :class:`NumpyPolicy` (see :func:`load_network`), loaded once
+    per file and process; ``what`` names the network in messages."""
     base = Path(folder) / stage
-    zip_file, npz_file = base / f"{role}.zip", base / f"{role}.npz"
+    zip_file, npz_file = base / f"{name}.zip", base / f"{name}.npz"
     # the shipped folder is only written by export-pretrained (both files together), and a git checkout
     # does not keep modification times: there the export is always the one to use
     shipped = Path(folder).resolve() == pretrained_folder().resolve()
@@ -142,7 +183,7 @@ def load_network(folder: str | os.PathLike, stage: str, role: str) -> tuple[Nump
         path = zip_file
     else:
         raise FileNotFoundError(
-            f"maneuver policy file {zip_file} not found (nor {npz_file.name} beside it): the {role} network "
+            f"maneuver policy file {zip_file} not found (nor {npz_file.name} beside it): {what} "
             f"of stage {stage!r} is expected there"
         )
     stat = path.stat()
@@ -152,15 +193,8 @@ def load_network(folder: str | os.PathLike, stage: str, role: str) -> tuple[Nump
         try:
             policy = NumpyPolicy.load_npz(path) if use_npz else NumpyPolicy.from_zip(path)
         except (ValueError, KeyError, OSError) as error:
-            raise ValueError(f"cannot load the {role} network of stage {stage!r} from {path}: {error}") from error
-    n_obs, n_actions = stage_spaces(stage, role)
-    if policy.obs_shape != (n_obs,) or not policy.discrete or int(policy.nvec[0]) != n_actions:
-        got_obs, got_action = _describe(policy)
-        raise ValueError(
-            f"{path}: the {role} network of stage {stage!r} must take Box(shape=({n_obs},)) and output "
-            f"Discrete({n_actions}), but this model takes {got_obs} and outputs {got_action}"
-        )
-    _LOADED_NETWORKS[cache_key] = policy
+            raise ValueError(f"cannot load {what} of stage {stage!r} from {path}: {error}") from error
+        _LOADED_NETWORKS[cache_key] = policy
     return policy, path
 
 

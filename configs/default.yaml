@@ -74,16 +74,28 @@ stages:
       gae_lambda: 0.95
       ent_coef: 0.01           # the paper's entropy weight
   flat:
-    total_timesteps: 2000000   # not given by the paper: more than one driving-in-lane stage
-    checkpoint_freq: 250000
-    select_freq: 250000        # model selection as H-RL's stages, so the comparison is fair
-    select_episodes: 5
+    # one PPO network over the 26 indicators deciding both increments, instead of the paper's A2C pair: no A2C
+    # variant measured returned to its destination's lane, this one reached 97 % of paper-protocol tasks on fresh
+    # seeds (docs/decisions.md#d21); its env then observes one Box (env_config observation: single)
+    learner: ppo
+    total_timesteps: 4000000   # not given by the paper; the learning rate decays to 0 over it (docs/decisions.md#d21)
+    checkpoint_freq: 500000
+    # model selection as H-RL's stages, but frequent and on the paper's protocol: the flat policy's checkpoints swing
+    # between 16 % and 94 % of paper-protocol tasks reached (docs/decisions.md#d21)
+    select_freq: 100000
+    select_episodes: 30
+    eval_env_config: {start_lane: right, destination_lane: same, destination_distance: [800.0, 1000.0]}
     env_config:
       # the lane rewards per 10 m driven instead of per time: per time the flat policy, which sets its own speed,
       # earns most by dawdling in the high-speed lane (docs/decisions.md#d18)
       lane_reward_distance: 10.0
     hyperparams:
-      # a discount whose horizon covers the task: 0.999 per step (25 s, some 750 m at 110 km/h); no variant
-      # measured learned to change back before its destination (docs/decisions.md#d18)
+      # a discount whose horizon covers the task: 0.999 per step (25 s, some 750 m at 110 km/h; docs/decisions.md#d18)
       gamma: 0.999
-      longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
+      learning_rate: lin_3.0e-4   # PPO's default rate, decayed linearly to 0
+      n_steps: 128               # x 32 envs = 4096 steps per rollout
+      batch_size: 512
+      n_epochs: 10
+      gae_lambda: 0.95
+      clip_range: 0.2
+      ent_coef: 0.01             # the paper's entropy weight

@@ -41,13 +41,21 @@ Both networks observe all 26 indicators and both learn from the task reward, so
 ``info["rewards"] = {"lateral": r, "longitudinal": r}``; the scalar reward is the task reward
 ``r`` itself (the one exception to "the scalar is the sum of the parts", which would count
 the task reward twice).
+
+Observation (config ``observation``): ``"pair"`` (default) is the scenarios' ``Dict(lateral=Box, longitudinal=Box)``,
+one input per network of a pair; ``"single"`` is one ``Box`` of the 26 indicators (the same values as either entry
+of the pair's), for a single network that decides both increments (``MultiDiscrete([9, 9])``), as SB3's ``PPO``
+learns it for the flat baseline (docs/decisions.md#d21).
 """
 
 from __future__ import annotations
 
 from hrl_highway.envs import validation as check
-from hrl_highway.envs.highway import TwoLaneHighwayEnv
+from hrl_highway.envs.highway import SingleIndicatorObservation, TwoLaneHighwayEnv
 from hrl_highway.envs.road import LEFT
+
+#: the values of config ``observation``: one input per network of a pair, or one input for a single network
+OBSERVATIONS = ("pair", "single")
 
 
 class DrivingTaskEnv(TwoLaneHighwayEnv):
@@ -64,6 +72,7 @@ class DrivingTaskEnv(TwoLaneHighwayEnv):
         config["destination_shaping_range"] = 500.0  # [m] the potential grows from 0 this far before the destination
         config["shaping_gamma"] = 0.99  # [-] per step, the discount of the shaping term (the learner's)
         config["centring"] = 0.0  # [-] per step, weight of the lateral part's lane-centring penalty; 0 = off
+        config["observation"] = "pair"  # "pair" (one input per network) | "single" (one Box for one network)
         return config
 
     @classmethod
@@ -75,7 +84,14 @@ class DrivingTaskEnv(TwoLaneHighwayEnv):
         rules["destination_shaping_range"] = check.number(0.0, strict_minimum=True)
         rules["shaping_gamma"] = check.number(0.0, 1.0)
         rules["centring"] = check.number(0.0)
+        rules["observation"] = check.choice(*OBSERVATIONS)
         return rules
+
+    def define_spaces(self) -> None:
+        super().define_spaces()
+        if self.config["observation"] == "single":  # both networks' subset is the same: all 26 indicators
+            self.observation_type = SingleIndicatorObservation(self, self.networks[0])
+            self.observation_space = self.observation_type.space()
 
     def _reset(self) -> None:
         super()._reset()

@@ -124,6 +124,21 @@ class IndicatorObservation(ObservationType):
         }
 
 
+class SingleIndicatorObservation(ObservationType):
+    """``Box``: one indicator subset as the input of a single network that decides both increments (the flat
+    baseline learned by one PPO network, :mod:`hrl_highway.envs.driving_task`'s ``observation: single``)."""
+
+    def __init__(self, env: TwoLaneHighwayEnv, subset: str) -> None:
+        super().__init__(env)
+        self.index = SUBSETS[subset]
+
+    def space(self) -> spaces.Box:
+        return box(self.index, self.env.bounds_low, self.env.bounds_high, self.env.config["noise_scale"])
+
+    def observe(self) -> np.ndarray:
+        return network_input(self.env.noisy_indicators(), self.index)
+
+
 class TwoLaneHighwayEnv(AbstractEnv):
     """Base class of the scenarios on the paper's two-lane highway.
 

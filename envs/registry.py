@@ -27,6 +27,13 @@ ROLES: tuple[str, ...] = ("lateral", "longitudinal")
 #: the learner keys (:func:`hrl_highway.config` maps them to classes) and the master's selectable ones
 MANEUVER_LEARNER = "maneuver_a2c"
 MASTER_LEARNERS: tuple[str, ...] = ("maskable_a2c", "maskable_ppo")
+#: a learner of one network that decides both increments (SB3's ``PPO`` on ``MultiDiscrete([9, 9])``), the flat
+#: baseline's alternative to a network pair; its stage's env observes one ``Box`` (:data:`SINGLE_NETWORK_ENV_CONFIG`)
+SINGLE_NETWORK_LEARNER = "ppo"
+#: every learner key
+LEARNERS: tuple[str, ...] = (MANEUVER_LEARNER, SINGLE_NETWORK_LEARNER, *MASTER_LEARNERS)
+#: the env config a stage learned by :data:`SINGLE_NETWORK_LEARNER` fixes (``DrivingTask-v0``'s one-``Box`` input)
+SINGLE_NETWORK_ENV_CONFIG: Mapping[str, Any] = MappingProxyType({"observation": "single"})
 #: how a stage is evaluated: episodes of its own env (``maneuvers.csv``) or driving tasks (``tasks.csv``)
 MANEUVER_EVALUATION, TASK_EVALUATION = "maneuver", "task"
 
@@ -82,6 +89,13 @@ class Stage:
         """Whether a profile may choose the learner (key ``learner``)."""
         return len(self.learners) > 1
 
+    def fixed_env_config(self, learner: str) -> Mapping[str, Any]:
+        """The env config the stage fixes when ``learner`` learns it (:attr:`env_config`, and a single network's
+        one-``Box`` input)."""
+        if learner == SINGLE_NETWORK_LEARNER:
+            return _frozen({**self.env_config, **SINGLE_NETWORK_ENV_CONFIG})
+        return self.env_config
+
     @property
     def changes_lane(self) -> bool:
         """Whether it is a lane change (into :attr:`lane`, then handing over to :attr:`handover`)."""
@@ -133,8 +147,8 @@ STAGES: dict[str, Stage] = _stages(
     Stage("master", "hrl_highway/ManeuverSelection-v0", ("master", "master"), prerequisites=MANEUVER_STAGES,
           learners=MASTER_LEARNERS, option_policy=True, evaluation=TASK_EVALUATION, kind="master",
           label="H-RL (master)"),
-    Stage("flat", "hrl_highway/DrivingTask-v0", ("master", "master"), evaluation=TASK_EVALUATION, kind="flat",
-          label="flat"),
+    Stage("flat", "hrl_highway/DrivingTask-v0", ("master", "master"), learners=(MANEUVER_LEARNER, SINGLE_NETWORK_LEARNER),
+          evaluation=TASK_EVALUATION, kind="flat", label="flat"),
 )
 
 

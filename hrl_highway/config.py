@@ -47,13 +47,14 @@ from hrl_highway.run_folder import display_path
 STAGES: Mapping[str, tuple[str, ...]] = registry.Derived(
     lambda: {name: stage.prerequisites for name, stage in registry.STAGES.items()})
 MASTER_LEARNERS = registry.MASTER_LEARNERS
+LEARNERS = registry.LEARNERS
 VEC_ENVS = ("multi", "batched", "subproc", "dummy")
 #: Stage keys with their rules; ``env_config`` and ``hyperparams`` are checked separately.
 STAGE_RULES: dict[str, check.Rule] = {
     "total_timesteps": check.integer(1),
     "n_envs": check.integer(1),
     "vec_env": check.choice(*VEC_ENVS),
-    "learner": check.choice(*MASTER_LEARNERS),
+    "learner": check.choice(*LEARNERS),
     "checkpoint_freq": check.integer(1),
     "eval_episodes": check.integer(1),
     "select_freq": check.integer(0),
@@ -66,12 +67,37 @@ STAGE_RULES: dict[str, check.Rule] = {
 TOP_RULES: dict[str, check.Rule] = {"seed": check.integer(0), "base": check.anything(), "stages": check.anything()}
 
 _POSITIVE = check.number(0, strict_minimum=True)
+#: a learning rate written ``lin_<rate>`` decays linearly from ``<rate>`` to 0 over the stage's budget
+#: (:class:`~hrl_highway.agents.schedules.LinearToZero`), as rl-baselines3-zoo writes it
+LINEAR_SCHEDULE_PREFIX = "lin_"
+
+
+def linear_schedule_start(value: Any) -> float | None:
+    """The start of a ``lin_<rate>`` schedule, or ``None`` for anything else (a constant rate)."""
+    if not isinstance(value, str) or not value.startswith(LINEAR_SCHEDULE_PREFIX):
+        return None
+    try:
+        start = float(value[len(LINEAR_SCHEDULE_PREFIX):])
+    except ValueError:
+        return None
+    return start if check.is_finite_number(start) and start > 0 else None
+
+
+def _rate(key: str, value: Any) -> None:
+    if isinstance(value, str):
+        if linear_schedule_start(value) is None:
+            raise check.RuleError(key, value, f"a finite number > 0, or '{LINEAR_SCHEDULE_PREFIX}<rate>' with a "
+                                              f"rate > 0 (decayed linearly to 0 over the stage), e.g. lin_3.0e-4")
+        return
+    _POSITIVE(key, value)
+
+
 #: Rules of the learners' constructor arguments, by name: one table for every stage and learner
 #: (``ManeuverA2C``, ``SemiMDPMaskableA2C``, ``MaskablePPO``, and the ``A2C`` arguments of ``lateral_kwargs`` /
 #: ``longitudinal_kwargs``). Schedules and classes cannot be written in YAML, so only plain values are allowed.
 #: A constructor argument missing here is checked against the type of its default (see :func:`_like_default`).
 HYPERPARAM_RULES: dict[str, check.Rule] = {
-    "learning_rate": _POSITIVE,
+    "learning_rate": _rate,
     "n_steps": check.integer(1),
     "batch_size": check.integer(1),  # MaskablePPO's minibatch
     "n_epochs": check.integer(1),
@@ -306,7 +332,8 @@ def _short(value: Any, limit: int = 80) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _learner_class(learner: str) -> type:
+def learner_class(learner: str) -> type:
+    """The class of a learner key (:data:`LEARNERS`)."""
     # deferred: torch and SB3 only when a profile's hyperparameters are checked, not on import (curves, the report)
     from hrl_highway.agents import ManeuverA2C
     from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
@@ -315,6 +342,10 @@ def _learner_class(learner: str) -> type:
         return ManeuverA2C
     if learner == "maskable_a2c":
         return SemiMDPMaskableA2C
+    if learner == "ppo":
+        from stable_baselines3 import PPO
+
+        return PPO
     from sb3_contrib import MaskablePPO
 
     return MaskablePPO
@@ -326,14 +357,14 @@ def _constructor_parameters(cls: type, excluded: frozenset[str] = _NOT_HYPERPARA
 
 def _learner_parameters(learner: str) -> dict[str, inspect.Parameter]:
     """The constructor arguments a profile may set for ``learner`` (a stage's in :mod:`hrl_highway.envs.registry`)."""
-    return _constructor_parameters(_learner_class(learner))
+    return _constructor_parameters(learner_class(learner))
 
 
 def _per_learner_parameters() -> dict[str, inspect.Parameter]:
     """The ``A2C`` arguments allowed in ``lateral_kwargs`` / ``longitudinal_kwargs`` of ``ManeuverA2C``."""
     from stable_baselines3 import A2C
 
-    from hrl_highway.agents import ManeuverA2C  # deferred as in _learner_class
+    from hrl_highway.agents import ManeuverA2C  # deferred as in learner_class
 
     return _constructor_parameters(A2C, _NOT_HYPERPARAMS | _NOT_PER_LEARNER | set(ManeuverA2C.common_learner_args))
 
@@ -530,11 +561,12 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
         entry = registry.STAGES[name]
         env_id, learner = entry.env_id, entry.learner
         if "learner" in section:
-            if not entry.learner_selectable:
-                raise ValueError(f"{key_path}.learner: only the master's learner is selectable")
+            if section["learner"] not in entry.learners:
+                raise ValueError(f"{key_path}.learner: got {section['learner']!r}, allowed for this stage: "
+                                 f"{' | '.join(map(repr, entry.learners))}")
             learner = section["learner"]
         env_config = _mapping_or_empty(section, "env_config")
-        for key, fixed in entry.env_config.items():
+        for key, fixed in entry.fixed_env_config(learner).items():
             if env_config.setdefault(key, fixed) != fixed:
                 raise ValueError(f"{key_path}.env_config.{key}: got {env_config[key]!r}, allowed: {fixed!r}")
         hyperparams = _mapping_or_empty(section, "hyperparams")

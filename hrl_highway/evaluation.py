@@ -72,6 +72,7 @@ from hrl_highway.run_folder import (
     git_revision,
     load_master,
     load_pair,
+    load_stage_policy,
     missing_stages,
     recorded_env_config,
     write_atomic,
@@ -451,7 +452,7 @@ def _task_env_and_actor(run_dir: str, policy: str, protocol: str, noise_scale: f
         config.update(overrides)
         config["noise_scale"] = noise_scale
         if task_policy.master is None:
-            actor = policy_actor(load_pair(folder, task_policy.stage))
+            actor = policy_actor(load_stage_policy(folder, task_policy.stage))
         else:
             config["maneuver_policies"] = str(folder)
             if mask is not None:

@@ -49,9 +49,17 @@ from tqdm.auto import tqdm
 from hrl_highway.agents import ManeuverA2C, NumpyPolicy
 from hrl_highway.agents.maneuver_a2c import paper_policy_kwargs
 from hrl_highway.agents.policy_store import ManeuverNetworks
-from hrl_highway.agents.semi_mdp import SemiMDPMaskableA2C
+from hrl_highway.agents.schedules import LinearToZero
 from hrl_highway.agents.vec_env import make_maneuver_vec_env
-from hrl_highway.config import STAGES, PipelineConfig, StageConfig, learner_defaults, load_config
+from hrl_highway.config import (
+    STAGES,
+    PipelineConfig,
+    StageConfig,
+    learner_class,
+    learner_defaults,
+    linear_schedule_start,
+    load_config,
+)
 from hrl_highway.envs import registry
 from hrl_highway.evaluation import (
     masked_model_actor,
@@ -71,6 +79,7 @@ from hrl_highway.run_folder import (
     git_revision,
     is_done,
     load_stage_policy,
+    model_file,
     read_json,
     replace_folder,
     save_model,
@@ -255,8 +264,10 @@ class BestModelSelection(PeriodicCallback):
                 return entry
         if isinstance(self.model, ManeuverA2C):
             actor = policy_actor(ManeuverNetworks(*(NumpyPolicy.from_model(self.model.learners[r]) for r in ROLES)))
-        else:
+        elif self.stage.entry.option_policy:
             actor = masked_model_actor(NumpyPolicy.from_model(self.model))
+        else:  # one network deciding both increments
+            actor = policy_actor(NumpyPolicy.from_model(self.model))
         config = stage_env_config(self.stage, self.run_dir, evaluation=True)
         records = run_episodes(self.stage.env_id, config, actor, self.episodes, seed=20_000 + self.seed)
         entry = {"step": step, "weights": weights, **canonical_statistics(summarize(records))}
@@ -365,9 +376,22 @@ def learner_kwargs(stage: StageConfig) -> dict[str, Any]:
     """The constructor arguments the pipeline gives a new learner of the stage besides env, seed and logging: the
     profile's ``hyperparams``, and the paper's network (:func:`~hrl_highway.agents.maneuver_a2c.paper_policy_kwargs`)
     where the profile does not name ``policy_kwargs`` (``ManeuverA2C``'s own default; the masters' would be SB3's)."""
-    hyperparams = dict(stage.hyperparams)
+    hyperparams = _with_schedules(stage.hyperparams)
     hyperparams.setdefault("policy_kwargs", paper_policy_kwargs())
     return hyperparams
+
+
+def _with_schedules(arguments: dict[str, Any]) -> dict[str, Any]:
+    """``arguments`` with every ``lin_<rate>`` learning rate (:data:`~hrl_highway.config.LINEAR_SCHEDULE_PREFIX`) as
+    :class:`~hrl_highway.agents.schedules.LinearToZero` from the rate (the per-learner ``*_kwargs`` of a pair too)."""
+    resolved = {}
+    for key, value in arguments.items():
+        if isinstance(value, dict):
+            value = _with_schedules(value)
+        elif key == "learning_rate" and linear_schedule_start(value) is not None:
+            value = LinearToZero(linear_schedule_start(value))
+        resolved[key] = value
+    return resolved
 
 
 def stage_callbacks(stage: StageConfig, pipeline: PipelineConfig) -> list[BaseCallback]:
@@ -400,20 +424,10 @@ def build_model(stage: StageConfig, run_dir: Path, seed: int, resume_from: Path 
     torch.set_num_threads(1)
     venv = make_maneuver_vec_env(stage.env_id, n_envs=stage.n_envs, vec_env=stage.vec_env, env_kwargs=env_kwargs,
                                  seed=seed)
-    learner_class = master_class(stage.learner)
+    cls = learner_class(stage.learner)
     if resume_from is not None:
-        return learner_class.load(resume_from / "master.zip", env=venv, tensorboard_log=tensorboard)
-    return learner_class("MlpPolicy", venv, tensorboard_log=tensorboard, seed=seed, **learner_kwargs(stage))
-
-
-def master_class(learner: str):
-    """The class of the master learner named in a profile."""
-    if learner == "maskable_ppo":
-        from sb3_contrib import MaskablePPO
-
-        return MaskablePPO
-
-    return SemiMDPMaskableA2C
+        return cls.load(resume_from / model_file(stage.entry), env=venv, tensorboard_log=tensorboard)
+    return cls("MlpPolicy", venv, tensorboard_log=tensorboard, seed=seed, **learner_kwargs(stage))
 
 
 def evaluate_stage(stage: StageConfig, run_dir: Path, seed: int) -> dict[str, float]:

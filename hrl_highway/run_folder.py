@@ -12,8 +12,9 @@ temporary names that the next writer recognises and removes:
 
 It also holds what a run folder records about its origin (:func:`git_revision`), for training and evaluation alike,
 and everything about a stage's folder: ``done.json`` (:func:`is_done`), the checkpoints (:func:`checkpoints`), the
-models (:func:`save_model`; one loader per artifact: :func:`load_pair` for a pair of networks, :func:`load_master`
-for ``master.zip``, :func:`load_stage_policy` for either), the recorded env config (:func:`recorded_env_config`)
+models (:func:`save_model`; one loader per artifact: :func:`load_pair` for a pair of networks, :func:`load_single`
+for one network deciding both increments, :func:`load_master` for ``master.zip``, :func:`load_stage_policy` for the
+stage's), the recorded env config (:func:`recorded_env_config`)
 and what a stage's folder must hold (:func:`missing_stages`).
 """
 
@@ -32,7 +33,12 @@ from typing import Any
 import yaml
 
 from hrl_highway.agents.numpy_policy import NumpyPolicy
-from hrl_highway.agents.policy_store import ManeuverNetworks, load_network
+from hrl_highway.agents.policy_store import (
+    SINGLE_NETWORK,
+    ManeuverNetworks,
+    load_network,
+    load_single_network,
+)
 from hrl_highway.envs import registry
 from hrl_highway.envs.indicators import SUBSETS
 
@@ -237,7 +243,7 @@ def git_revision() -> str:
 
 # ---------------------------------------------------------------------- stage folders
 # A finished stage's folder holds its models (``lateral.zip``/``.npz`` and ``longitudinal.zip``/``.npz``, or
-# ``master.zip``), ``config.yaml`` (its resolved settings) and, written last, ``done.json``; its checkpoints are
+# ``policy.zip``/``.npz`` for one network, or ``master.zip``), ``config.yaml`` (its resolved settings) and, written last, ``done.json``; its checkpoints are
 # ``checkpoints/step_<n>``. These are the only readers and the one writer of those files.
 DONE = "done.json"
 
@@ -261,7 +267,9 @@ def checkpoints(folder: Path) -> list[Path]:
 
 
 def save_model(model, folder: Path) -> None:
-    """Save a stage's model into ``folder``: the pair (plus ``.npz`` exports) or ``master.zip``."""
+    """Save a stage's model into ``folder``: the pair (plus ``.npz`` exports), ``master.zip`` for a model choosing
+    maneuvers (a ``Discrete`` action), or ``policy.zip`` (plus ``policy.npz``) for one network deciding both
+    increments (a ``MultiDiscrete`` action)."""
     folder.mkdir(parents=True, exist_ok=True)
     if hasattr(model, "learners"):  # a ManeuverA2C pair (duck-typed: this module imports no learner)
         model.save(folder)
@@ -269,10 +277,26 @@ def save_model(model, folder: Path) -> None:
             tmp = temporary_name(folder / role, ".npz")
             NumpyPolicy.from_model(model.learners[role]).save_npz(tmp)
             os.replace(tmp, folder / f"{role}.npz")
-    else:
-        tmp = temporary_name(folder / "master", ".zip")
-        model.save(tmp)
-        os.replace(tmp, folder / "master.zip")
+        return
+    single = len(getattr(model.action_space, "nvec", ())) == len(registry.ROLES)
+    name = SINGLE_NETWORK if single else MASTER_FILE.removesuffix(".zip")
+    tmp = temporary_name(folder / name, ".zip")
+    model.save(tmp)
+    os.replace(tmp, folder / f"{name}.zip")
+    if single:
+        tmp = temporary_name(folder / name, ".npz")
+        NumpyPolicy.from_model(model).save_npz(tmp)
+        os.replace(tmp, folder / f"{name}.npz")
+
+
+#: the file of a model choosing maneuvers (the master)
+MASTER_FILE = "master.zip"
+
+
+def model_file(stage: registry.Stage) -> str:
+    """The SB3 file a stage's single model is saved in and resumed from: ``master.zip`` for the options policy,
+    ``policy.zip`` for one network deciding both increments (a pair is two files: ``ManeuverA2C.load``'s folder)."""
+    return MASTER_FILE if stage.option_policy else f"{SINGLE_NETWORK}.zip"
 
 
 def recorded_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
@@ -285,10 +309,16 @@ def recorded_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
     return {**(section.get("env_config") or {}), **(section.get("eval_env_config") or {})}
 
 
-def stage_files(stage: str) -> tuple[tuple[str, ...], ...]:
-    """Alternatives of files each model of a stage needs (any one of a tuple will do)."""
-    if registry.STAGES[stage].option_policy:
-        return (("master.zip",),)
+def stage_files(stage: str, learner: str | None = None) -> tuple[tuple[str, ...], ...]:
+    """Alternatives of files each model of a stage needs (any one of a tuple will do).
+
+    :param learner: the learner that trained it (``None``: the registry's default for the stage)
+    """
+    entry = registry.STAGES[stage]
+    if entry.option_policy:
+        return ((MASTER_FILE,),)
+    if (learner or entry.learner) == registry.SINGLE_NETWORK_LEARNER:
+        return ((f"{SINGLE_NETWORK}.npz", f"{SINGLE_NETWORK}.zip"),)
     return tuple((f"{role}.npz", f"{role}.zip") for role in registry.ROLES)
 
 
@@ -299,19 +329,21 @@ def missing_stages(run_dir: Path, stages: Iterable[str]) -> list[tuple[str, str]
         if not (run_dir / stage).is_dir():
             missing.append((stage, f"the folder {run_dir / stage}"))
             continue
-        for alternatives in stage_files(stage):
+        for alternatives in stage_files(stage, stage_learner(run_dir, stage)):
             if not any((run_dir / stage / name).is_file() for name in alternatives):
                 missing.append((stage, " or ".join(str(run_dir / stage / name) for name in alternatives)))
                 break
     return missing
 
 
-def master_learner(folder: Path) -> str:
-    """The master learner recorded in a stage folder's ``config.yaml`` (default ``maskable_a2c``)."""
-    config = folder / "config.yaml"
+def stage_learner(run_dir: Path, stage: str) -> str:
+    """The learner recorded in a stage folder's ``config.yaml``; without one, or for a folder written before the
+    record had it, the registry's default for the stage (``maskable_a2c`` for the master: its only learner then)."""
+    config = Path(run_dir) / stage / "config.yaml"
+    default = registry.STAGES[stage].learner
     if not config.is_file():
-        return "maskable_a2c"
-    return yaml.safe_load(config.read_text()).get("stage", {}).get("learner", "maskable_a2c")
+        return default
+    return ((yaml.safe_load(config.read_text()) or {}).get("stage") or {}).get("learner", default)
 
 
 def load_pair(run_dir: Path, stage: str):
@@ -325,7 +357,7 @@ def load_master(run_dir: Path):
     """The master's policy network as a :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` (masked argmax =
     ``predict(deterministic=True, action_masks=...)`` of the saved model), checked against the options env (``ValueError`` naming the file otherwise, as :func:`load_network`)."""
     master = registry.option_stage()
-    path = run_dir / master.name / "master.zip"
+    path = run_dir / master.name / MASTER_FILE
     policy = NumpyPolicy.from_zip(path)
     size, actions = len(SUBSETS[master.networks[0]]), len(registry.MANEUVERS)
     if tuple(policy.obs_shape) != (size,) or list(policy.nvec) != [actions]:
@@ -334,9 +366,19 @@ def load_master(run_dir: Path):
     return policy
 
 
+def load_single(run_dir: Path, stage: str):
+    """A stage's one network deciding both increments (``policy.npz`` / ``.zip``) as a
+    :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy`, observation -> ``[steer, accel]``, by
+    :func:`~hrl_highway.agents.policy_store.load_single_network` (spaces checked against the stage's env)."""
+    return load_single_network(run_dir, stage)[0]
+
+
 def load_stage_policy(run_dir: Path, stage: str):
     """A finished stage's deterministic policy, as evaluation drives it: the master's network
-    (:func:`load_master`) or the stage's two networks (:func:`load_pair`)."""
+    (:func:`load_master`), the stage's one network (:func:`load_single`, when :func:`stage_learner` learned one) or
+    its two networks (:func:`load_pair`)."""
     if registry.STAGES[stage].option_policy:
         return load_master(run_dir)
+    if stage_learner(run_dir, stage) == registry.SINGLE_NETWORK_LEARNER:
+        return load_single(run_dir, stage)
     return load_pair(run_dir, stage)

@@ -8,7 +8,9 @@ measured on the rounded weights). Each maneuver network stays a plain SB3
 ``A2C`` zip (``A2C.load``), with a ``.npz`` export of its actor beside it that the envs load without
 torch, and the master a ``master.zip`` that loads with ``MaskableA2C.load`` (a master trained with
 ``MaskablePPO`` is shipped as a ``MaskableA2C`` file holding the same policy network: both algorithms
-use sb3-contrib's ``MaskableActorCriticPolicy``, and inference needs nothing else). Each stage folder also
+use sb3-contrib's ``MaskableActorCriticPolicy``, and inference needs nothing else). A stage learned as one network
+(the flat baseline with ``PPO``) stays a ``PPO`` zip, ``policy.zip``, with its ``policy.npz`` beside it. Each stage
+folder also
 keeps the run's ``config.yaml``, ``evaluation.json`` and ``done.json``.
 """
 
@@ -24,10 +26,9 @@ from stable_baselines3 import A2C
 
 from hrl_highway.agents.maskable_a2c import MaskableA2C
 from hrl_highway.agents.numpy_policy import NumpyPolicy
-from hrl_highway.config import STAGES
+from hrl_highway.config import STAGES, learner_class
 from hrl_highway.envs import registry
-from hrl_highway.pipeline import master_class
-from hrl_highway.run_folder import DONE, master_learner
+from hrl_highway.run_folder import DONE, MASTER_FILE, model_file, stage_learner
 
 
 def pretrained_dir() -> Path:
@@ -83,11 +84,17 @@ def export_run(run_dir: Path, destination: Path | None = None) -> Path:
     for stage in STAGES:
         source, target = run_dir / stage, staging / stage
         target.mkdir(parents=True)
-        if registry.STAGES[stage].option_policy:
-            cls = master_class(master_learner(source))
-            model = as_maskable_a2c(cls.load(source / "master.zip", device="cpu"))
+        entry, learner = registry.STAGES[stage], stage_learner(run_dir, stage)
+        if entry.option_policy:
+            model = as_maskable_a2c(learner_class(learner).load(source / MASTER_FILE, device="cpu"))
             _for_shipping(model)
-            model.save(target / "master.zip")
+            model.save(target / MASTER_FILE)
+        elif learner == registry.SINGLE_NETWORK_LEARNER:
+            name = model_file(entry)
+            model = learner_class(learner).load(source / name, device="cpu")
+            _for_shipping(model)
+            model.save(target / name)
+            NumpyPolicy.from_model(model).save_npz(target / name.replace(".zip", ".npz"), storage_dtype=np.float16)
         else:
             for role in registry.ROLES:
                 model = A2C.load(source / f"{role}.zip", device="cpu")

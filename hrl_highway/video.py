@@ -432,7 +432,7 @@ def build_episode(policy: str, run_dir: Path | None, protocol: str = "paper") ->
         return env_id, config, masked_model_actor(load_stage_policy(run_dir, task.stage)), title
     if entry.changes_lane:
         config["handover_policy"] = load_pair(run_dir, entry.handover)
-    return env_id, config, policy_actor(load_pair(run_dir, main_stage)), title
+    return env_id, config, policy_actor(load_stage_policy(run_dir, main_stage)), title
 
 
 def make_videos(policy: str = "hrl", run_dir: Path | None = None, stand_ins: bool = False, episodes: int = 2,

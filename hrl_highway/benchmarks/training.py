@@ -35,10 +35,10 @@ from hrl_highway.agents.maneuver_a2c import ManeuverA2C, paper_policy_kwargs
 from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.agents.vec_env import VEC_ENV_LAYOUTS, make_maneuver_vec_env
 from hrl_highway.benchmarks.simulation import BENCH_STAGES, stage_env
-from hrl_highway.config import load_config
+from hrl_highway.config import learner_class, load_config
 from hrl_highway.envs import registry
 from hrl_highway.envs.road import LANE_NAMES, LEFT
-from hrl_highway.pipeline import learner_kwargs, master_class
+from hrl_highway.pipeline import learner_kwargs
 from hrl_highway.tables import markdown_table
 
 #: the stages whose training ``bench-train`` measures by default
@@ -203,7 +203,7 @@ def training_throughput(stage_name: str, layout: str, total_timesteps: int, warm
             plain = A2C("MultiInputPolicy", venv, learning_rate=1e-4, n_steps=10, gamma=0.99, gae_lambda=1.0,
                         ent_coef=0.01, policy_kwargs=paper_policy_kwargs(), seed=seed)
         else:
-            learner = master_class(stage.learner)("MlpPolicy", venv, seed=seed, **learner_kwargs(stage))
+            learner = learner_class(stage.learner)("MlpPolicy", venv, seed=seed, **learner_kwargs(stage))
             plain = A2C("MlpPolicy", venv, learning_rate=1e-4, n_steps=10, gamma=0.99, gae_lambda=1.0, ent_coef=0.01,
                         policy_kwargs=paper_policy_kwargs(), seed=seed)
         learner_fps = _timed_learn(learner, total_timesteps, warmup_timesteps)

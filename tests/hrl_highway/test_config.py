@@ -68,7 +68,14 @@ def test_base_profile_is_deep_merged(tmp_path):
          r"stages\.master\.eval_env_config.*destination_approach"),
         ({"master": {"total_timesteps": 10, "eval_env_config": {"bogus": 1}}}, r"stages\.master\.eval_env_config.*bogus"),
         ({"flat": {"total_timesteps": 10, "eval_env_config": [1]}}, r"stages\.flat.*eval_env_config.*mapping"),
-        ({"flat": {"total_timesteps": 10, "learner": "maskable_ppo"}}, r"only the master's learner"),
+        ({"flat": {"total_timesteps": 10, "learner": "maskable_ppo"}},
+         r"stages\.flat\.learner: got 'maskable_ppo', allowed for this stage: 'maneuver_a2c' \| 'ppo'"),
+        ({"lane_keeping_left": {"total_timesteps": 10, "learner": "ppo"}}, r"allowed for this stage: 'maneuver_a2c'$"),
+        ({"flat": {"total_timesteps": 10, "learner": "ppo", "env_config": {"observation": "pair"}}},
+         r"stages\.flat\.env_config\.observation: got 'pair', allowed: 'single'"),
+        ({"flat": {"total_timesteps": 10, "hyperparams": {"learning_rate": "lin_fast"}}},
+         r"hyperparams\.learning_rate: got 'lin_fast', allowed: a finite number > 0, or 'lin_<rate>'"),
+        ({"flat": {"total_timesteps": 10, "hyperparams": {"learning_rate": "lin_-1.0"}}}, r"learning_rate.*lin_<rate>"),
         ({"master": {"total_timesteps": 10, "learner": "dqn"}}, r"learner.*maskable_a2c"),
         ({"takeover": {"total_timesteps": 10}}, r"unknown stage.*takeover"),
     ],
@@ -156,7 +163,7 @@ def test_bad_hyperparameters_fail_at_load_naming_file_key_value_and_what_is_allo
 def test_learning_rate_written_as_yaml_string_gets_a_hint(tmp_path):
     path = tmp_path / "profile.yaml"
     path.write_text("base: paper\nstages:\n  flat: {total_timesteps: 10, hyperparams: {learning_rate: 1e-4}}\n")
-    with pytest.raises(ValueError, match=r"learning_rate: got '1e-4', allowed: a finite number > 0 .*1\.0e-4"):
+    with pytest.raises(ValueError, match=r"learning_rate: got '1e-4', allowed: a finite number > 0.*YAML reads 1e-4 as a string.*1\.0e-4"):
         load_config(path)
 
 
