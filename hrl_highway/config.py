@@ -140,9 +140,10 @@ class StageConfig:
 
     :param name: stage name (a key of :data:`STAGES`)
     :param env_id: gymnasium id of the stage's env
-    :param learner: ``"maneuver_a2c"`` for maneuvers and the flat baseline; for the master
-        ``"maskable_a2c"`` (semi-MDP :class:`~hrl_highway.agents.semi_mdp.SemiMDPMaskableA2C`) or
-        ``"maskable_ppo"`` (sb3-contrib's ``MaskablePPO``, which discounts per decision)
+    :param learner: ``"maneuver_a2c"`` for maneuvers and the flat baseline as a network pair, ``"ppo"`` for the
+        flat baseline as one network (SB3's ``PPO``); for the master ``"maskable_a2c"`` (semi-MDP
+        :class:`~hrl_highway.agents.semi_mdp.SemiMDPMaskableA2C`) or ``"maskable_ppo"`` (sb3-contrib's
+        ``MaskablePPO``, which discounts per decision)
     :param total_timesteps: training budget [env steps, all envs together; master steps for the master]
     :param n_envs: parallel envs (the paper's parallel learners)
     :param vec_env: vector-env layout

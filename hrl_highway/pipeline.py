@@ -16,7 +16,8 @@ frozen maneuvers, and the flat baseline; each stage then gets a short evaluation
 - with model selection (``select_freq``), ``selection.json`` (every evaluation: step, weights' digest,
   statistics, named as in TensorBoard: :func:`~hrl_highway.stage_logs.canonical_statistics`) and ``best/``;
 - the final models — ``lateral.zip`` and ``longitudinal.zip`` (plain SB3 ``A2C``) with ``.npz``
-  exports for torch-free inference, or ``master.zip`` — and ``evaluation.json``;
+  exports for torch-free inference, ``policy.zip`` (SB3 ``PPO``, one network deciding both increments) with
+  ``policy.npz``, or ``master.zip`` — and ``evaluation.json``;
 - ``done.json``, written last: a stage with it is finished and skipped unless forced.
 
 A stage interrupted (Ctrl-C, ``kill -9``) resumes from its last complete checkpoint, with the model

@@ -6,15 +6,16 @@ tensorboard``). Keys per stage:
 - every stage: SB3's ``time/`` keys, ``rollout/ep_rew_mean`` and ``rollout/ep_len_mean`` (the env's scalar
   return and length per episode; for the master per task, the return of its decisions: scaled, and discounted
   within each option), and ``hparams`` (TensorBoard's HParams tab: :class:`StageHyperparameters`);
-- the maneuvers and the flat baseline (:class:`~hrl_highway.agents.maneuver_a2c.ManeuverA2C`): per network
+- the maneuvers and a flat baseline learned as a pair (:class:`~hrl_highway.agents.maneuver_a2c.ManeuverA2C`): per network
   role ``lateral/train/<key>`` and ``longitudinal/train/<key>`` (each A2C's losses, entropy, explained variance
   and learning rate) and ``<role>/ep_rew_mean``; the driving statistics of
   :class:`~hrl_highway.agents.maneuver_a2c.ManeuverEpisodeStatistics`: ``rollout/crash_rate``,
   ``rollout/lane_departure_rate``, ``rollout/collision_<kind>_rate`` (``rear_end``, ``hit_from_behind``,
   ``side``), ``rollout/mean_speed_kmh`` and, for the lane changes, ``rollout/lane_change_success_rate`` and
   ``rollout/courteous_lane_change_success_rate``;
-- the master: its learner's SB3 ``train/`` keys (``policy_loss``, ``value_loss``, ``entropy_loss``,
-  ``explained_variance``, ``learning_rate``; ``MaskablePPO`` adds ``approx_kl``, ``clip_fraction``, ...) and the
+- the master, and a flat baseline learned as one network (``PPO``): its learner's SB3 ``train/`` keys
+  (``policy_loss``, ``value_loss``, ``entropy_loss``, ``explained_variance``, ``learning_rate``; PPO adds
+  ``approx_kl``, ``clip_fraction``, ...) and the
   same driving statistics, from the options env's infos by :class:`TaskStatisticsCallback`
   (``mean_speed_kmh`` from the speed at the end of each decision, weighted by its 40 Hz steps);
 - the driving tasks, master and flat (:data:`TASK_STAGES`): the task statistics of :class:`TaskStatistics`,

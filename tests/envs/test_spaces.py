@@ -49,3 +49,27 @@ def test_random_rollouts_stay_inside_the_observation_space(env_id, noise_scale):
             episodes += 1
             obs, _ = env.reset()
     assert episodes > 3  # random driving ends episodes: the bounds were checked across resets
+
+
+def test_the_driving_tasks_single_observation_is_the_pairs_input_in_one_box():
+    """``observation: single`` (one network deciding both increments) sees exactly what either network of the pair
+    sees, step by step, with the same space; the default stays the pair's Dict."""
+    single = gym.make(DRIVING_TASK, config={"observation": "single"})
+    pair = gym.make(DRIVING_TASK)
+    assert isinstance(pair.observation_space, gym.spaces.Dict)
+    assert single.observation_space == pair.observation_space["lateral"] == pair.observation_space["longitudinal"]
+    sb3_check_env(single, warn=False)
+    obs_single, _ = single.reset(seed=11)
+    obs_pair, _ = pair.reset(seed=11)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        np.testing.assert_array_equal(obs_single, obs_pair["lateral"])
+        assert obs_single in single.observation_space
+        action = rng.integers(0, 9, size=2)
+        obs_single, r_single, term_single, trunc_single, _ = single.step(action)
+        obs_pair, r_pair, term_pair, trunc_pair, _ = pair.step(action)
+        assert (r_single, term_single, trunc_single) == (r_pair, term_pair, trunc_pair)
+        if term_single or trunc_single:
+            break
+    with pytest.raises(ValueError, match=r"config key 'observation'.*'pair' \| 'single'"):
+        gym.make(DRIVING_TASK, config={"observation": "box"})

@@ -17,6 +17,7 @@ import pytest
 import torch as th
 import yaml
 from stable_baselines3 import A2C
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.save_util import load_from_zip_file
 
 import hrl_highway
@@ -328,6 +329,91 @@ def test_maskable_ppo_is_selectable_as_the_master_learner(smoke_run, tmp_path):
               for m in (shipped, model)]
     np.testing.assert_allclose(logits[0], logits[1], rtol=1e-6)
     np.testing.assert_allclose(logits[0], trained_logits, atol=1e-2)
+
+
+def test_ppo_is_selectable_as_the_flat_learner_of_one_network(smoke_run, tmp_path):
+    from stable_baselines3 import PPO
+
+    from hrl_highway.agents.policy_store import load_single_network
+    from hrl_highway.run_folder import load_stage_policy, missing_stages, recorded_env_config
+
+    run_dir = tmp_path / "runs"
+    profile = tmp_path / "ppo.yaml"
+    profile.write_text(yaml.safe_dump({"base": "smoke", "stages": {"flat": {
+        "learner": "ppo", "select_freq": 128, "select_episodes": 1,
+        "hyperparams": {"n_steps": 32, "batch_size": 32, "n_epochs": 1, "learning_rate": "lin_3.0e-4"}}}}))
+    assert main(["train", "flat", "--profile", str(profile), "--run-dir", str(run_dir), "--no-progress"]) == 0
+    folder = run_dir / "flat"
+    assert not (folder / "lateral.zip").exists() and missing_stages(run_dir, ["flat"]) == []
+    model = PPO.load(folder / "policy.zip", device="cpu")
+    done = json.loads((folder / "done.json").read_text())
+    selection = selection_of(folder)
+    # rollouts of 2 envs x 32 steps: evaluations at the first rollout start past 128 and 256, and the final model
+    assert [entry["step"] for entry in selection["history"]] == [128, 256, 320]
+    assert done["selected_step"] == selection["best"]["step"] == model.num_timesteps
+    assert weights_digest(model) == done["weights"] == selection["best"]["weights"]
+    assert model.lr_schedule(1.0) == pytest.approx(3e-4) and model.lr_schedule(0.25) == pytest.approx(0.75e-4)
+    stage = yaml.safe_load((folder / "config.yaml").read_text())["stage"]
+    assert stage["learner"] == "ppo" and stage["env_config"]["observation"] == "single"
+    scalars, hparams, metrics = stage_tensorboard(folder)
+    expected = {"train/approx_kl", "train/learning_rate"} | DRIVING_KEYS | TASK_KEYS | EVAL_KEYS
+    assert expected <= set(scalars) and set(metrics) <= set(scalars)
+    assert hparams["learner"] == "ppo" and hparams["hyperparams.learning_rate"] == "LinearToZero(0.0003)"
+    # evaluation and videos drive the torch-free export, which acts as the SB3 model on the recorded env
+    policy = load_stage_policy(run_dir, "flat")
+    env = gym.make("hrl_highway/DrivingTask-v0", config=recorded_env_config(run_dir, "flat"))
+    obs, _ = env.reset(seed=3)
+    for _ in range(60):
+        action = policy(obs)
+        np.testing.assert_array_equal(action, model.predict(obs, deterministic=True)[0])
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            obs, _ = env.reset()
+    # shipped as a PPO file with its export beside it, both the trained weights rounded to float16
+    for name in STAGES:
+        if name != "flat":
+            shutil.copytree(smoke_run / name, run_dir / name)
+    shipped_dir = export_run(run_dir, tmp_path / "pretrained")
+    shipped = PPO.load(shipped_dir / "flat" / "policy.zip", device="cpu")
+    exported, path = load_single_network(shipped_dir, "flat")
+    assert path.name == "policy.npz"
+    rng = np.random.default_rng(0)
+    batch = rng.uniform(-1.0, 1.0, size=(64, 26)).astype(np.float32)
+    model.policy.half().float()
+    np.testing.assert_array_equal(shipped.predict(batch, deterministic=True)[0],
+                                  model.predict(batch, deterministic=True)[0])
+    np.testing.assert_array_equal(exported.predict(batch), model.predict(batch, deterministic=True)[0])
+
+
+def test_a_stage_resumed_from_a_checkpoint_keeps_the_learning_rate_schedule_of_its_whole_budget(tmp_path):
+    from hrl_highway.pipeline import build_model, save_checkpoint
+
+    stage = load_config("smoke", overrides=[
+        "flat.learner=ppo", "flat.hyperparams={n_steps: 32, batch_size: 32, n_epochs: 1, learning_rate: lin_1.0e-3}",
+    ]).stages["flat"]
+    model = build_model(stage, tmp_path, seed=0)
+    model.learn(128)
+    checkpoint = save_checkpoint(model, tmp_path / "checkpoints")
+    model.get_env().close()
+    resumed = build_model(stage, tmp_path, seed=0, resume_from=checkpoint)
+    assert resumed.num_timesteps == 128
+
+    class Rates(BaseCallback):  # the rate each update used, read at the next rollout's start
+        rates: list[tuple[int, float]] = []
+
+        def _on_rollout_start(self) -> None:
+            self.rates.append((self.num_timesteps, self.model.policy.optimizer.param_groups[0]["lr"]))
+
+        def _on_step(self) -> bool:
+            return True
+
+    resumed.learn(stage.total_timesteps - 128, callback=Rates(), reset_num_timesteps=False)  # as the pipeline resumes
+    resumed.get_env().close()
+    assert resumed._total_timesteps == stage.total_timesteps == 320
+    # each update's rate is 1e-3 times what is left of the stage's 320 steps (not of the 192 left after the resume)
+    assert [step for step, _ in Rates.rates[1:]] == [192, 256]
+    for step, rate in Rates.rates[1:]:
+        assert rate == pytest.approx(1e-3 * (1.0 - step / 320))
 
 
 def test_the_master_learns_with_one_torch_thread_even_in_a_process_of_its_own(smoke_run, tmp_path):

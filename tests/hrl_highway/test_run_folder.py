@@ -117,3 +117,36 @@ def test_committed_records_carry_no_path_of_the_machine_that_made_them():
     assert len(records) >= 13
     for path in records:
         assert not absolute.search(path.read_text()), path
+
+
+def test_a_single_network_stage_loads_its_policy_and_names_a_missing_or_misfit_file(tmp_path):
+    import numpy as np
+    import yaml
+
+    from hrl_highway.agents.numpy_policy import NumpyPolicy
+    from hrl_highway.run_folder import load_stage_policy, missing_stages
+
+    folder = tmp_path / "flat"
+    folder.mkdir()
+    (folder / "config.yaml").write_text(yaml.safe_dump({"stage": {"learner": "ppo"}}))
+    assert missing_stages(tmp_path, ["flat"]) == [("flat", f"{folder / 'policy.npz'} or {folder / 'policy.zip'}")]
+    with pytest.raises(FileNotFoundError, match=r"policy\.zip not found \(nor policy\.npz beside it\): the network "
+                                                r"of stage 'flat'"):
+        load_stage_policy(tmp_path, "flat")
+    rng = np.random.default_rng(0)
+
+    def network(n_out: int) -> NumpyPolicy:
+        weights = [rng.normal(size=(8, 26)), rng.normal(size=(n_out, 8))]
+        return NumpyPolicy(weights, [np.zeros(8), np.zeros(n_out)], "elu", nvec=[n_out] if n_out == 9 else [9, 9],
+                           obs_shape=(26,), discrete=n_out == 9)
+
+    network(9).save_npz(folder / "policy.npz")  # one increment only: a network of a pair
+    with pytest.raises(ValueError, match=r"policy\.npz: the network of stage 'flat' must take Box\(shape=\(26,\)\) and "
+                                         r"output MultiDiscrete\(\[9, 9\]\), but this model takes Box\(shape=\(26,\)\) "
+                                         r"and outputs Discrete\(9\)"):
+        load_stage_policy(tmp_path, "flat")
+    (folder / "policy.npz").unlink()
+    network(18).save_npz(folder / "policy.npz")
+    policy = load_stage_policy(tmp_path, "flat")
+    obs = rng.normal(size=26).astype(np.float32)
+    assert policy(obs).shape == (2,) and missing_stages(tmp_path, ["flat"]) == []
