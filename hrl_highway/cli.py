@@ -25,7 +25,8 @@ from hrl_highway.benchmarks.simulation import add_bench_env_parser
 from hrl_highway.benchmarks.training import add_bench_layouts_parser, add_bench_train_parser
 from hrl_highway.config import available_profiles, profiles_dir
 from hrl_highway.curves import add_curves_parser
-from hrl_highway.evaluation import add_eval_parser, add_noise_parser
+from hrl_highway.evaluation import add_eval_parser
+from hrl_highway.noise import add_noise_parser
 from hrl_highway.pipeline import add_train_parsers
 from hrl_highway.report import add_report_parser
 from hrl_highway.run_folder import display_path

@@ -1,34 +1,25 @@
 """Evaluation of trained policies: driving tasks under the paper's and a random protocol, maneuver episodes.
 
-Two levels, as in the paper's results:
+Two levels, as in the paper's results, each episode driven by :mod:`hrl_highway.episodes` (which says what is
+measured per task and per episode):
 
-- **driving tasks** (:func:`drive_task`): H-RL (the master over the frozen maneuvers on
-  ``ManeuverSelection-v0``) and the flat baseline (one SP-Net and one AP-Net on ``DrivingTask-v0``) drive
-  the same tasks — task ``i`` of a protocol has the seed ``seed + i`` for both, so both meet the same
-  start, destination and traffic. :data:`PROTOCOLS`: ``paper`` (start on the low-speed right lane at a
-  random speed, destination 800-1000 m ahead on the same lane) and ``random`` (random lanes, 500-1000 m).
-  Per task (:data:`TASK_COLUMNS`): destination reached, collision, driving time, mean speed, total task
-  reward (undiscounted, SPEC section 4), lane changes, share of time in the high-speed lane, and the lane
-  changes the master chose: attempts, timeouts (no completion within the options env's
-  ``lane_change_timeout``; the master drives on from the source lane) and failures (a collision or a lane
-  line crossed before completion or within :data:`HANDOVER_STEPS` after it: the lane-change scenarios' rule,
-  with the options env's ``lane_change_handover_steps`` as the hand-over, or the master's next options
-  where that is shorter; the car's centre leaving the new lane in the hand-over fails it too). A success is
-  an attempt that is neither.
-- **maneuvers** (:func:`maneuver_episode`): driving in lane on each lane for ``duration`` steps (t_max =
-  5000) and each lane change with its hand-over (:data:`MANEUVER_COLUMNS`): collisions, lane departures,
-  lane-change success and duration.
+- **driving tasks** (:func:`~hrl_highway.episodes.drive_task`): the driving-task policies of
+  :data:`TASK_POLICIES` — H-RL, the flat baseline and the maneuvers under a rule-based master — drive the same
+  tasks: task ``i`` of a protocol (:data:`~hrl_highway.episodes.PROTOCOLS`) has the seed ``seed + i`` for every
+  policy, so all meet the same start, destination and traffic.
+- **maneuvers** (:func:`~hrl_highway.episodes.maneuver_episode`): each maneuver of :data:`MANEUVER_EVALUATIONS`
+  on its own scenario, driving in lane for ``duration`` steps (t_max = 5000), a lane change with its hand-over.
 
-:func:`evaluate` runs both over worker processes and writes ``tasks.csv``, ``maneuvers.csv``,
-``traces.csv`` (every 40 Hz step of the first task of each policy and protocol: the data of the
-timeline and trajectory figures) and ``evaluation.json`` (settings, seeds, command, summaries) into one
-folder; ``hrl-highway eval`` (``make eval``) prints the summary tables. Every number can be regenerated
-from the recorded seeds.
+:func:`evaluate` checks the run folder and the output folder before anything runs (:func:`check_stages`,
+:func:`check_writable`), runs the tasks and episodes as jobs over worker processes (:func:`run_jobs`; a worker
+keeps one env and actor per setting for its later jobs) and writes ``tasks.csv``, ``maneuvers.csv``,
+``traces.csv`` (every 40 Hz step of the first task of each policy and protocol: the data of the timeline and
+trajectory figures) and ``evaluation.json`` (settings, seeds, command, summaries: :func:`summarize_tasks`,
+:func:`paired_time_ratio`, :func:`summarize_maneuvers`) into one folder; ``hrl-highway eval`` (``make eval``)
+prints the summary tables (:func:`report_tables`). Every number can be regenerated from the recorded seeds.
 
 Each env uses the config its stage was trained with (the stage folder's ``config.yaml``: noise, traffic,
 time limit), with the protocol's start and destination and the evaluation's ``noise_scale`` (M) on top.
-
-The short per-stage evaluations of the training pipeline use :func:`run_episodes` and :func:`summarize`.
 """
 
 from __future__ import annotations
@@ -44,7 +35,6 @@ import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
 from multiprocessing import get_all_start_methods, get_context
 from pathlib import Path
 from typing import Any
@@ -53,20 +43,22 @@ import gymnasium as gym
 import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
-from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.envs import registry
-from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, RuleBasedMaster
-from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
-from hrl_highway.failures import (
-    COURTESY_KEYS,
-    FAILURES,
-    classify_failure,
-    episode_outcome,
-    failure_counts,
-    failure_table_rows,
+from hrl_highway.episodes import (
+    MANEUVER_COLUMNS,
+    PROTOCOLS,
+    TASK_COLUMNS,
+    TRACE_COLUMNS,
+    Actor,
+    TaskSetting,
+    drive_task,
+    maneuver_episode,
+    masked_model_actor,
+    policy_actor,
 )
+from hrl_highway.failures import FAILURES, failure_counts, failure_table_rows
 from hrl_highway.run_folder import (
     display_path,
     git_revision,
@@ -80,11 +72,6 @@ from hrl_highway.run_folder import (
 from hrl_highway.stats import mean_ci95
 from hrl_highway.tables import format_table
 
-#: start and destination of each protocol (DrivingTask config keys)
-PROTOCOLS: dict[str, dict[str, Any]] = {
-    "paper": {"start_lane": "right", "destination_lane": "same", "destination_distance": [800.0, 1000.0]},
-    "random": {"start_lane": "random", "destination_lane": "random", "destination_distance": [500.0, 1000.0]},
-}
 #: the driving-task policies (:class:`~hrl_highway.envs.registry.TaskPolicy`: env id, the stages whose models each
 #: needs); ``rule`` drives the maneuvers under a hand-written master (:data:`RULE_MASTER`): what they allow without a
 #: learned master
@@ -96,123 +83,10 @@ RULE_MASTER = {"approach": 450.0, "gap": 15.0, "margin": 300.0}
 #: the maneuvers evaluated on their own: their registry entries (env id, fixed env config, prerequisites)
 MANEUVER_EVALUATIONS: Mapping[str, registry.Stage] = registry.Derived(
     lambda: {stage.name: stage for stage in registry.maneuver_stages()})
-#: columns of ``tasks.csv``, one row per driving task
-TASK_COLUMNS = (
-    "policy", "mask", "protocol", "task", "seed", "noise_scale", "reached_destination", "collision", "outcome",
-    "failure", "driving_time_s", "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "overtook",
-    "steps",
-    "decisions", "lane_change_attempts", "lane_change_timeouts", "lane_change_failures", "discourteous_lane_changes",
-    *COURTESY_KEYS, "start_lane", "destination_lane", "destination_distance_m",
-)
-#: 40 Hz steps after a lane change's completion within which a collision or a line crossing fails it: the
-#: lane-change scenarios' hand-over (SPEC section 4)
-HANDOVER_STEPS: int = LaneChangeEnv.default_config()["handover_steps"]
-#: columns of ``maneuvers.csv``, one row per maneuver episode
-MANEUVER_COLUMNS = (
-    "stage", "episode", "seed", "noise_scale", "steps", "collision", "lane_departure", "clean", "success",
-    "courteous_success", "failure", *COURTESY_KEYS, "lane_change_duration_s", "mean_speed_kmh", "mean_abs_offset_m",
-    "return",
-)
-#: indicators (noise-free) kept per 40 Hz step in ``traces.csv``: the ego car and its four neighbours
-TRACE_INDICATORS = ("delta", "V", "A", "D_M", "D_LF", "V_LF", "D_LB", "V_LB", "D_RF", "V_RF", "D_RB", "V_RB", "D_D")
-#: columns of ``traces.csv``
-TRACE_COLUMNS = ("policy", "protocol", "task", "t_s", "x_m", "y_m", "lane", "maneuver", "reward", *TRACE_INDICATORS)
-
-
-#: an actor, what an evaluation loop calls each env step: ``actor(observation, env) -> action`` (it may read the env,
-#: e.g. its action masks); a policy, ``policy(observation) -> action``, becomes one through :func:`policy_actor`
-Actor = Callable[[Any, gym.Env], Any]
 
 
 class EvaluationError(FileNotFoundError):
     """Policies or folders an evaluation needs are missing or unusable (the message says how to make them)."""
-
-
-# ---------------------------------------------------------------------- episodes of the pipeline's evaluation
-def run_episodes(
-    env_id: str,
-    env_config: dict[str, Any],
-    actor: Actor,
-    episodes: int,
-    seed: int = 0,
-) -> list[dict[str, Any]]:
-    """Run ``episodes`` episodes (seeds ``seed``, ``seed + 1``, ...) and return one record each.
-
-    :param env_id: gymnasium id
-    :param env_config: the env's config
-    :param actor: ``actor(observation, env) -> action``
-    :param episodes: number of episodes
-    :param seed: seed of the first episode
-    :return: per episode: ``return``, ``length`` (env steps), ``duration_s`` (simulated), ``crashed``,
-        ``lane_departure``, ``mean_speed_kmh`` and, where the env reports them, ``success``,
-        ``reached_destination``
-    """
-    env = gym.make(env_id, config=env_config)
-    records = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + episode)
-        total, length, speeds = 0.0, 0, []
-        while True:
-            obs, reward, terminated, truncated, info = env.step(actor(obs, env))
-            total += float(reward)
-            length += 1
-            speeds.append(float(info["speed"]) * 3.6)
-            if terminated or truncated:
-                break
-        simulation = simulation_env(env)
-        record = {
-            "return": total,
-            "length": length,
-            "duration_s": simulation.steps / simulation.config["simulation_frequency"],
-            "crashed": bool(info.get("crashed", False)),
-            "lane_departure": bool(info.get("lane_departure", False)),
-            "mean_speed_kmh": float(np.mean(speeds)),
-        }
-        for key in ("success", "reached_destination"):
-            if key in info:
-                record[key] = bool(info[key])
-        records.append(record)
-    env.close()
-    return records
-
-
-def summarize(records: list[dict[str, Any]]) -> dict[str, float]:
-    """Rates and means over episode records (keys present in every record)."""
-    summary: dict[str, float] = {"episodes": float(len(records))}
-    if not records:
-        return summary
-    for key in ("return", "length", "duration_s", "mean_speed_kmh"):
-        summary[f"mean_{key}" if not key.startswith("mean") else key] = float(np.mean([r[key] for r in records]))
-    for key in ("crashed", "lane_departure", "success", "reached_destination"):
-        values = [r[key] for r in records if key in r]
-        if values:
-            summary[f"{key}_rate"] = float(np.mean(values))
-    return summary
-
-
-def policy_actor(policy: Callable[[Any], Any]) -> Actor:
-    """Adapt ``policy(observation) -> action`` to :func:`run_episodes`."""
-    return lambda obs, env: policy(obs)
-
-
-def masked_model_actor(model) -> Actor:
-    """Adapt a maskable master (an SB3 model or a :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy`;
-    deterministic, with the env's action masks) to :func:`run_episodes`."""
-
-    def actor(obs, env):
-        masks = env.unwrapped.action_masks()
-        if isinstance(model, NumpyPolicy):  # deterministic by construction
-            return int(model.predict(obs, action_masks=masks))
-        action, _ = model.predict(obs, deterministic=True, action_masks=masks)
-        return int(action)
-
-    return actor
-
-
-def simulation_env(env: gym.Env):
-    """The env that simulates at 40 Hz: the options env's driving task, or the env itself."""
-    unwrapped = env.unwrapped
-    return getattr(unwrapped, "task", None) or unwrapped
 
 
 # ---------------------------------------------------------------------- run-folder checks
@@ -259,181 +133,6 @@ def check_writable(out: Path, error: type[Exception] = EvaluationError) -> None:
         raise error(f"cannot write to {out}: {ancestor} is a file, not a folder")
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise error(f"cannot write to {out}: {ancestor} is not writable")
-
-
-# ---------------------------------------------------------------------- one driving task, one maneuver episode
-@dataclass
-class TaskSetting:
-    """Everything one driving task depends on.
-
-    :param policy: ``"hrl"``, ``"flat"`` or ``"rule"`` (:data:`TASK_POLICIES`)
-    :param protocol: a key of :data:`PROTOCOLS`
-    :param task: index of the task within its protocol
-    :param seed: the env's seed
-    :param noise_scale: M
-    :param trace: keep every 40 Hz step
-    :param mask: the options env's ``mask`` (``"lanes"`` or ``"safe"``) for ``hrl`` and ``rule``; ``None``: the
-        master stage's own (its ``config.yaml``), else the env's default
-    """
-
-    policy: str
-    protocol: str
-    task: int
-    seed: int
-    noise_scale: float
-    trace: bool = False
-    mask: str | None = None
-
-
-class _Tracer:
-    """Collects the per-40-Hz-step quantities of a driving task (lane, speed, maneuver, reward, neighbours)."""
-
-    def __init__(self, keep: bool) -> None:
-        self.keep = keep
-        self.lanes: list[int] = []
-        self.speeds: list[float] = []
-        self.rewards: list[float] = []
-        self.rows: list[dict[str, Any]] = []
-        self.maneuver = ""  # the stage that drove the last step
-
-    def __call__(self, sim, maneuver: str, reward: float) -> None:
-        self.maneuver = maneuver
-        lane = sim.current_lane()
-        self.lanes.append(lane)
-        self.speeds.append(sim.vehicle.u * 3.6)
-        self.rewards.append(float(reward))
-        if self.keep:
-            indicators = sim.indicators()
-            row = {"t_s": sim.steps / sim.config["simulation_frequency"], "x_m": float(sim.vehicle.x),
-                   "y_m": float(sim.vehicle.y),
-                   "lane": LANE_NAMES[lane], "maneuver": maneuver, "reward": float(reward)}
-            row.update({name: float(indicators[name]) for name in TRACE_INDICATORS})
-            self.rows.append(row)
-
-
-def drive_task(env: gym.Env, actor: Actor, setting: TaskSetting) -> tuple[dict, list[dict]]:
-    """Drive one task to its end; return its ``tasks.csv`` row and (if ``setting.trace``) its trace rows.
-
-    :param env: ``ManeuverSelection-v0`` (H-RL) or ``DrivingTask-v0`` (flat), configured for the protocol
-    :param actor: ``actor(observation, env) -> action``
-    :param setting: the task
-    """
-    tracer = _Tracer(setting.trace)
-    unwrapped = env.unwrapped
-    options_env = hasattr(unwrapped, "step_observer")
-    if options_env:
-        unwrapped.step_observer = tracer
-    obs, _ = env.reset(seed=setting.seed)
-    sim = simulation_env(env)
-    start_lane, start_x, decisions = sim.current_lane(), float(sim.vehicle.x), 0
-    attempts, timeouts, failures, completed_at = 0, 0, 0, None  # master-chosen lane changes; last completion step
-    courtesies: list[dict[str, Any]] = []  # of the changes that did not time out
-    try:
-        while True:
-            obs, reward, terminated, truncated, info = env.step(actor(obs, env))
-            decisions += 1
-            if not options_env:
-                tracer(sim, TASK_POLICIES[setting.policy].stage, float(reward))  # the network pair that drove
-            elif registry.STAGES[info["maneuver"]].changes_lane and info["option_end"] != "truncated":
-                attempts += 1
-                timeouts += info["option_end"] == "timeout"
-                unsafe = info["option_end"] == "left_lane" or (
-                    info["option_end"] == "terminated" and bool(info.get("crashed") or info.get("lane_departure")))
-                failures += unsafe
-                if info["option_end"] != "timeout":
-                    courtesies.append({k: info[k] for k in (*COURTESY_KEYS, "courteous")})
-                handed_over = not unsafe and (info["handover_steps"] > 0 or info["option_end"] == "completed")
-                completed_at = sim.steps - info["handover_steps"] if handed_over else None
-            if terminated or truncated:
-                break
-        # a change completed within the hand-over window of the task's end fails with a collision or departure
-        if completed_at is not None and sim.steps - completed_at <= HANDOVER_STEPS:
-            failures += bool(info.get("crashed") or info.get("lane_departure"))
-    finally:
-        if options_env:
-            unwrapped.step_observer = None
-    lanes = np.asarray(tracer.lanes)
-    visited = np.concatenate([[start_lane], lanes])
-    visited = visited[np.concatenate([[True], np.diff(visited) != 0])].tolist()  # the lanes in the order driven
-    frequency = sim.config["simulation_frequency"]
-    reached = bool(info.get("reached_destination", False))
-    row = {
-        "policy": setting.policy, "mask": unwrapped.config["mask"] if options_env else "-",
-        "protocol": setting.protocol, "task": setting.task, "seed": setting.seed,
-        "noise_scale": setting.noise_scale,
-        "reached_destination": reached,
-        "collision": bool(info.get("crashed", False)),
-        "outcome": episode_outcome(info, terminated, truncated),
-        "failure": classify_failure(info, tracer.maneuver, reached, truncated),
-        "driving_time_s": sim.steps / frequency,
-        "mean_speed_kmh": float(np.mean(tracer.speeds)),
-        "total_reward": float(np.sum(tracer.rewards)),
-        "lane_changes": int(np.count_nonzero(np.diff(np.concatenate([[start_lane], lanes])))),
-        "high_speed_lane_share": float(np.mean(lanes == LEFT)),
-        # driven as in the paper: from the low-speed lane to the high-speed lane and back, then reached
-        "overtook": reached and visited == [RIGHT, LEFT, RIGHT],
-        "steps": int(sim.steps),
-        "decisions": decisions if options_env else 0,
-        "lane_change_attempts": attempts,
-        "lane_change_timeouts": timeouts,
-        "lane_change_failures": failures,
-        "discourteous_lane_changes": sum(not c["courteous"] for c in courtesies),
-        **_courtesy_extremes(courtesies),
-        "start_lane": LANE_NAMES[start_lane],
-        "destination_lane": LANE_NAMES[sim.destination_lane],
-        "destination_distance_m": float(sim.destination_x - start_x),
-    }
-    trace = [{"policy": setting.policy, "protocol": setting.protocol, "task": setting.task, **r} for r in tracer.rows]
-    return row, trace
-
-
-def _courtesy_extremes(courtesies: list[dict[str, Any]]) -> dict[str, Any]:
-    """The strongest follower braking and the smallest time gaps over a task's lane changes ("" without any)."""
-    if not courtesies:
-        return dict.fromkeys(COURTESY_KEYS, "")
-    return {"follower_max_braking": max(c["follower_max_braking"] for c in courtesies),
-            "min_time_gap_behind_s": min(c["min_time_gap_behind_s"] for c in courtesies),
-            "min_time_gap_ahead_s": min(c["min_time_gap_ahead_s"] for c in courtesies)}
-
-
-def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, episode: int, seed: int,
-                     noise_scale: float) -> dict[str, Any]:
-    """One episode of a maneuver on its own scenario; its ``maneuvers.csv`` row.
-
-    Driving in lane runs to the env's ``duration`` (t_max) unless it collides or departs; a lane change
-    runs to its end (success or failure after the hand-over, or the time limit). ``lane_change_duration_s``
-    is the time from the start to completion (the centre crossing the middle line), empty if never completed.
-    """
-    obs, _ = env.reset(seed=seed)
-    sim = env.unwrapped
-    total, speeds, offsets, steps, completed_at = 0.0, [], [], 0, None
-    keeping = getattr(sim, "lane_index", None)  # driving in lane: the lane whose centre it should keep
-    while True:
-        obs, reward, terminated, truncated, info = env.step(policy(obs))
-        total += float(reward)
-        steps += 1
-        speeds.append(float(info["speed"]) * 3.6)
-        if keeping is not None:
-            offsets.append(abs(sim.vehicle.y - sim.road.lane_center(keeping)))
-        if completed_at is None and info.get("completed"):
-            completed_at = steps
-        if terminated or truncated:
-            break
-    collision, departure = bool(info.get("crashed", False)), bool(info.get("lane_departure", False))
-    frequency = sim.config["policy_frequency"]
-    lane_change = "success" in info
-    succeeded = bool(info["success"]) if lane_change else not (collision or departure)
-    return {
-        "stage": stage, "episode": episode, "seed": seed, "noise_scale": noise_scale, "steps": int(sim.steps),
-        "collision": collision, "lane_departure": departure, "clean": not (collision or departure),
-        "success": succeeded if lane_change else "",
-        "courteous_success": succeeded and bool(info["courteous"]) if lane_change else "",
-        "failure": classify_failure(info, stage, succeeded, truncated),
-        **{k: info[k] if lane_change else "" for k in COURTESY_KEYS},
-        "lane_change_duration_s": "" if completed_at is None else completed_at / frequency,
-        "mean_speed_kmh": float(np.mean(speeds)), "mean_abs_offset_m": float(np.mean(offsets)) if offsets else "",
-        "return": total,
-    }
 
 
 # ---------------------------------------------------------------------- worker processes
@@ -598,8 +297,8 @@ def summarize_maneuvers(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return summary
 
 
-def _write_csv(path: Path, rows: list[dict[str, Any]], columns: Sequence[str]) -> None:
-
+def write_csv(path: Path, rows: list[dict[str, Any]], columns: Sequence[str]) -> None:
+    """Write ``rows`` to ``path`` as CSV with the header ``columns``, atomically."""
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=list(columns), lineterminator="\n")
     writer.writeheader()
@@ -674,9 +373,9 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     trace_rows = [row for r in results if r[0] == "task" for row in r[1][1]]
     maneuver_rows = [r[1] for r in results if r[0] == "maneuver"]
     out.mkdir(parents=True, exist_ok=True)
-    _write_csv(out / "tasks.csv", task_rows, TASK_COLUMNS)
-    _write_csv(out / "maneuvers.csv", maneuver_rows, MANEUVER_COLUMNS)
-    _write_csv(out / "traces.csv", trace_rows, TRACE_COLUMNS)
+    write_csv(out / "tasks.csv", task_rows, TASK_COLUMNS)
+    write_csv(out / "maneuvers.csv", maneuver_rows, MANEUVER_COLUMNS)
+    write_csv(out / "traces.csv", trace_rows, TRACE_COLUMNS)
     result = {
         "command": command or shlex.join(sys.argv),
         "policies_from": "shipped (hrl_highway/pretrained)" if shipped else display_path(folder),
@@ -697,78 +396,6 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     write_atomic(out / "evaluation.json", json.dumps(result, indent=2) + "\n")
     return result
 
-
-# ---------------------------------------------------------------------- noise sensitivity
-NOISE_COLUMNS = ("network", "noise_scale", "episodes", "mean_return", "ci95", "normalized_reward", "normalized_ci95",
-                 "failure_rate")
-
-
-def noise_sensitivity(run_dir: Path | None = None, out: Path = Path("eval"), scales: Sequence[float] = tuple(range(11)),
-                      episodes: int = 10, seed: int = 0, workers: int | None = None,
-                      overrides: dict[str, Any] | None = None, command: str | None = None) -> list[dict[str, Any]]:
-    """The frozen policies under sensing noise M times the training noise (SPEC section 6); writes
-    ``noise.csv`` and ``noise.json`` into ``out``.
-
-    For each M of ``scales``: ``episodes`` episodes of every maneuver on its own scenario (return = the sum of
-    its lateral and longitudinal rewards) and ``episodes`` H-RL driving tasks under the paper's protocol (return
-    = the total task reward), on the same seeds for every M. ``normalized_reward`` is the mean return divided by
-    the mean return at M = 0 (1 = as good as without noise); ``failure_rate`` the share of episodes with a
-    collision or a lane departure (maneuvers) or without reaching the destination (H-RL). The interval is over
-    episodes of the one trained policy (the paper's is over 10 trained policies).
-
-    :param run_dir: run folder; ``None``: the shipped policies
-    :param out: output folder
-    :param scales: the values of M (0 is added if missing: it is the reference)
-    :param episodes: episodes per network and M
-    :param seed: first seed (maneuvers ``seed + 200000 + i``, tasks ``seed + 300000 + i``)
-    :param workers: worker processes (default: the available cores)
-    :param overrides: env config keys on top of the stages'
-    :param command: the command line to record
-    """
-    scales = sorted({0.0, *(float(m) for m in scales)})
-    if scales[0] < 0 or episodes < 1:
-        raise EvaluationError(f"noise scales must be >= 0 and episodes >= 1, got {scales} and {episodes}")
-    shipped = run_dir is None
-    folder = pretrained_folder() if shipped else Path(run_dir)
-    check_stages(folder, TASK_POLICIES[registry.HIERARCHY_POLICY].stages, "the noise sensitivity", shipped=shipped)
-    out = Path(out)
-    check_writable(out)
-    overrides = dict(overrides or {})
-    jobs: list[tuple] = []
-    for m in scales:
-        for stage in MANEUVER_EVALUATIONS:
-            jobs += [("maneuver", str(folder), stage, i, seed + 200_000 + i, m, overrides) for i in range(episodes)]
-        jobs += [("task", str(folder), TaskSetting("hrl", "paper", i, seed + 300_000 + i, m), overrides)
-                 for i in range(episodes)]
-    started = time.perf_counter()
-    results = run_jobs(jobs, workers or len(os.sched_getaffinity(0)))
-    samples: dict[tuple[str, float], list[tuple[float, bool]]] = {}
-    for kind, result in results:
-        if kind == "maneuver":
-            samples.setdefault((result["stage"], result["noise_scale"]), []).append(
-                (result["return"], not result["clean"]))
-        else:
-            row = result[0]
-            samples.setdefault((registry.option_stage().name, row["noise_scale"]), []).append(
-                (row["total_reward"], not row["reached_destination"]))
-    rows = []
-    for network in (*MANEUVER_EVALUATIONS, registry.option_stage().name):
-        reference = np.mean([r for r, _ in samples[(network, 0.0)]])
-        for m in scales:
-            returns = [r for r, _ in samples[(network, m)]]
-            mean, ci = mean_ci95(returns)
-            rows.append({"network": network, "noise_scale": m, "episodes": len(returns), "mean_return": mean,
-                         "ci95": ci, "normalized_reward": mean / reference if reference else float("nan"),
-                         "normalized_ci95": ci / abs(reference) if reference else float("nan"),
-                         "failure_rate": float(np.mean([f for _, f in samples[(network, m)]]))})
-    out.mkdir(parents=True, exist_ok=True)
-    _write_csv(out / "noise.csv", rows, NOISE_COLUMNS)
-    write_atomic(out / "noise.json", json.dumps({
-        "command": command or shlex.join(sys.argv),
-        "policies_from": "shipped (hrl_highway/pretrained)" if shipped else display_path(folder),
-        "settings": {"scales": scales, "episodes": episodes, "seed": seed, "overrides": overrides},
-        "seconds": round(time.perf_counter() - started, 1), "rows": rows}, indent=2) + "\n")
-    return rows
 
 
 TASK_TABLE = ("policy", "mask", "protocol", "tasks", "reached_rate", "collision_rate", "driving_time_s_reached",
@@ -880,37 +507,4 @@ def add_eval_parser(subparsers: argparse._SubParsersAction) -> argparse.Argument
                              "MOBIL's gap acceptance); default: the master stage's own")
     add_common_arguments(parser, Path("eval"))
     parser.set_defaults(func=_eval_command)
-    return parser
-
-
-def _noise_command(args: argparse.Namespace) -> int:
-    rows = noise_sensitivity(args.run_dir, args.out, args.scales, args.episodes, args.seed, args.workers,
-                             command=args.command_line)
-    print(format_table(rows, ("network", "noise_scale", "episodes", "mean_return", "normalized_reward",
-                              "normalized_ci95", "failure_rate")))
-    print(f"\n{args.out / 'noise.csv'}, {args.out / 'noise.json'}")
-    return 0
-
-
-def _scales(text: str) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",") if v]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers >= 0, got {text!r}") from None
-    if not values or min(values) < 0:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers >= 0, got {text!r}")
-    return values
-
-
-def add_noise_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    """Register the ``noise`` sub-command (noise sensitivity) on the CLI's sub-parsers."""
-    parser = subparsers.add_parser(
-        "noise", help="noise sensitivity: each maneuver and H-RL under M times the training noise",
-        description="Evaluate the frozen maneuvers and H-RL (paper protocol) for noise scales M; write noise.csv "
-                    "and noise.json with the reward normalised by its value at M = 0.")
-    parser.add_argument("--scales", type=_scales, default=list(range(11)),
-                        help="comma-separated M values (default 0,1,...,10)")
-    parser.add_argument("--episodes", type=int, default=10, help="episodes per network and M (default 10)")
-    add_common_arguments(parser, Path("eval"))
-    parser.set_defaults(func=_noise_command)
     return parser

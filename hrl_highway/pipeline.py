@@ -62,13 +62,8 @@ from hrl_highway.config import (
     load_config,
 )
 from hrl_highway.envs import registry
-from hrl_highway.evaluation import (
-    masked_model_actor,
-    policy_actor,
-    run_episodes,
-    summarize,
-    terminal_width,
-)
+from hrl_highway.episodes import masked_model_actor, policy_actor, run_episodes, summarize
+from hrl_highway.evaluation import terminal_width
 from hrl_highway.run_folder import (
     DONE,
     RunFolderLock,

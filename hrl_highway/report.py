@@ -35,10 +35,10 @@ from hrl_highway.evaluation import (
     add_common_arguments,
     check_writable,
     evaluate,
-    noise_sensitivity,
     time_saving_interval,
 )
 from hrl_highway.failures import failure_table_rows
+from hrl_highway.noise import noise_sensitivity
 from hrl_highway.run_folder import display_path, read_json, recorded_env_config, write_atomic
 from hrl_highway.tables import format_table, markdown_from_text, markdown_table
 

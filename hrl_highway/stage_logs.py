@@ -51,7 +51,7 @@ from hrl_highway.failures import FAILURES, classify_failure
 #: the stages that drive the whole task (their infos carry ``reached_destination``)
 TASK_STAGES: Mapping[str, registry.Stage] = registry.Derived(
     lambda: {name: s for name, s in registry.STAGES.items() if s.evaluation == registry.TASK_EVALUATION})
-#: old name -> the one name of an evaluated statistic (``evaluation.summarize`` still says ``crashed_rate``)
+#: old name -> the one name of an evaluated statistic (``episodes.summarize`` still says ``crashed_rate``)
 RENAMED_STATISTICS: dict[str, str] = {"crashed_rate": "crash_rate"}
 #: what no TensorBoard format but TensorBoard's can show
 HPARAM_EXCLUDED = ("stdout", "log", "json", "csv")

@@ -64,15 +64,8 @@ from hrl_highway.envs.maneuver_selection import (
     stand_in_policies,
 )
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
-from hrl_highway.evaluation import (
-    PROTOCOLS,
-    Actor,
-    check_stages,
-    check_writable,
-    masked_model_actor,
-    policy_actor,
-    simulation_env,
-)
+from hrl_highway.episodes import PROTOCOLS, Actor, masked_model_actor, policy_actor, simulation_env
+from hrl_highway.evaluation import check_stages, check_writable
 from hrl_highway.failures import OUTCOME_WORDS, episode_outcome
 from hrl_highway.run_folder import load_pair, load_stage_policy, recorded_env_config
 

@@ -19,7 +19,7 @@ from hrl_highway.envs import ENV_IDS
 from hrl_highway.envs.ego import EGO_COLOR
 from hrl_highway.envs.highway import format_distance
 from hrl_highway.envs.road import LANE_NAMES
-from hrl_highway.evaluation import simulation_env
+from hrl_highway.episodes import simulation_env
 
 
 def has_color(frame: np.ndarray, color) -> bool:

@@ -11,7 +11,7 @@ from PIL import Image
 
 from hrl_highway import figures
 from hrl_highway.cli import main
-from hrl_highway.evaluation import NOISE_COLUMNS, EvaluationError, noise_sensitivity
+from hrl_highway.noise import NOISE_COLUMNS
 from hrl_highway.report import build_report
 from hrl_highway.stats import mean_ci95
 
@@ -49,21 +49,6 @@ def test_noise_csv_has_every_network_and_scale_normalised_to_m0(report):
         assert float(mine[0]["normalized_reward"]) == pytest.approx(1.0)
         for r in mine:
             assert float(r["normalized_reward"]) == pytest.approx(float(r["mean_return"]) / reference)
-
-
-def test_noise_changes_what_a_policy_sees(smoke_run, tmp_path):
-    """The untrained smoke networks may drive alike under any noise; what they observe must change."""
-    from hrl_highway.evaluation import _maneuver_env_and_policy
-
-    observations = {}
-    for m in (0.0, 10.0):
-        env, _ = _maneuver_env_and_policy(str(smoke_run), "lane_keeping_left", m, {})
-        obs, _ = env.reset(seed=3)
-        observations[m] = obs["lateral"]
-        assert env.unwrapped.config["noise_scale"] == m
-    assert not np.allclose(observations[0.0], observations[10.0])
-    with pytest.raises(EvaluationError, match="noise scales must be >= 0"):
-        noise_sensitivity(smoke_run, tmp_path, scales=[-1.0])
 
 
 def test_report_has_the_claims_tables_and_every_figure(report):

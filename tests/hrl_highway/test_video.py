@@ -13,7 +13,7 @@ import pytest
 import hrl_highway.envs  # noqa: F401
 from hrl_highway.cli import main
 from hrl_highway.envs.maneuver_selection import stand_in_policies
-from hrl_highway.evaluation import policy_actor
+from hrl_highway.episodes import policy_actor
 from hrl_highway.video import PANEL_HEIGHT, RuleBasedMaster, compose_frame, record_episode
 
 #: highway-env's view of the road in this project's envs [px]

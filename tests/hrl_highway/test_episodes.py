@@ -1,0 +1,80 @@
+"""One driving task and its measures against hand-computed drives: lane changes, time in the high-speed lane,
+rewards, the paper's overtaking, lane-change timeouts and unsafe changes."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hrl_highway.envs  # noqa: F401
+from hrl_highway.envs.maneuver_selection import stand_in_policies
+from hrl_highway.episodes import PROTOCOLS, TaskSetting, drive_task
+from hrl_highway.evaluation import summarize_tasks
+
+
+def test_task_figures_against_a_hand_computed_drive():
+    """Always driving in lane on the right lane (paper protocol): no lane change, no time in the high-speed
+    lane, 0.5 per step until the end (+200 at the destination)."""
+    env = gym.make("hrl_highway/ManeuverSelection-v0", config={
+        "maneuver_policies": stand_in_policies(), **PROTOCOLS["paper"], "duration": 400})
+    row, trace = drive_task(env, lambda obs, env: 0, TaskSetting("hrl", "paper", 0, 3, 1.0, trace=True))
+    assert row["lane_changes"] == 0 and row["high_speed_lane_share"] == 0.0 and row["overtook"] is False
+    assert row["steps"] == len(trace) == 400 and row["outcome"] == "time_limit"
+    assert row["total_reward"] == pytest.approx(0.5 * 400)
+    assert row["decisions"] == 10  # 40-step options
+    speeds = [float(t["V"]) for t in trace]
+    assert row["mean_speed_kmh"] == pytest.approx(np.mean(speeds), rel=1e-6)
+    assert {t["lane"] for t in trace} == {"right"} and {t["maneuver"] for t in trace} == {"lane_keeping_right"}
+
+
+def test_a_lane_change_is_counted_and_the_time_in_the_left_lane_measured():
+    env = gym.make("hrl_highway/ManeuverSelection-v0", config={
+        "maneuver_policies": stand_in_policies(), **PROTOCOLS["paper"], "duration": 800, "traffic_density": 1.0})
+    actions = iter([1] + [0] * 100)  # one left lane change, then driving in lane
+    row, trace = drive_task(env, lambda obs, env: next(actions), TaskSetting("hrl", "paper", 0, 1, 1.0, trace=True))
+    lanes = [t["lane"] for t in trace]
+    assert row["lane_changes"] == 1 and lanes[0] == "right" and lanes[-1] == "left"
+    assert row["overtook"] is False  # never back in the low-speed lane
+    assert row["high_speed_lane_share"] == pytest.approx(lanes.count("left") / len(lanes))
+    rewards = [float(t["reward"]) for t in trace]
+    assert row["total_reward"] == pytest.approx(lanes.count("left") * 1.0 + lanes.count("right") * 0.5)
+    assert rewards == [1.0 if lane == "left" else 0.5 for lane in lanes]
+    assert (row["lane_change_attempts"], row["lane_change_timeouts"], row["lane_change_failures"]) == (1, 0, 0)
+
+
+@pytest.mark.parametrize(("actions", "overtook"), [([1] + [0] * 3 + [2], True), ([1, 2, 1, 2], False)])
+def test_a_task_driven_as_in_the_paper_goes_left_once_and_back_before_the_destination(actions, overtook):
+    env = gym.make("hrl_highway/ManeuverSelection-v0", config={
+        "maneuver_policies": stand_in_policies(), **PROTOCOLS["paper"], "destination_distance": [700.0, 700.0],
+        "traffic_density": 1.0})
+    choices = iter(actions + [0] * 200)
+    row, _ = drive_task(env, lambda obs, env: next(choices), TaskSetting("hrl", "paper", 0, 1, 1.0))
+    assert row["reached_destination"] and row["lane_changes"] == len(actions) - actions.count(0)
+    assert row["overtook"] is overtook
+
+
+def test_lane_change_timeouts_and_unsafe_changes_are_counted_apart():
+    # a left lane change that never steers: every attempt times out (after 20 steps) in the right lane
+    policies = stand_in_policies()
+    policies["lane_change_left"] = lambda observation: np.array([4, 4])
+    env = gym.make("hrl_highway/ManeuverSelection-v0", config={
+        "maneuver_policies": policies, **PROTOCOLS["paper"], "duration": 400, "traffic_density": 1.0,
+        "lane_change_timeout": 20})
+    row, _ = drive_task(env, lambda obs, env: 1, TaskSetting("hrl", "paper", 0, 1, 1.0))
+    assert row["decisions"] == 20 and row["lane_change_attempts"] == row["lane_change_timeouts"] == 19  # + truncated
+    assert row["lane_change_failures"] == 0 and row["lane_changes"] == 0
+    # a lane change that steers straight off the far side of the road is unsafe: it fails the attempt
+    policies = stand_in_policies()
+    policies["lane_change_left"] = lambda observation: np.array([0, 4])  # full steering: off the road in or after the change
+    env = gym.make("hrl_highway/ManeuverSelection-v0", config={
+        "maneuver_policies": policies, **PROTOCOLS["paper"], "duration": 400, "traffic_density": 1.0})
+    row, _ = drive_task(env, lambda obs, env: 1, TaskSetting("hrl", "paper", 0, 1, 1.0))
+    assert (row["lane_change_attempts"], row["lane_change_timeouts"], row["lane_change_failures"]) == (1, 0, 1)
+    assert row["outcome"] in ("off_road", "collision")
+    rows = [row, {**row, "lane_change_attempts": 3, "lane_change_timeouts": 1, "lane_change_failures": 0}]
+    summary = summarize_tasks(rows)[0]
+    assert summary["lane_change_attempts"] == 4
+    assert summary["lane_change_success_rate"] == pytest.approx(1 - 2 / 4)
+    assert summary["lane_change_failure_rate"] == pytest.approx(1 / 4)
+
