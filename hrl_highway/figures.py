@@ -6,7 +6,7 @@
   over the same tasks (``tasks.csv``), and a typical trajectory of each (``traces.csv``);
 - :func:`plot_noise`: normalised reward of each maneuver and of H-RL against the noise scale M (``noise.csv``).
 
-The training curves (32 learners vs 1) are drawn by :mod:`hrl_highway.curves`.
+The training curves (32 learners vs 1) are drawn by :mod:`hrl_highway.curve_figures`.
 """
 
 from __future__ import annotations

@@ -7,7 +7,8 @@
    already (``--refresh`` redoes them);
 2. the figures (:mod:`hrl_highway.figures`): simulation timeline, H-RL vs flat box plots and trajectories,
    noise sensitivity; and the training curves, 32 vs 1 learner, from the folder ``hrl-highway curves`` writes
-   (:mod:`hrl_highway.curves`; the report says how to make it when it is missing);
+   (:mod:`hrl_highway.curves`), read by :mod:`hrl_highway.curve_figures` (the report says how to make it when it is
+   missing);
 3. ``REPORT.md``: the claims table, the tables behind it, the figures, the command of every number, and
    where the numbers differ from the paper's. ``report/discussion.md``, when present, is included as the
    written discussion of the committed numbers.
@@ -24,7 +25,7 @@ import yaml
 
 from hrl_highway import figures
 from hrl_highway.agents.policy_store import pretrained_folder
-from hrl_highway.curves import final_table, load_curves, plot_curves
+from hrl_highway.curve_figures import final_table, load_curves, plot_curves
 from hrl_highway.envs import registry
 from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv
 from hrl_highway.evaluation import (

@@ -80,7 +80,7 @@ import yaml
 
 from hrl_highway.cluster import RunExecutor, absolute, add_cluster_arguments, executor_from_args
 from hrl_highway.config import STAGES, PipelineConfig, StageConfig, load_config
-from hrl_highway.curves import ROLES
+from hrl_highway.envs import registry
 from hrl_highway.extras import require
 from hrl_highway.pipeline import BestModelSelection, check_prerequisites, train_stage
 from hrl_highway.run_folder import RunFolderLock, display_path, write_atomic, write_json
@@ -135,7 +135,7 @@ def sample_maneuver_a2c(trial, stage: StageConfig) -> dict[str, Any]:
         "learning_rate": trial.suggest_float("learning_rate", 1e-5, 1e-3, log=True),
         "n_steps": trial.suggest_categorical("n_steps", [5, 10, 20, 40]),
     }
-    for role in ROLES:
+    for role in registry.ROLES:
         hyperparams[f"{role}_kwargs"] = {
             "gamma": _gamma(trial, f"{role}_gamma"),
             "ent_coef": trial.suggest_float(f"{role}_ent_coef", 1e-4, 0.1, log=True),

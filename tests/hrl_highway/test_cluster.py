@@ -10,7 +10,8 @@ import yaml
 
 from hrl_highway.cli import main
 from hrl_highway.cluster import RunExecutor
-from hrl_highway.curves import DONE_FILE, run_curves
+from hrl_highway.curve_figures import DONE_FILE
+from hrl_highway.curves import run_curves
 from hrl_highway.extras import MissingExtraError
 from hrl_highway.sweep import parse_seeds
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from gymnasium.envs.registration import EnvSpec
 
-from hrl_highway import curves
+from hrl_highway import curve_figures, curves
 from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.benchmarks import simulation
 from hrl_highway.cli import main
@@ -75,7 +75,7 @@ def test_a_toy_maneuver_trains_evaluates_and_renders(toy_maneuver, tmp_path):
     (video,) = videos.glob("*.mp4")
     assert video.name == f"{TOY}_seed0.mp4" and video.stat().st_size > 1000
     # and the commands that measure stages offer it too (a ManeuverA2C stage with an env)
-    assert TOY in curves.CURVE_STAGES and TOY in curves.DEFAULT_STAGES and TOY in simulation.BENCH_STAGES
+    assert TOY in curve_figures.CURVE_STAGES and TOY in curves.DEFAULT_STAGES and TOY in simulation.BENCH_STAGES
 
 
 def test_without_its_entry_the_toy_is_unknown(tmp_path):
