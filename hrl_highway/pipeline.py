@@ -24,6 +24,9 @@ A stage interrupted (Ctrl-C, ``kill -9``) resumes from its last complete checkpo
 selection as it was at that checkpoint; Ctrl-C during a rollout also writes one on the way out. A forced
 stage moves the previous folder aside, never deletes it. One process at a time writes a run folder
 (:class:`~hrl_highway.run_folder.RunFolderLock`).
+
+``learn_stage`` trains one stage the same way on the stage's own env config, without prerequisites, model
+selection or final evaluation: the runs of the training curves (:mod:`hrl_highway.curves`) train through it.
 """
 
 from __future__ import annotations
@@ -401,10 +404,14 @@ def stage_callbacks(stage: StageConfig, pipeline: PipelineConfig) -> list[BaseCa
     return callbacks
 
 
-def build_model(stage: StageConfig, run_dir: Path, seed: int, resume_from: Path | None = None):
-    """The stage's learner on its vectorised env, new or loaded from a checkpoint."""
+def build_model(stage: StageConfig, run_dir: Path, seed: int, resume_from: Path | None = None,
+                env_config: dict[str, Any] | None = None):
+    """The stage's learner on its vectorised env, new or loaded from a checkpoint.
+
+    :param env_config: the env's config (``None``: :func:`stage_env_config`, with the run folder's networks)
+    """
     tensorboard = str(run_dir / stage.name / "tensorboard")
-    env_kwargs = {"config": stage_env_config(stage, run_dir)}
+    env_kwargs = {"config": stage_env_config(stage, run_dir) if env_config is None else env_config}
     if stage.learner == "maneuver_a2c":
         common = dict(n_envs=stage.n_envs, vec_env=stage.vec_env, env_kwargs=env_kwargs)
         if resume_from is not None:
@@ -458,6 +465,37 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
         return _train_stage(stage, pipeline, run_dir, force, progress, command, selection_class or BestModelSelection)
 
 
+def learn_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, progress: bool = True,
+                command: str | None = None) -> dict[str, Any]:
+    """Train (or resume, or skip) one stage on its own env config, without prerequisites or final evaluation; return
+    its ``done.json`` content.
+
+    This is :func:`train_stage` for a stage whose env config names the networks its env needs itself (a lane
+    change's ``handover_policy``: a run folder, or ``None`` for the shipped networks), as the runs of
+    :mod:`hrl_highway.curves` do: ``<run_dir>/<stage>/`` gets the same files (``config.yaml``, ``command.txt``,
+    ``tensorboard/``, ``checkpoints/``, the models, ``done.json`` last), under the same lock, and resumes alike,
+    but no ``evaluation.json``, and ``done.json`` has no ``evaluation``.
+
+    :param stage: the stage's settings; its ``env_config`` is the env's whole config
+    :param pipeline: the whole profile (written beside the stage for the record)
+    :param run_dir: the run folder
+    :param progress: show a progress bar
+    :param command: the command line to record
+    :raises ValueError: for a stage with model selection (``select_freq``), which evaluates with the run folder's
+        networks
+    """
+    if stage.select_freq:
+        raise ValueError(f"learn_stage trains without model selection: {stage.name} has select_freq "
+                         f"{stage.select_freq} (use train_stage)")
+    command = command or shlex.join(sys.argv)
+    with RunFolderLock(run_dir, command):
+        if is_done(run_dir, stage.name):
+            return read_json(run_dir / stage.name / DONE)
+        record = _learn(stage, pipeline, run_dir, progress, command, BestModelSelection, dict(stage.env_config))
+        write_json(run_dir / stage.name / DONE, record)
+        return record
+
+
 def _train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, force: bool, progress: bool,
                  command: str, selection_class: type[BestModelSelection]) -> dict[str, Any]:
     folder = run_dir / stage.name
@@ -467,6 +505,19 @@ def _train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, fo
         aside = folder.with_name(f"{stage.name}.replaced-{time.strftime('%Y%m%d-%H%M%S')}")
         os.replace(folder, aside)
     check_prerequisites(run_dir, stage)
+    record = _learn(stage, pipeline, run_dir, progress, command, selection_class, stage_env_config(stage, run_dir))
+    evaluation = evaluate_stage(stage, run_dir, pipeline.seed)
+    write_json(folder / "evaluation.json", evaluation)
+    record["evaluation"] = evaluation
+    write_json(folder / DONE, record)
+    return record
+
+
+def _learn(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, progress: bool, command: str,
+           selection_class: type[BestModelSelection], env_config: dict[str, Any]) -> dict[str, Any]:
+    """Train a stage that is not done into its folder, from its last checkpoint if any, on ``env_config``; write
+    its records and final models and return what its ``done.json`` records of the training."""
+    folder = run_dir / stage.name
     folder.mkdir(parents=True, exist_ok=True)
     write_atomic(folder / "config.yaml", yaml.safe_dump(
         {"profile": pipeline.profile, "source": pipeline.source, "seed": pipeline.seed,
@@ -476,7 +527,7 @@ def _train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, fo
     found = checkpoints(folder / "checkpoints")
     resume_from = found[-1] if found else None
     started = time.time()
-    model = build_model(stage, run_dir, pipeline.seed, resume_from)
+    model = build_model(stage, run_dir, pipeline.seed, resume_from, env_config)
     done_steps = model.num_timesteps
     remaining = max(stage.total_timesteps - done_steps, 0)
     selection = None
@@ -511,19 +562,14 @@ def _train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, fo
             os.replace(tmp, folder / path.name)
     model.get_env().close()
     trained = time.time() - started
-    evaluation = evaluate_stage(stage, run_dir, pipeline.seed)
-    write_json(folder / "evaluation.json", evaluation)
-    record = {
+    return {
         "stage": stage.name,
         "timesteps": int(model.num_timesteps),
         "resumed_from": str(resume_from.relative_to(folder)) if resume_from else None,
         "selected_step": selection.best["step"] if selection else int(model.num_timesteps),
         "weights": selection.best["weights"] if selection else weights_digest(model),
         "train_seconds": round(trained, 1),
-        "evaluation": evaluation,
     }
-    write_json(folder / DONE, record)
-    return record
 
 
 def train_all(pipeline: PipelineConfig, run_dir: Path, force: bool = False, progress: bool = True,

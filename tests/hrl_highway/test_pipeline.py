@@ -26,7 +26,7 @@ from hrl_highway.agents import MaskableA2C
 from hrl_highway.cli import main
 from hrl_highway.config import STAGES, load_config
 from hrl_highway.failures import FAILURES
-from hrl_highway.pipeline import summary_table, weights_digest
+from hrl_highway.pipeline import learn_stage, summary_table, weights_digest
 from hrl_highway.run_folder import KILL_VARIABLE, RunFolderLock, is_temporary
 from hrl_highway.shipping import export_run
 
@@ -158,6 +158,16 @@ def test_missing_prerequisite_fails_at_once_naming_stage_and_command(tmp_path, c
     err = capsys.readouterr().err
     assert "lane_keeping_left" in err and "hrl-highway train lane_keeping_left" in err
     assert not (tmp_path / "lane_change_left" / "done.json").exists()
+
+
+def test_learn_stage_refuses_a_stage_with_model_selection(tmp_path):
+    """``learn_stage`` trains on the stage's own env config, so it has no run folder's networks to select with."""
+    config = load_config("smoke")
+    stage = config.stages["lane_keeping_left"]
+    assert stage.select_freq, "the smoke profile's stage should select models for this test"
+    with pytest.raises(ValueError, match="select_freq"):
+        learn_stage(stage, config, tmp_path)
+    assert not list(tmp_path.iterdir())
 
 
 # ---------------------------------------------------------------------- kill and resume
