@@ -40,26 +40,35 @@ tens to hundreds of env steps; measured 165 decisions/s in one process with the 
 epoch of the 32-learner setting (1000 updates of 32 x 10 = 320,000 decisions) would take about 20-30 min
 with both cores, 3 seeds of a few epochs several hours; and it needs trained maneuver networks first.
 
+**Runs.** Each run trains through the pipeline's stage runner, :func:`hrl_highway.pipeline.learn_stage`, on the
+profile's stage with the run's settings (:func:`curve_stage`: its envs, layout, env config with the hand-over,
+budget and log interval, a checkpoint every epoch, no model selection), the run's seed in place of the profile's,
+and neither prerequisites nor the stage's final evaluation.
+
 **Files.** Each run writes ``<out>/<stage>/n<envs>_seed<seed>/``: ``run.json`` (the settings, written first),
-``tensorboard_1/`` (the event file) and, written last and atomically, ``done.json`` (timings). A run with
-``done.json`` and the same settings is skipped; one without it (interrupted) is deleted and trained again;
-one with other settings (budget, profile values, hand-over) is an error, so that curves never mix settings.
+the pipeline's stage folder ``<stage>/`` (``config.yaml``, ``command.txt``, ``tensorboard/``, ``checkpoints/``,
+the networks, its ``done.json``; locked while it trains) and, written last and atomically, ``done.json`` (steps
+and timings). A run with ``done.json`` and the same settings is skipped; one without it (interrupted) resumes
+from its stage's last checkpoint when its ``run.json`` records the same settings, and is deleted and trained
+again otherwise (as is an unfinished run of the layout before the pipeline trained the curves, ``tensorboard_1/``
+beside ``run.json``; a finished one is kept and read); a finished run with other settings (budget, profile
+values, hand-over) is an error, so that curves never mix settings.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shutil
-import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.cluster import RunExecutor, absolute, add_cluster_arguments, executor_from_args
-from hrl_highway.config import StageConfig, load_config
+from hrl_highway.config import PipelineConfig, StageConfig, load_config
 from hrl_highway.curve_figures import (
     CURVE_STAGES,
     DONE_FILE,
@@ -75,6 +84,7 @@ from hrl_highway.curve_figures import (
 )
 from hrl_highway.envs import registry
 from hrl_highway.extras import available, install_hint
+from hrl_highway.pipeline import learn_stage
 from hrl_highway.run_folder import RunFolderLock, write_atomic
 
 DEFAULT_STAGES: Mapping[str, registry.Stage] = registry.Derived(
@@ -85,7 +95,6 @@ DEFAULT_SEEDS = 3
 DEFAULT_EPOCHS = 4.0
 #: Log points per epoch
 POINTS_PER_EPOCH = 50
-TB_LOG_NAME = "tensorboard"
 #: Settings of a run that must match for a finished run to be reused
 RUN_KEYS: tuple[str, ...] = ("stage", "n_envs", "seed", "profile", "env_id", "env_config", "hyperparams", "vec_env",
                              "updates", "updates_per_epoch", "log_interval", "handover")
@@ -181,40 +190,61 @@ def _comparable(settings: dict[str, Any]) -> dict[str, Any]:
     return json.loads(json.dumps({key: settings.get(key) for key in RUN_KEYS}))
 
 
-def train_run(settings: dict[str, Any], folder: str | os.PathLike, progress: bool = False) -> dict[str, Any]:
-    """Train one run from scratch and write its files (``run.json`` first, ``done.json`` last); a Ray task of
-    :func:`run_curves` on Ray.
+def curve_stage(config: StageConfig, settings: dict[str, Any]) -> StageConfig:
+    """The profile's stage as one run trains it through the pipeline (:func:`hrl_highway.pipeline.learn_stage`).
+
+    The run's number of envs, env layout, whole env config (with its hand-over), budget and log interval replace
+    the profile's; a checkpoint every :data:`POINTS_PER_EPOCH` log points (one epoch at 1000 updates per epoch),
+    so that a run resumed from one logs at the steps the interrupted one did; no model selection.
+
+    :param config: the profile's stage
+    :param settings: the run's settings (:func:`run_curves`)
+    :return: the stage's settings for the run
+    """
+    rollout = settings["n_envs"] * settings["n_steps"]
+    return dataclasses.replace(
+        config, n_envs=settings["n_envs"], vec_env=settings["vec_env"], env_config=dict(settings["env_config"]),
+        total_timesteps=settings["updates"] * rollout, log_interval=settings["log_interval"],
+        checkpoint_freq=settings["log_interval"] * POINTS_PER_EPOCH * rollout, select_freq=0)
+
+
+def _resumable(folder: Path, settings: dict[str, Any]) -> bool:
+    """Whether an unfinished run's folder holds a stage folder that was trained with the same settings."""
+    recorded = folder / RUN_FILE
+    return (recorded.is_file() and (folder / settings["stage"]).is_dir()
+            and _comparable(json.loads(recorded.read_text())) == _comparable(settings))
+
+
+def train_run(settings: dict[str, Any], pipeline: PipelineConfig, folder: str | os.PathLike, progress: bool = False,
+              command: str | None = None) -> dict[str, Any]:
+    """Train one run through the pipeline's stage runner and write its files (``run.json`` first, ``done.json``
+    last); a Ray task of :func:`run_curves` on Ray.
 
     :param settings: the run's settings (see :func:`run_curves`)
-    :param folder: the run's folder (a previous partial run in it is deleted)
-    :param progress: SB3's progress bar
+    :param pipeline: the profile (its stage, :func:`curve_stage`; the run's seed replaces the profile's)
+    :param folder: the run's folder: an unfinished run in it with the same settings resumes from its last
+        checkpoint, anything else in it is deleted
+    :param progress: the stage's progress bar
+    :param command: the command line each run records (``None``: this process's)
     :return: the content of ``done.json``
     """
-    # deferred: torch and SB3 only where a run trains (reading curves, as the report does, needs neither)
-    from hrl_highway.agents.maneuver_a2c import ManeuverA2C
-
     folder = Path(folder)
-    if folder.exists():
+    if folder.exists() and not _resumable(folder, settings):
         shutil.rmtree(folder)
     write_atomic(folder / RUN_FILE, json.dumps(settings, indent=2) + "\n")
-    started = time.time()
-    model = ManeuverA2C(settings["env_id"], n_envs=settings["n_envs"], vec_env=settings["vec_env"],
-                        env_kwargs={"config": dict(settings["env_config"])}, seed=settings["seed"],
-                        tensorboard_log=str(folder), **settings["hyperparams"])
-    built = time.time()
-    try:
-        model.learn(settings["updates"] * settings["n_envs"] * model.n_steps, log_interval=settings["log_interval"],
-                    tb_log_name=TB_LOG_NAME, progress_bar=progress)
-    finally:
-        model.get_env().close()
-    finished = time.time()
+    stage = curve_stage(pipeline.stages[settings["stage"]], settings)
+    done = learn_stage(stage, dataclasses.replace(pipeline, seed=settings["seed"]), folder, progress=progress,
+                       command=command)
+    rollout = settings["n_envs"] * settings["n_steps"]
+    resumed_at = int(done["resumed_from"].rpartition("_")[2]) if done["resumed_from"] else 0
+    seconds = max(done["train_seconds"], 1e-9)
     record = {
-        "env_steps": int(model.num_timesteps),
-        "updates": int(model.num_timesteps // (settings["n_envs"] * model.n_steps)),
-        "build_seconds": round(built - started, 2),
-        "train_seconds": round(finished - built, 2),
-        "updates_per_second": round(settings["updates"] / max(finished - built, 1e-9), 2),
-        "env_steps_per_second": round(model.num_timesteps / max(finished - built, 1e-9), 1),
+        "env_steps": done["timesteps"],
+        "updates": done["timesteps"] // rollout,
+        "resumed_from": done["resumed_from"],
+        "train_seconds": done["train_seconds"],
+        "updates_per_second": round((done["timesteps"] - resumed_at) / rollout / seconds, 2),
+        "env_steps_per_second": round((done["timesteps"] - resumed_at) / seconds, 1),
     }
     write_atomic(folder / DONE_FILE, json.dumps(record, indent=2) + "\n")
     return record
@@ -250,6 +280,7 @@ def run_curves(
     progress: bool = False,
     log: Callable[[str], None] | None = print,
     executor: RunExecutor | None = None,
+    command: str | None = None,
 ) -> list[dict[str, Any]]:
     """Train every missing run of the experiment (stages x settings x seeds); skip the finished ones.
 
@@ -267,10 +298,11 @@ def run_curves(
         networks, or ``None`` (shipped networks, else the stand-in controller)
     :param vec_env: env layout; ``None``: the stage's (``"multi"``) with several envs, ``"dummy"`` with one
     :param env_config: env config values over the profile's (e.g. a short ``duration`` for tests)
-    :param progress: SB3's progress bar during each run
+    :param progress: the stage's progress bar during each run
     :param log: where to write one line per run (``None``: nowhere)
     :param executor: where the runs train, entered by the caller (``None``: serially, in this process); on Ray
         the progress bars are off
+    :param command: the command line each run records in its stage's ``command.txt`` (``None``: this process's)
     :return: one record per run: its settings, ``folder``, ``trained`` (False if skipped) and ``done.json``
     :raises ValueError: for an unknown stage, or a finished run made with other settings
     """
@@ -325,7 +357,8 @@ def run_curves(
 
     records = []
     with RunFolderLock(out, "hrl-highway curves"):  # one writer per experiment folder
-        calls = [(run, absolute(folder) if on_ray else folder, progress and not on_ray) for run, folder in missing]
+        calls = [(run, pipeline, absolute(folder) if on_ray else folder, progress and not on_ray, command)
+                 for run, folder in missing]
         dones = executor.map(train_run, calls, on_start=started, on_result=finished)
         trained_runs = {folder: done for (_, folder), done in zip(missing, dones, strict=True)}
         for run, folder in planned:
@@ -344,7 +377,8 @@ def _curves_command(args: argparse.Namespace) -> int:
     with executor_from_args(args) as executor:
         run_curves(args.out, stages=args.stages, seeds=seeds, epochs=args.epochs, settings=args.learners,
                    profile=args.profile, updates_per_epoch=args.updates_per_epoch,
-                   handover_policy=args.handover_policy, progress=not args.no_progress, executor=executor)
+                   handover_policy=args.handover_policy, progress=not args.no_progress, executor=executor,
+                   command=args.command_line)
     curves = [run for run in load_curves(args.out)
               if run.stage in args.stages and run.n_envs in args.learners and run.seed in seeds]
     figure_path = args.figure or Path(args.out) / "curves.png"

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import re
+from pathlib import Path
 
 import matplotlib.image
 import numpy as np
@@ -17,6 +18,7 @@ from hrl_highway.curve_figures import (
     final_table,
     iqm_curves,
     iqm_figure_path,
+    load_curves,
     on_grid,
     plot_curves,
     plot_iqm_curves,
@@ -28,6 +30,22 @@ def test_on_grid_interpolates_and_never_extrapolates():
     points = np.array([[1.0, 10.0], [3.0, 30.0]])
     np.testing.assert_allclose(on_grid(points, np.arange(5.0)), [np.nan, 10.0, 20.0, 30.0, np.nan])
     assert np.isnan(on_grid(np.zeros((0, 2)), np.arange(3.0))).all()
+
+
+# ---------------------------------------------------------------------- reading the runs
+#: An experiment folder as ``hrl-highway curves`` wrote it before its runs trained through the pipeline (one run,
+#: ``lane_change_left`` with 2 envs, 5 updates of 10 steps): ``run.json``, ``tensorboard_1/``, ``done.json``
+BEFORE_PIPELINE = Path(__file__).parent / "data" / "curves_before_pipeline"
+
+
+def test_load_curves_reads_a_run_of_the_layout_before_the_pipeline():
+    (run,) = load_curves(BEFORE_PIPELINE)
+    assert (run.stage, run.n_envs, run.seed) == ("lane_change_left", 2, 0)
+    assert run.info["handover"].startswith("shipped networks") and run.info["epochs"] == 1
+    assert run.info["env_steps"] == 100 and run.info["build_seconds"] == 2.53  # done.json's timings
+    for role in ("lateral", "longitudinal"):
+        # logged after updates 3, 4 and 5 (the first episodes end at step 30), 5 updates an epoch
+        np.testing.assert_allclose(run.series[role], [[0.6, -15.0], [0.8, -15.0], [1.0, -15.0]])
 
 
 # ---------------------------------------------------------------------- aggregation and plot on known data

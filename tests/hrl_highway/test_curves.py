@@ -5,14 +5,17 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from hrl_highway import curves
 from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.cli import main
-from hrl_highway.curve_figures import DONE_FILE, load_curves, plot_curves
+from hrl_highway.curve_figures import DONE_FILE, load_curves, plot_curves, read_scalars
 from hrl_highway.curves import resolve_handover, run_curves
 
 #: A tiny experiment: 5 updates per epoch, 2 epochs, 30-step episodes, in this process
@@ -57,6 +60,23 @@ def test_runs_write_tensorboard_logs_that_load_curves_reads(experiment):
             assert np.all((run.series["lateral"][:, 1] > 0) & (run.series["lateral"][:, 1] <= 30))
 
 
+def test_runs_train_through_the_pipelines_stage_runner(experiment):
+    _, records = experiment
+    for record in records:
+        folder, stage = Path(record["folder"]), record["stage"]
+        config = yaml.safe_load((folder / stage / "config.yaml").read_text())
+        assert (config["profile"], config["seed"]) == ("default", record["seed"])  # the run's seed, not the profile's
+        assert config["stage"]["n_envs"] == record["n_envs"] and config["stage"]["select_freq"] == 0
+        assert config["stage"]["total_timesteps"] == record["env_steps"] == 10 * record["n_envs"] * 10
+        assert config["stage"]["env_config"] == record["env_config"]  # the run's, with its hand-over
+        assert (folder / stage / "command.txt").is_file() and (folder / stage / "lateral.zip").is_file()
+        done = json.loads((folder / stage / DONE_FILE).read_text())
+        assert done["timesteps"] == record["env_steps"] and "evaluation" not in done
+        assert not (folder / stage / "evaluation.json").exists()  # no final evaluation
+        points = read_scalars(folder / stage / "tensorboard", "lateral/ep_rew_mean")
+        assert len(points) >= 5 and points[-1, 0] == record["env_steps"]
+
+
 def test_lane_change_runs_record_their_hand_over(experiment):
     out, _ = experiment
     shipped = (pretrained_folder() / "lane_keeping_left").is_dir()
@@ -81,8 +101,8 @@ def test_load_curves_skips_unfinished_runs(experiment, tmp_path):
 def test_finished_runs_are_skipped_and_interrupted_ones_retrained(tmp_path, monkeypatch):
     calls = []
     train_run = curves.train_run
-    monkeypatch.setattr(curves, "train_run", lambda settings, folder, progress=False: calls.append(folder) or
-                        train_run(settings, folder, progress))
+    monkeypatch.setattr(curves, "train_run", lambda settings, pipeline, folder, progress=False, command=None:
+                        calls.append(folder) or train_run(settings, pipeline, folder, progress, command))
     tiny = {**TINY, "seeds": 2, "settings": (1,), "epochs": 1}
     first = run_curves(tmp_path, stages=("lane_keeping_right",), **tiny)
     assert len(calls) == 2 and all(record["trained"] for record in first)
@@ -99,12 +119,26 @@ def test_finished_runs_are_skipped_and_interrupted_ones_retrained(tmp_path, monk
     assert {path: path.read_text() for path in tmp_path.rglob(DONE_FILE)} == done_before
     assert [record["train_seconds"] for record in second] == [record["train_seconds"] for record in first]
 
-    # an interrupted run (no done.json) is trained again from scratch, the other one is left alone
+    # an interrupted run (no done.json) with the same settings resumes from its stage's last checkpoint (here the
+    # final one, so nothing is trained again), the other one is left alone
     interrupted = tmp_path / "lane_keeping_right" / "n1_seed1"
     (interrupted / DONE_FILE).unlink()
+    (interrupted / "lane_keeping_right" / DONE_FILE).unlink()
     third = run_curves(tmp_path, stages=("lane_keeping_right",), **tiny)
     assert calls[2:] == [interrupted]
     assert [record["trained"] for record in third] == [False, True]
+    assert third[1]["resumed_from"] == "checkpoints/step_50" and third[1]["env_steps"] == 50
+    assert _event_files(tmp_path) == before
+
+    # an unfinished run made with other settings is deleted and trained again from scratch
+    settings = json.loads((interrupted / "run.json").read_text())
+    (interrupted / "run.json").write_text(json.dumps({**settings, "env_config": {"duration": 40}}))
+    (interrupted / DONE_FILE).unlink()
+    (interrupted / "lane_keeping_right" / DONE_FILE).unlink()
+    fourth = run_curves(tmp_path, stages=("lane_keeping_right",), **tiny)
+    assert calls[3:] == [interrupted]
+    assert [record["trained"] for record in fourth] == [False, True] and fourth[1]["resumed_from"] is None
+    assert json.loads((interrupted / "run.json").read_text()) == settings
     after = _event_files(tmp_path)
     assert {p: t for p, t in after.items() if interrupted not in p.parents} == {
         p: t for p, t in before.items() if interrupted not in p.parents}
@@ -114,7 +148,37 @@ def test_finished_runs_are_skipped_and_interrupted_ones_retrained(tmp_path, monk
     # a finished run made with another budget is not silently mixed in
     with pytest.raises(ValueError, match="other settings.*updates"):
         run_curves(tmp_path, stages=("lane_keeping_right",), **{**tiny, "epochs": 2})
-    assert len(calls) == 3
+    assert len(calls) == 4
+
+
+def test_a_run_killed_mid_way_resumes_on_its_log_grid(tmp_path):
+    """A checkpoint every 50 log points: the resumed run logs at the steps the killed one did, and its curve ends
+    complete."""
+    # 110 updates of 10 env steps, a log point every 2 updates (20 steps), checkpoints at steps 1000 and 1100
+    tiny = {**TINY, "seeds": 1, "settings": (1,), "epochs": 1.1, "updates_per_epoch": 100}
+    (first,) = run_curves(tmp_path, stages=("lane_keeping_left",), **tiny)
+    folder = tmp_path / "lane_keeping_left" / "n1_seed0"
+    stage = folder / "lane_keeping_left"
+    assert sorted(path.name for path in (stage / "checkpoints").iterdir()) == ["step_1000", "step_1100"]
+    (before,) = load_curves(tmp_path)
+    # what kill -9 after step 1000 leaves: no done.json, the checkpoint of step 1000, the logs up to the kill
+    for path in (folder / DONE_FILE, stage / DONE_FILE):
+        path.unlink()
+    shutil.rmtree(stage / "checkpoints" / "step_1100")
+    events = set(_event_files(tmp_path))
+    (resumed,) = run_curves(tmp_path, stages=("lane_keeping_left",), **tiny)
+    assert resumed["trained"] and resumed["resumed_from"] == "checkpoints/step_1000"
+    assert resumed["env_steps"] == first["env_steps"] == 1100 and resumed["updates"] == 110
+    (new,) = set(_event_files(tmp_path)) - events
+    accumulator = EventAccumulator(str(new), size_guidance={"scalars": 0})
+    accumulator.Reload()
+    steps = [event.step for event in accumulator.Scalars("lateral/ep_rew_mean")]
+    assert steps and all(step > 1000 and step % 20 == 0 for step in steps) and steps[-1] == 1100
+    (after,) = load_curves(tmp_path)
+    for role, points in after.series.items():
+        kept = before.series[role][before.series[role][:, 0] <= 1.0]  # epoch 1 = step 1000
+        np.testing.assert_array_equal(points[points[:, 0] <= 1.0], kept)
+        assert points[-1, 0] == pytest.approx(1.1)
 
 
 def test_bad_stages_and_hand_over_folders(tmp_path):

@@ -56,7 +56,6 @@ UPWARD_ALLOWED: dict[tuple[str, str], str] = {
 DEFERRED_IMPORTS: dict[tuple[str, str], str] = {
     ("hrl_highway.config", "hrl_highway.agents"): "torch and SB3 only when a profile's hyperparameters are checked",
     ("hrl_highway.config", "hrl_highway.agents.semi_mdp"): "as above",
-    ("hrl_highway.curves", "hrl_highway.agents.maneuver_a2c"): "torch and SB3 only where a curve run trains",
 }
 
 
@@ -179,7 +178,7 @@ def test_the_graph_reads_every_kind_of_import():
     graph = import_graph()
     assert "hrl_highway.envs.road" in graph["hrl_highway.envs.highway"]  # module level
     assert "hrl_highway.agents.maskable_a2c" in graph["hrl_highway.agents.semi_mdp"]  # relative
-    assert "hrl_highway.agents.maneuver_a2c" in graph["hrl_highway.curves"]  # inside a function
+    assert "hrl_highway.agents.semi_mdp" in graph["hrl_highway.config"]  # inside a function
     assert "hrl_highway.envs" in graph["hrl_highway.config"]  # `import hrl_highway.envs`: the package
     assert "hrl_highway.figures" in graph["hrl_highway.report"]  # `from hrl_highway import figures`: the module
     assert "hrl_highway.envs.traffic" not in graph["hrl_highway.envs.road"]  # only under TYPE_CHECKING
