@@ -5,23 +5,31 @@ overrides: []
 stage:
   name: flat
   env_id: hrl_highway/DrivingTask-v0
-  learner: maneuver_a2c
-  total_timesteps: 2000000
+  learner: ppo
+  total_timesteps: 4000000
   n_envs: 32
   vec_env: multi
-  checkpoint_freq: 250000
+  checkpoint_freq: 500000
   eval_episodes: 20
-  select_freq: 250000
-  select_episodes: 5
+  select_freq: 100000
+  select_episodes: 30
   log_interval: 10
   env_config:
     noise_scale: 1.0
     lane_reward_distance: 10.0
+    observation: single
   hyperparams:
-    learning_rate: 0.0001
-    n_steps: 10
+    learning_rate: lin_3.0e-4
+    n_steps: 128
     gamma: 0.999
     ent_coef: 0.01
-    longitudinal_kwargs:
-      ent_coef: 0.05
-  eval_env_config: {}
+    batch_size: 512
+    n_epochs: 10
+    gae_lambda: 0.95
+    clip_range: 0.2
+  eval_env_config:
+    start_lane: right
+    destination_lane: same
+    destination_distance:
+    - 800.0
+    - 1000.0
