@@ -160,11 +160,14 @@ def _noise_table(rows: list[dict[str, Any]], scales: tuple[float, ...] = (0, 1, 
 
 
 def _run_seed(folder: Path) -> Any:
-    """The training seed of a run folder's stages (its master's ``config.yaml``), ``"?"`` if unknown."""
-    path = folder / registry.option_stage().name / "config.yaml"
-    if not path.is_file():
-        return "?"
-    return (yaml.safe_load(path.read_text()) or {}).get("seed", "?")
+    """The training seed of a run folder's stages: its master's ``config.yaml``, else the first stage's with one (a
+    folder holding only some stages), ``"?"`` if unknown."""
+    stages = [registry.option_stage().name, *(name for name in registry.STAGES if not registry.STAGES[name].option_policy)]
+    for stage in stages:
+        path = folder / stage / "config.yaml"
+        if path.is_file():
+            return (yaml.safe_load(path.read_text()) or {}).get("seed", "?")
+    return "?"
 
 
 def headline(evaluation: dict[str, Any]) -> dict[str, str]:

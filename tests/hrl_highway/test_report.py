@@ -131,3 +131,17 @@ def test_report_tables_the_headline_figures_of_every_training_seed(smoke_run, tm
     assert cells[2] == expected
     assert cells[1] == cells[2]  # the same networks on the same evaluation seeds
     assert any(line.startswith("| lane_change_left: success / courteous |") for line in text.splitlines())
+
+
+def test_a_run_folders_seed_is_its_masters_or_else_that_of_a_stage_it_holds(tmp_path):
+    import yaml
+
+    from hrl_highway.report import _run_seed
+
+    assert _run_seed(tmp_path) == "?"
+    (tmp_path / "flat").mkdir()
+    (tmp_path / "flat" / "config.yaml").write_text(yaml.safe_dump({"seed": 1}))
+    assert _run_seed(tmp_path) == 1  # a folder of further seeds holding the flat baseline only
+    (tmp_path / "master").mkdir()
+    (tmp_path / "master" / "config.yaml").write_text(yaml.safe_dump({"seed": 2}))
+    assert _run_seed(tmp_path) == 2
