@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import shutil
+from collections.abc import Sequence
 from pathlib import Path
 
 import gymnasium as gym
@@ -68,20 +69,36 @@ def as_maskable_a2c(model):
     return shipped
 
 
-def export_run(run_dir: Path, destination: Path | None = None) -> Path:
+def export_run(run_dir: Path, destination: Path | None = None, stages: Sequence[str] | None = None) -> Path:
     """Copy every finished stage of ``run_dir`` into ``destination`` (default: the package's folder).
 
-    :raises FileNotFoundError: naming a stage that is not finished and the command that makes it
+    :param stages: export only these stages and keep ``destination``'s others as they are (a stage retrained on its
+        own, as the flat baseline, which needs no other stage); ``None``: every stage
+    :raises FileNotFoundError: naming a stage that is not finished and the command that makes it, or, with
+        ``stages``, a stage of ``destination`` that would be missing
     """
     destination = destination or pretrained_dir()
-    missing = [stage for stage in STAGES if not (run_dir / stage / DONE).is_file()]
+    chosen = list(STAGES) if stages is None else list(dict.fromkeys(stages))
+    unknown = [stage for stage in chosen if stage not in STAGES]
+    if unknown:
+        raise ValueError(f"unknown stage(s) {unknown}; allowed: {list(STAGES)}")
+    missing = [stage for stage in chosen if not (run_dir / stage / DONE).is_file()]
     if missing:
+        command = "train-all" if stages is None else f"train {missing[0]}"
         raise FileNotFoundError(
-            f"{run_dir} has no finished stage(s) {missing}; make them with: hrl-highway train-all --run-dir {run_dir}"
+            f"{run_dir} has no finished stage(s) {missing}; make them with: hrl-highway {command} --run-dir {run_dir}"
         )
+    kept = [stage for stage in STAGES if stage not in chosen]
+    absent = [stage for stage in kept if not (destination / stage / DONE).is_file()]
+    if absent:
+        raise FileNotFoundError(f"{destination} has no stage(s) {absent} to keep beside the exported {chosen}; "
+                                f"export every stage of a finished run (without --stages)")
     staging = destination.with_name(destination.name + ".new")
     shutil.rmtree(staging, ignore_errors=True)
-    for stage in STAGES:
+    staging.mkdir(parents=True)
+    for stage in kept:  # byte for byte
+        shutil.copytree(destination / stage, staging / stage)
+    for stage in chosen:
         source, target = run_dir / stage, staging / stage
         target.mkdir(parents=True)
         entry, learner = registry.STAGES[stage], stage_learner(run_dir, stage)
@@ -112,7 +129,7 @@ def export_run(run_dir: Path, destination: Path | None = None) -> Path:
 
 # ---------------------------------------------------------------------- command line
 def _export_pretrained(args: argparse.Namespace) -> int:
-    print(export_run(args.run_dir))
+    print(export_run(args.run_dir, stages=args.stages))
     return 0
 
 
@@ -121,4 +138,6 @@ def add_export_parser(subparsers: argparse._SubParsersAction) -> None:
     export = subparsers.add_parser("export-pretrained",
                                  help="copy a finished run's policies into the package (hrl_highway/pretrained)")
     export.add_argument("--run-dir", type=Path, default=Path("runs"), help="the finished run (default: runs)")
+    export.add_argument("--stages", nargs="+", choices=list(STAGES), default=None, metavar="STAGE",
+                        help="export only these finished stages, keeping the shipped others (default: every stage)")
     export.set_defaults(func=_export_pretrained)

@@ -83,3 +83,29 @@ def test_the_shipped_folder_uses_its_exports_whatever_the_file_times(smoke_run, 
     assert store.load_network(destination, "lane_keeping_left", "lateral")[1].suffix == ".zip"  # a run folder
     monkeypatch.setattr(store, "pretrained_folder", lambda: destination)
     assert store.load_network(destination, "lane_keeping_left", "lateral")[1].suffix == ".npz"
+
+
+def test_exporting_chosen_stages_keeps_the_destinations_others_byte_for_byte(smoke_run, tmp_path):
+    import json
+    import shutil
+
+    destination = export_run(smoke_run, tmp_path / "pretrained")
+    before = {p.relative_to(destination): p.read_bytes() for p in destination.rglob("*") if p.is_file()}
+    run = tmp_path / "flat_only"  # a run folder holding only a retrained flat baseline
+    shutil.copytree(smoke_run / "flat", run / "flat")
+    record = json.loads((run / "flat" / "done.json").read_text())
+    (run / "flat" / "done.json").write_text(json.dumps({**record, "train_seconds": 12345.0}))
+    assert export_run(run, destination, stages=["flat"]) == destination
+    after = {p.relative_to(destination): p.read_bytes() for p in destination.rglob("*") if p.is_file()}
+    assert {path.parts[0] for path in after} == set(STAGES)
+    assert {path: data for path, data in after.items() if path.parts[0] != "flat"} == {
+        path: data for path, data in before.items() if path.parts[0] != "flat"}
+    assert json.loads((destination / "flat" / "done.json").read_text())["train_seconds"] == 12345.0
+    assert not destination.with_name(destination.name + ".new").exists()
+    with pytest.raises(FileNotFoundError, match=r"no finished stage\(s\) \['master'\].*hrl-highway train master"):
+        export_run(run, destination, stages=["master"])
+    with pytest.raises(FileNotFoundError, match=r"has no stage\(s\) \[.*'master'.*\] to keep beside"):
+        export_run(run, tmp_path / "elsewhere", stages=["flat"])
+    with pytest.raises(ValueError, match=r"unknown stage\(s\) \['takeover'\]"):
+        export_run(run, destination, stages=["takeover"])
+    assert {p.relative_to(destination): p.read_bytes() for p in destination.rglob("*") if p.is_file()} == after
