@@ -33,7 +33,7 @@ stages:
     # and a success must also be courteous to the new follower (docs/decisions.md#d9)
     env_config: {start_in_acceptable_gap: true, courteous_success: true}
     hyperparams:
-      longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
+      longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}   # as driving in lane (docs/decisions.md#d22)
   lane_change_left:
     total_timesteps: 600000    # as the right lane change
     checkpoint_freq: 200000
