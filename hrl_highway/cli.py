@@ -1,6 +1,6 @@
 """Command-line interface of hrl-highway.
 
-    hrl-highway train-all [--profile default] [--run-dir runs] [--force] [--seed N] [--set STAGE.KEY=VALUE ...]
+    hrl-highway train-all [--profile default] [--run-dir runs] [--workers 1] [--force] [--seed N] [--set STAGE.KEY=VALUE ...]
     hrl-highway train STAGE [--profile default] [--run-dir runs] [--force] [--seed N] [--set STAGE.KEY=VALUE ...]
     hrl-highway bench-env | bench-train | bench-layouts --env-id ID | bench-inference
     hrl-highway eval [--run-dir DIR] [--tasks 20] [--protocols paper,random] [--out eval]

@@ -94,6 +94,7 @@ from hrl_highway.stage_logs import (
     stage_hparams,
     stage_metrics,
 )
+from hrl_highway.stage_processes import run_when_ready
 from hrl_highway.tables import layout_table
 
 ROLES = registry.ROLES
@@ -573,18 +574,40 @@ def _learn(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, progress
 
 
 def train_all(pipeline: PipelineConfig, run_dir: Path, force: bool = False, progress: bool = True,
-              stages: list[str] | None = None, command: str | None = None) -> dict[str, dict[str, Any]]:
-    """Train every stage in order (skipping finished ones) and print the summary table.
+              stages: list[str] | None = None, command: str | None = None,
+              workers: int = 1) -> dict[str, dict[str, Any]]:
+    """Train every stage (skipping finished ones) and print the summary table.
 
     The run folder stays locked from the first stage to the last.
+
+    :param pipeline: the profile
+    :param run_dir: the run folder
+    :param force: retrain finished stages (their old folders are moved aside)
+    :param progress: show a progress bar (one stage at a time only; with ``workers`` above 1 a line per stage's
+        start and end instead)
+    :param stages: the stages to train (default: all, in the registry's order)
+    :param command: the command line to record
+    :param workers: how many stages train at once, each in a process of its own, as soon as its prerequisites
+        have finished (:mod:`hrl_highway.stage_processes`; the same weights as one after another); 1: one after
+        another in this process
+    :raises hrl_highway.stage_processes.JobFailed: with ``workers`` above 1, a stage's process failed (the
+        stages already finished keep their folders; the same command resumes)
     """
     check_run_dir(run_dir)
     command = command or shlex.join(sys.argv)
-    results = {}
+    names = stages or list(STAGES)
     with RunFolderLock(run_dir, command):
-        for name in stages or list(STAGES):
-            results[name] = train_stage(pipeline.stages[name], pipeline, run_dir, force=force, progress=progress,
-                                        command=command)
+        if workers == 1:
+            for name in names:
+                train_stage(pipeline.stages[name], pipeline, run_dir, force=force, progress=progress, command=command)
+        else:
+            def train(name: str) -> None:  # runs in a forked process: the closure needs no pickling
+                train_stage(pipeline.stages[name], pipeline, run_dir, force=force, progress=False, command=command)
+
+            to_train = [name for name in names if force or not is_done(run_dir, name)]
+            run_when_ready(to_train, {name: pipeline.stages[name].prerequisites for name in to_train}, train,
+                           workers, log=lambda line: print(f"{time.strftime('%H:%M:%S')} {line}", flush=True))
+        results = {name: read_json(run_dir / name / DONE) for name in names}
     print(summary_table(results, terminal_width()))
     return results
 
@@ -634,8 +657,10 @@ def _profile(args: argparse.Namespace):
 
 
 def _train_all(args: argparse.Namespace) -> int:
+    if args.workers < 1:
+        raise ValueError(f"--workers must be at least 1, got {args.workers}")
     train_all(_profile(args), args.run_dir, force=args.force, progress=not args.no_progress,
-              command=args.command_line)
+              command=args.command_line, workers=args.workers)
     return 0
 
 
@@ -651,6 +676,10 @@ def add_train_parsers(subparsers: argparse._SubParsersAction) -> None:
     """The commands ``train-all`` and ``train``."""
     train_all_parser = subparsers.add_parser("train-all", help="train every stage in order, evaluate, print a summary")
     _pipeline_arguments(train_all_parser)
+    train_all_parser.add_argument(
+        "--workers", type=int, default=1, metavar="N",
+        help="stages trained at once, each in its own process as soon as its prerequisites are finished; the same "
+             "weights as one after another (default: 1, one after another; make train-all uses every core)")
     train_all_parser.set_defaults(func=_train_all)
     train = subparsers.add_parser("train", help="train one stage (its prerequisites must be finished)")
     train.add_argument("stage", choices=list(STAGES))
