@@ -22,8 +22,12 @@ $(STAMP): pyproject.toml | $(BIN)/python
 
 install: $(STAMP)
 
+# stages trained at once (hrl-highway train-all --workers): the left maneuvers, the right ones and the flat baseline
+# are three independent chains, and one stage keeps about 1.2 cores busy, so three keep two cores full
+WORKERS ?= 3
+
 train-all: $(STAMP)
-	$(BIN)/hrl-highway train-all
+	$(BIN)/hrl-highway train-all --workers $(WORKERS)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
