@@ -4,13 +4,20 @@ A run folder (``hrl-highway train-all``'s ``runs/``, or the shipped ``hrl_highwa
 sub-folder per stage holding ``lateral.zip`` and ``longitudinal.zip`` (plain SB3 ``A2C`` files, as
 :class:`~hrl_highway.agents.maneuver_a2c.ManeuverA2C` saves them) and, beside them, ``lateral.npz`` /
 ``longitudinal.npz`` exports of :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy`, used instead when they are
-not older than the zip. :func:`load_network` loads and checks one network, :func:`load_maneuver_policies` the four
-maneuver stages' pairs as :class:`ManeuverNetworks`, policies ``observation dict -> [steer, accel]`` run by
-numpy (no torch per step, nor at all with ``.npz`` exports).
+not older than the zip. :func:`load_network` loads and checks one network, :func:`load_stage_networks` a stage's
+pair as :class:`ManeuverNetworks`, a policy ``observation dict -> [steer, accel]`` run by numpy (no torch per step,
+nor at all with ``.npz`` exports).
 
-The scenarios take policies as callables; two of their config keys also take a run folder, or ``None`` for the
-shipped policies (``ManeuverSelection-v0``'s ``maneuver_policies``, the lane changes' ``handover_policy``),
-which they resolve here: a gymnasium env made in a subprocess worker gets only its config.
+The scenarios take policies as callables and never open files; their two config keys for frozen networks get them
+from here, of a run folder or (``None``) of the shipped policies:
+
+- ``ManeuverSelection-v0``'s ``maneuver_policies``: :func:`load_maneuver_policies`, e.g.
+  ``{"maneuver_policies": load_maneuver_policies("runs")}``;
+- the lane changes' ``handover_policy``: :func:`load_handover_policy`, e.g.
+  ``{"handover_policy": load_handover_policy("lane_change_left")}`` (the shipped ``lane_keeping_left``).
+
+An env made in a subprocess worker gets these policies with its pickled config: the envs of one worker share
+the policy objects of one config, so their requests batch together (:class:`ManeuverNetworks.batch_key`).
 """
 
 from __future__ import annotations
@@ -29,9 +36,6 @@ from hrl_highway.envs.indicators import SUBSETS
 
 #: maneuver-policy stages: driving in lane on each lane, lane change into each lane
 MANEUVER_STAGES = registry.MANEUVER_STAGES
-#: indicator subsets (:data:`~hrl_highway.envs.indicators.SUBSETS` keys) the lateral and the
-#: longitudinal network of each stage observe
-STAGE_SUBSETS: dict[str, tuple[str, str]] = {name: registry.STAGES[name].networks for name in MANEUVER_STAGES}
 ROLES = registry.ROLES
 #: number of actions of each role's network: steering-increment and acceleration-increment indices
 ROLE_ACTIONS = {"lateral": N_STEERING, "longitudinal": N_ACCELERATION}
@@ -64,8 +68,9 @@ class ManeuverNetworks:
 
     @property
     def batch_key(self) -> tuple[int, int]:
-        """The two networks' identities: pairs of the same networks (shared by :func:`load_network`'s cache) batch
-        together (:func:`~hrl_highway.envs.policy_requests.drive_lockstep`)."""
+        """The two networks' identities: pairs of the same networks (shared by :func:`load_network`'s cache, and by
+        the envs of a worker that got them in one pickled config) batch together
+        (:func:`~hrl_highway.envs.policy_requests.drive_lockstep`)."""
         return id(self.lateral), id(self.longitudinal)
 
     def predict_batch(self, observations: Sequence[dict[str, np.ndarray]]) -> np.ndarray:
@@ -198,35 +203,66 @@ def _load_file(folder: str | os.PathLike, stage: str, name: str, what: str) -> t
     return policy, path
 
 
-#: networks loaded in this process, by (file, modification time, size): the envs of a worker share one object per
-#: file, so that their requests batch together (:class:`ManeuverNetworks.batch_key`); a rewritten file is reloaded
+#: networks loaded in this process, by (file, modification time, size): every load of a file gives one object, so
+#: that policies loaded apart batch together (:class:`ManeuverNetworks.batch_key`); a rewritten file is reloaded
 _LOADED_NETWORKS: dict[tuple[str, int, int], NumpyPolicy] = {}
 
 
-def load_maneuver_policies(folder: str | os.PathLike) -> dict[str, ManeuverNetworks]:
-    """All four stages' networks from a run folder (see :func:`load_network`).
+def load_stage_networks(folder: str | os.PathLike, stage: str) -> ManeuverNetworks:
+    """A stage's two networks from a run folder (see :func:`load_network`).
 
-    :param folder: folder with the sub-folders of :data:`MANEUVER_STAGES`
-    :return: stage -> :class:`ManeuverNetworks`
-    :raises FileNotFoundError: naming the missing folder or file
+    :param folder: the run folder
+    :param stage: a key of :data:`NETWORK_SUBSETS` learned as a pair
+    :return: its :class:`ManeuverNetworks`, with the files they came from
+    :raises FileNotFoundError: naming the missing file
     """
-    folder = Path(folder)
-    if not folder.is_dir():
+    loaded = {role: load_network(folder, stage, role) for role in ROLES}
+    return ManeuverNetworks(loaded["lateral"][0], loaded["longitudinal"][0], {role: loaded[role][1] for role in ROLES})
+
+
+def load_maneuver_policies(folder: str | os.PathLike | None = None) -> dict[str, ManeuverNetworks]:
+    """All four maneuver stages' networks, the options env's config ``maneuver_policies``.
+
+    :param folder: a run folder with the sub-folders of :data:`MANEUVER_STAGES`; ``None``: the shipped policies
+        (:func:`pretrained_folder`)
+    :return: stage -> :class:`ManeuverNetworks`
+    :raises FileNotFoundError: naming the missing folder or file (for the shipped policies, how to get others)
+    """
+    source = pretrained_folder() if folder is None else Path(folder)
+    if folder is None and not all((source / stage).is_dir() for stage in MANEUVER_STAGES):
         raise FileNotFoundError(
-            f"maneuver policy folder {folder} not found (expected sub-folders {list(MANEUVER_STAGES)})"
+            f"no shipped maneuver policies in {source} (expected sub-folders {list(MANEUVER_STAGES)}): train them "
+            "with `make train-all` or `hrl-highway train STAGE` and load the run folder's "
+            "(load_maneuver_policies('runs')), or use the stand-ins "
+            "hrl_highway.envs.maneuver_selection.stand_in_policies()"
         )
-    policies = {}
+    if not source.is_dir():
+        raise FileNotFoundError(
+            f"maneuver policy folder {source} not found (expected sub-folders {list(MANEUVER_STAGES)})"
+        )
     for stage in MANEUVER_STAGES:
-        if not (folder / stage).is_dir():
+        if not (source / stage).is_dir():
             raise FileNotFoundError(
-                f"maneuver policy folder {folder / stage} not found: stage {stage!r} needs lateral.zip and "
+                f"maneuver policy folder {source / stage} not found: stage {stage!r} needs lateral.zip and "
                 f"longitudinal.zip there"
             )
-        loaded = {role: load_network(folder, stage, role) for role in ROLES}
-        policies[stage] = ManeuverNetworks(
-            loaded["lateral"][0], loaded["longitudinal"][0], {role: loaded[role][1] for role in ROLES}
-        )
-    return policies
+    return {stage: load_stage_networks(source, stage) for stage in MANEUVER_STAGES}
+
+
+def load_handover_policy(stage: str, folder: str | os.PathLike | None = None) -> ManeuverNetworks:
+    """The driving-in-lane networks a lane change hands over to, its env's config ``handover_policy``.
+
+    :param stage: the lane change, a stage with a :attr:`~hrl_highway.envs.registry.Stage.handover`
+    :param folder: a run folder with the hand-over's sub-folder (``lane_keeping_<lane>/``); ``None``: the shipped
+        policies (:func:`pretrained_folder`)
+    :return: the hand-over stage's :class:`ManeuverNetworks`
+    :raises ValueError: for a stage that hands over to none
+    :raises FileNotFoundError: naming the missing file
+    """
+    handover = registry.STAGES[stage].handover
+    if handover is None:
+        raise ValueError(f"stage {stage!r} hands over to no stage: only a lane change has a handover_policy")
+    return load_stage_networks(pretrained_folder() if folder is None else folder, handover)
 
 
 def pretrained_folder() -> Path:

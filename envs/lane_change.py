@@ -2,12 +2,18 @@
 
 The ego car starts in the source lane (right for a left change, left for a right change).
 Completion is the moment its centre crosses the middle line; from then on the driving-in-lane
-policy of the new lane (config ``handover_policy``: a callable from that policy's observation
-to an action, or a run folder; by default the shipped driving-in-lane networks of
-``hrl_highway/pretrained/`` where installed, else :class:`~hrl_highway.envs.controllers.LaneKeepingController`) drives
-for ``handover_steps`` steps inside the same env step. The change is a success if in those
-steps the car neither collides nor crosses a line of its new lane, else a failure; either way
-the episode ends there.
+policy of the new lane drives for ``handover_steps`` steps inside the same env step. The change is a
+success if in those steps the car neither collides nor crosses a line of its new lane, else a failure;
+either way the episode ends there.
+
+The hand-over's policy is config ``handover_policy``: a callable from the driving-in-lane observation (a
+``{"lateral", "longitudinal"}`` dict) to an action, such as trained networks
+(:func:`hrl_highway.agents.policy_store.load_handover_policy`: a run folder's or the shipped ones), or ``None``
+(the default): the rule-based :class:`~hrl_highway.envs.controllers.LaneKeepingController` of the new lane. The
+env opens no files (a path is refused, naming the loader). ``None`` is the controller rather than the shipped
+networks because the hand-over only judges whether the car drives on safely in its new lane, which a rule-based
+driver judges as well: the env works without files, as highway-env's scenarios do with their rule-based traffic,
+and the pipeline gives each lane change its run's own networks.
 
 Rewards (SPEC section 4), lateral and longitudinal alike: +100 on success, -100 on failure —
 the handover failing, a collision before completion, or the centre crossing the far-side line
@@ -17,12 +23,9 @@ networks observe the lane change's 17 indicators.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Generator
-from pathlib import Path
 from typing import Any
 
-from hrl_highway.agents.policy_store import ManeuverNetworks, load_network, pretrained_folder
 from hrl_highway.envs import registry
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.controllers import LaneKeepingController
@@ -34,13 +37,14 @@ from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 RUNNING, SUCCESS, FAILURE = "running", "success", "failure"
 
 
-def _handover_rule(key: str, value) -> None:
-    if value is None or callable(value) or isinstance(value, (str, os.PathLike)):
-        return
-    raise ValueError(
-        f"config key {key!r}: got {value!r}, allowed: None (shipped networks, else the stand-in controller), "
-        "a run folder with lane_keeping_<lane>/, or a callable from observation to action"
-    )
+#: what config ``handover_policy`` allows, in words
+HANDOVER_POLICIES = "None (the rule-based LaneKeepingController) or a callable from observation to action"
+
+
+def _handover_rule(key: str, value: Any) -> None:
+    check.not_a_file(key, value, "a policy", "hrl_highway.agents.policy_store.load_handover_policy(stage, folder)")
+    if value is not None and not callable(value):
+        raise check.RuleError(key, value, HANDOVER_POLICIES)
 
 
 class LaneChangeEnv(TwoLaneHighwayEnv):
@@ -55,8 +59,8 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         config = super().default_config()
         config.update(
             {
-                # the new lane's driving-in-lane policy: a callable(obs) -> action, a run folder with
-                # lane_keeping_<lane>/, or None: the shipped networks if installed, else the stand-in controller
+                # the new lane's driving-in-lane policy: a callable(obs) -> action, or None: the rule-based
+                # LaneKeepingController
                 "handover_policy": None,
                 "handover_steps": 200,  # [steps] 5 s judged after completion
                 # beyond the paper: a success must also be courteous (lane_change_safety: the new follower never
@@ -101,31 +105,15 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
             super()._reset()
             draws += 1
         self.start_draws = draws
-        self.handover_policy = self._resolve_handover(self.config["handover_policy"])
+        policy = self.config["handover_policy"]
+        self.handover_policy = policy if policy is not None else LaneKeepingController(
+            LANE_NAMES[self.TARGET_LANE], lane_width=self.config["lane_width"])
         self._handover_observation = IndicatorObservation(self, *registry.STAGES[self.stage.handover].networks)
         self.status = RUNNING
         self.completed = False
         self.handover_steps_driven = 0
         self.far_side_crossing = False
         self.courtesy = LaneChangeCourtesy(self.TARGET_LANE)
-
-    def _resolve_handover(self, value):
-        """The handover policy for a config value (networks are loaded once and cached)."""
-        if callable(value):
-            return value
-        cached = getattr(self, "_handover_cache", None)
-        if cached is not None and cached[0] == value:
-            return cached[1]
-        target = LANE_NAMES[self.TARGET_LANE]
-        stage = self.stage.handover
-        folder = Path(value) if value is not None else pretrained_folder()
-        if value is None and not (folder / stage).is_dir():
-            policy = LaneKeepingController(target, lane_width=self.config["lane_width"])
-        else:
-            networks = [load_network(folder, stage, role)[0] for role in registry.ROLES]
-            policy = ManeuverNetworks(*networks)
-        self._handover_cache = (value, policy)
-        return policy
 
     def _crossed_middle(self) -> bool:
         y, y_mid = self.vehicle.y, self.road.line_y[1]

@@ -63,20 +63,20 @@ env's random generator, so ``reset(seed=...)`` fixes traffic, start, destination
 Each 40 Hz step draws one noisy sensor reading: the maneuver networks observe their subsets of it,
 and the reading after an option's last step is the master's observation.
 
-Maneuver policies (config ``maneuver_policies``): a run folder with one sub-folder per stage
-(:data:`~hrl_highway.agents.policy_store.MANEUVER_STAGES`) holding ``lateral.zip`` and
-``longitudinal.zip`` (plain SB3 ``A2C`` files, as :class:`~hrl_highway.agents.maneuver_a2c.ManeuverA2C` saves
-them; ``lateral.npz`` / ``longitudinal.npz`` exports of :class:`~hrl_highway.agents.numpy_policy.NumpyPolicy`
-beside them are used instead when they are not older than the zip), a dict stage -> callable(observation dict)
--> action (stand-ins such as :func:`stand_in_policies`), or ``None``: the package's shipped policies
-in ``hrl_highway/pretrained/``. A folder is loaded by the policy store
-(:func:`~hrl_highway.agents.policy_store.load_maneuver_policies`); its networks run as
-:class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` (no torch per step, nor at all with ``.npz`` exports).
+Maneuver policies (config ``maneuver_policies``, required): a dict stage -> callable(observation dict) -> action
+with the four stages of :data:`~hrl_highway.envs.registry.MANEUVER_STAGES`, the observation dict holding the
+stage's networks' ``"lateral"`` and ``"longitudinal"`` inputs: trained networks
+(:func:`hrl_highway.agents.policy_store.load_maneuver_policies`, a run folder's or, without one, the shipped
+ones, each stage a :class:`~hrl_highway.agents.policy_store.ManeuverNetworks` run by numpy) or stand-ins such as
+:func:`stand_in_policies`. The env opens no files: a path is refused, naming the loader. There is no default
+(``None`` is refused at construction, naming the ways to get policies): the maneuvers are the master's actions,
+so an options env quietly falling back to stand-ins (or to the shipped networks) where other policies were meant
+would train or evaluate a master on another semi-MDP. The lane changes' hand-over, which only judges how a change
+ends, does default to a rule-based driver (:mod:`~hrl_highway.envs.lane_change`).
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -84,12 +84,6 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from hrl_highway.agents.policy_store import (
-    MANEUVER_STAGES,
-    STAGE_SUBSETS,
-    load_maneuver_policies,
-    pretrained_folder,
-)
 from hrl_highway.envs import registry
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.controllers import LaneChangeController, LaneKeepingController
@@ -110,6 +104,13 @@ COMPLETED, TIMEOUT, DURATION, LEFT_LANE, TERMINATED, TRUNCATED = (
 )
 
 ManeuverPolicy = Callable[[dict[str, np.ndarray]], Any]
+#: the stages config ``maneuver_policies`` has a policy for
+MANEUVER_STAGES = registry.MANEUVER_STAGES
+#: what config ``maneuver_policies`` allows, in words
+MANEUVER_POLICIES = (f"a dict stage -> callable(observation dict) -> action with the stages {list(MANEUVER_STAGES)}: "
+                     "trained networks, hrl_highway.agents.policy_store.load_maneuver_policies(folder) (a run "
+                     "folder's; without one, the shipped ones), or stand-ins, "
+                     "hrl_highway.envs.maneuver_selection.stand_in_policies()")
 
 
 # ---------------------------------------------------------------------- stand-in maneuver policies
@@ -126,30 +127,27 @@ def stand_in_policies(lane_width: float = 3.75) -> dict[str, ManeuverPolicy]:
     }
 
 
-def _maneuver_policies_rule() -> check.Rule:
-    def rule(key: str, value: Any) -> None:
-        if value is None or isinstance(value, (str, os.PathLike)):
-            return
-        if not isinstance(value, Mapping):
+def _maneuver_policies_rule(key: str, value: Any) -> None:
+    """The rule of config ``maneuver_policies``; ``None``, the default, passes it (a profile's env config leaves the
+    policies to the pipeline) and is refused at construction (:meth:`ManeuverSelectionEnv.configure`)."""
+    check.not_a_file(key, value, "a dict stage -> policy", "hrl_highway.agents.policy_store.load_maneuver_policies(folder)")
+    if value is None:
+        return
+    if not isinstance(value, Mapping):
+        raise check.RuleError(key, value, MANEUVER_POLICIES)
+    missing = [s for s in MANEUVER_STAGES if s not in value]
+    unknown = sorted(str(s) for s in value if s not in MANEUVER_STAGES)
+    if missing or unknown:
+        raise ValueError(
+            f"config key {key!r}: the dict must have exactly the stages {list(MANEUVER_STAGES)}; "
+            f"missing {missing}, unknown {unknown}"
+        )
+    for stage in MANEUVER_STAGES:
+        if not callable(value[stage]):
             raise ValueError(
-                f"config key {key!r}: got {value!r}, allowed: None (shipped policies), a run folder (str or "
-                f"Path) or a dict stage -> callable(observation) -> action with the stages {list(MANEUVER_STAGES)}"
+                f"config key {key!r}: stage {stage!r} got {value[stage]!r}, allowed: a callable from the "
+                f"observation dict to an action"
             )
-        missing = [s for s in MANEUVER_STAGES if s not in value]
-        unknown = sorted(str(s) for s in value if s not in MANEUVER_STAGES)
-        if missing or unknown:
-            raise ValueError(
-                f"config key {key!r}: the dict must have exactly the stages {list(MANEUVER_STAGES)}; "
-                f"missing {missing}, unknown {unknown}"
-            )
-        for stage in MANEUVER_STAGES:
-            if not callable(value[stage]):
-                raise ValueError(
-                    f"config key {key!r}: stage {stage!r} got {value[stage]!r}, allowed: a callable from the "
-                    f"observation dict to an action"
-                )
-
-    return rule
 
 
 def _gamma_rule(key: str, value: Any) -> None:
@@ -230,7 +228,6 @@ class ManeuverSelectionEnv(gym.Env):
         #: called after every 40 Hz step inside an option as ``observer(task, stage, reward)`` (the driving
         #: task after the step, the stage driving, the step's task reward): evaluations trace with it
         self.step_observer: Callable[[DrivingTaskEnv, str, float], None] | None = None
-        self._policies_source: Any = object()  # nothing loaded yet
         self.policies: dict[str, ManeuverPolicy] = {}
         self.config = self.default_config()
         self.task: DrivingTaskEnv | None = None
@@ -243,7 +240,7 @@ class ManeuverSelectionEnv(gym.Env):
         config = DrivingTaskEnv.default_config()
         config.update(
             {
-                "maneuver_policies": None,  # run folder | dict stage -> callable | None = hrl_highway/pretrained
+                "maneuver_policies": None,  # dict stage -> callable, required (None is refused at construction)
                 "lane_keeping_duration": 40,  # [steps] 1 s of driving in lane per master decision
                 "lane_change_timeout": 400,  # [steps] 10 s, then an unfinished lane change ends
                 # [steps] the new lane's driving in lane after completion: the lane-change scenarios' 200 (5 s)
@@ -270,7 +267,7 @@ class ManeuverSelectionEnv(gym.Env):
         rules = DrivingTaskEnv.config_rules()
         rules.update(
             {
-                "maneuver_policies": _maneuver_policies_rule(),
+                "maneuver_policies": _maneuver_policies_rule,
                 "lane_keeping_duration": check.integer(1),
                 "lane_change_timeout": check.integer(1),
                 "lane_change_handover_steps": check.integer(0),
@@ -287,44 +284,27 @@ class ManeuverSelectionEnv(gym.Env):
         """Update the configuration (validated; takes effect at once, the next step needs a reset).
 
         :param config: keys to change
-        :raises ValueError: naming the key, for unknown keys and bad values
-        :raises FileNotFoundError: naming the folder or file of missing maneuver policies
+        :raises ValueError: naming the key, for unknown keys and bad values, and for no ``maneuver_policies``
         """
         merged = dict(self.config)
         if config:
             merged.update(config)
         check.validate(merged, self.config_rules(), type(self).__name__)
+        policies = merged["maneuver_policies"]
+        if policies is None:
+            raise check.RuleError("maneuver_policies", None, MANEUVER_POLICIES)
         task_config = {key: value for key, value in merged.items() if key not in self.OWN_KEYS}
         task = DrivingTaskEnv(config=task_config, render_mode=self.render_mode)  # validates the task's keys
-        self.policies = self._load_policies(merged["maneuver_policies"])
+        self.policies = {stage: policies[stage] for stage in MANEUVER_STAGES}
         if self.task is not None:
             self.task.close()
         self.task, self.config = task, merged
         if self._record_video_wrapper is not None:
             self.task.set_record_video_wrapper(self._record_video_wrapper)
-        self._stage_index = {stage: tuple(SUBSETS[s] for s in subsets) for stage, subsets in STAGE_SUBSETS.items()}
+        self._stage_index = {stage: tuple(SUBSETS[s] for s in registry.STAGES[stage].networks)
+                             for stage in MANEUVER_STAGES}
         self.observation_space = box(SUBSETS["master"], task.bounds_low, task.bounds_high, merged["noise_scale"])
         self.action_space = spaces.Discrete(len(MANEUVERS))
-
-    def _load_policies(self, source: Any) -> dict[str, ManeuverPolicy]:
-        if source is self._policies_source or (isinstance(source, (str, os.PathLike)) and source == self._policies_source):
-            return self.policies
-        if source is None:
-            folder = pretrained_folder()
-            if not all((folder / stage).is_dir() for stage in MANEUVER_STAGES):
-                raise FileNotFoundError(
-                    f"no shipped maneuver policies in {folder} (expected sub-folders {list(MANEUVER_STAGES)}): train them "
-                    "with `make train-all` or `hrl-highway train STAGE`, pass a run folder as "
-                    "config['maneuver_policies'], or use stand-ins: "
-                    "config={'maneuver_policies': hrl_highway.envs.maneuver_selection.stand_in_policies()}"
-                )
-            policies: dict[str, ManeuverPolicy] = dict(load_maneuver_policies(folder))
-        elif isinstance(source, (str, os.PathLike)):
-            policies = dict(load_maneuver_policies(source))
-        else:
-            policies = {stage: source[stage] for stage in MANEUVER_STAGES}
-        self._policies_source = source
-        return policies
 
     @property
     def option_gamma(self) -> float:

@@ -10,6 +10,7 @@ Numeric rules reject NaN always, and ``inf`` / ``-inf`` unless the rule is made 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Mapping, Sequence
 from numbers import Integral, Real
 from typing import Any, NoReturn
@@ -223,6 +224,18 @@ def none_only(reason: str) -> Rule:
             _fail(key, value, f"None only ({reason})")
 
     return check
+
+
+def not_a_file(key: str, value: Any, what: str, loader: str) -> None:
+    """Refuse a file path given for a key of policies: the scenarios take policies and open no files.
+
+    :param key: the key
+    :param value: what was given
+    :param what: the policies the key takes, in words
+    :param loader: the call that loads them from a run folder, for the message
+    """
+    if isinstance(value, (str, os.PathLike)):
+        _fail(key, value, f"{what}, not a file path (the env opens no files): load a run folder's with {loader}")
 
 
 def anything() -> Rule:

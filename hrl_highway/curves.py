@@ -28,7 +28,9 @@ folder and files are the same either way.
 (env config ``handover_policy``). ``--handover-policy RUN_DIR`` uses the trained ``lane_keeping_<lane>/``
 networks of a run folder; by default the shipped networks of ``hrl_highway/pretrained/`` if installed, else
 the hand-written :class:`~hrl_highway.envs.controllers.LaneKeepingController`. Which one each run used is
-recorded in its ``run.json``, printed, and written on the lane-change subplots.
+recorded in its ``run.json`` (``env_config``'s ``handover_policy``: the run folder, or ``None`` for the default;
+``handover``: what drove), printed, and written on the lane-change subplots; each run loads the networks itself
+(:func:`run_env_config`), on Ray too.
 
 **Budget.** The default is 4 stages x 2 roles = 8 networks, 3 seeds, 4 epochs: 24 runs, about an hour on the
 2-core development machine with another training beside it (:func:`estimated_seconds`, from the speeds of
@@ -66,7 +68,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from hrl_highway.agents.policy_store import pretrained_folder
+from hrl_highway.agents.policy_store import load_handover_policy, pretrained_folder
 from hrl_highway.cluster import RunExecutor, absolute, add_cluster_arguments, executor_from_args
 from hrl_highway.config import PipelineConfig, StageConfig, load_config
 from hrl_highway.curve_figures import (
@@ -138,29 +140,55 @@ def run_folder(out: Path, stage: str, n_envs: int, seed: int) -> Path:
 
 
 # ---------------------------------------------------------------------- training
-def resolve_handover(stage: str, handover_policy: str | os.PathLike | None) -> tuple[str | None, str | None]:
-    """The ``handover_policy`` env config of a stage and what it means.
+def _handover_folder(stage: str, handover_policy: str | os.PathLike | None) -> Path | None:
+    """The folder whose hand-over stage (``lane_keeping_<lane>/``) a lane change hands over to: the run folder
+    given, else the shipped policies' where installed; ``None``: neither (the env's stand-in controller).
 
-    :param stage: the stage
-    :param handover_policy: a run folder with ``lane_keeping_<lane>/``, or ``None`` (shipped networks, else the
-        stand-in controller, as the lane-change envs do)
-    :return: the config value (an absolute path or ``None``) and its description; ``(None, None)`` for a stage
-        without hand-over
-    :raises FileNotFoundError: if the run folder has no ``lane_keeping_<lane>/``
+    :raises FileNotFoundError: if the run folder given has no such sub-folder
     """
-    if not registry.STAGES[stage].changes_lane:
-        return None, None
-
     needed = registry.STAGES[stage].handover
     if handover_policy is not None:
         folder = Path(handover_policy).resolve()
         if not (folder / needed).is_dir():
             raise FileNotFoundError(f"hand-over run folder {folder} has no {needed}/ (the {stage} hand-over needs it)")
-        return str(folder), f"trained networks {folder / needed}"
-    shipped = pretrained_folder() / needed
-    if shipped.is_dir():
-        return None, f"shipped networks {shipped}"
-    return None, "stand-in LaneKeepingController (no shipped networks)"
+        return folder
+    return pretrained_folder() if (pretrained_folder() / needed).is_dir() else None
+
+
+def resolve_handover(stage: str, handover_policy: str | os.PathLike | None) -> tuple[str | None, str | None]:
+    """The ``handover_policy`` a run of a stage records and what it means (:func:`run_env_config` loads it).
+
+    :param stage: the stage
+    :param handover_policy: a run folder with ``lane_keeping_<lane>/``, or ``None`` (shipped networks, else the
+        stand-in controller)
+    :return: the recorded value (an absolute path or ``None``) and its description; ``(None, None)`` for a stage
+        without hand-over
+    :raises FileNotFoundError: if the run folder has no ``lane_keeping_<lane>/``
+    """
+    if not registry.STAGES[stage].changes_lane:
+        return None, None
+    folder = _handover_folder(stage, handover_policy)
+    if folder is None:
+        return None, "stand-in LaneKeepingController (no shipped networks)"
+    networks = folder / registry.STAGES[stage].handover
+    if handover_policy is not None:
+        return str(folder), f"trained networks {networks}"
+    return None, f"shipped networks {networks}"
+
+
+def run_env_config(settings: dict[str, Any]) -> dict[str, Any]:
+    """The env config a run trains with: its recorded ``env_config`` (:func:`resolve_handover`'s value for a lane
+    change), the hand-over's networks loaded by the policy store (``None``, the env's stand-in controller, where
+    there are none).
+
+    :param settings: the run's settings
+    """
+    config = dict(settings["env_config"])
+    stage = settings["stage"]
+    if registry.STAGES[stage].changes_lane:
+        folder = _handover_folder(stage, config["handover_policy"])
+        config["handover_policy"] = None if folder is None else load_handover_policy(stage, folder)
+    return config
 
 
 def _settings(config: StageConfig, n_envs: int, seed: int, profile: str, epochs: float, updates_per_epoch: int,
@@ -234,7 +262,7 @@ def train_run(settings: dict[str, Any], pipeline: PipelineConfig, folder: str | 
     write_atomic(folder / RUN_FILE, json.dumps(settings, indent=2) + "\n")
     stage = curve_stage(pipeline.stages[settings["stage"]], settings)
     done = learn_stage(stage, dataclasses.replace(pipeline, seed=settings["seed"]), folder, progress=progress,
-                       command=command)
+                       command=command, env_config=run_env_config(settings))
     rollout = settings["n_envs"] * settings["n_steps"]
     resumed_at = int(done["resumed_from"].rpartition("_")[2]) if done["resumed_from"] else 0
     seconds = max(done["train_seconds"], 1e-9)

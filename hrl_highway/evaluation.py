@@ -19,7 +19,9 @@ trajectory figures) and ``evaluation.json`` (settings, seeds, command, summaries
 prints the summary tables (:func:`report_tables`). Every number can be regenerated from the recorded seeds.
 
 Each env uses the config its stage was trained with (the stage folder's ``config.yaml``: noise, traffic,
-time limit), with the protocol's start and destination and the evaluation's ``noise_scale`` (M) on top.
+time limit), with the protocol's start and destination and the evaluation's ``noise_scale`` (M) on top, and the
+run folder's networks (the maneuvers, a lane change's hand-over), loaded by the policy store in the worker that
+builds the env. ``evaluation.json`` records the run folder, not the policies.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ import gymnasium as gym
 import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
-from hrl_highway.agents.policy_store import pretrained_folder
+from hrl_highway.agents.policy_store import load_handover_policy, load_maneuver_policies, pretrained_folder
 from hrl_highway.envs import registry
 from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, RuleBasedMaster
 from hrl_highway.episodes import (
@@ -153,7 +155,7 @@ def _task_env_and_actor(run_dir: str, policy: str, protocol: str, noise_scale: f
         if task_policy.master is None:
             actor = policy_actor(load_stage_policy(folder, task_policy.stage))
         else:
-            config["maneuver_policies"] = str(folder)
+            config["maneuver_policies"] = load_maneuver_policies(folder)
             if mask is not None:
                 config["mask"] = mask
             actor = (masked_model_actor(load_master(folder)) if task_policy.master == "network"
@@ -174,7 +176,7 @@ def _maneuver_env_and_policy(run_dir: str, stage: str, noise_scale: float,
         config.update(overrides)
         config["noise_scale"] = noise_scale
         if entry.changes_lane:
-            config["handover_policy"] = str(folder)
+            config["handover_policy"] = load_handover_policy(stage, folder)
             # success by the paper's rule, whatever the stage trained with; courtesy is judged beside it
             config["courteous_success"] = False
         _CACHE[key] = (gym.make(env_id, config=config), load_pair(folder, stage))

@@ -25,8 +25,12 @@ selection as it was at that checkpoint; Ctrl-C during a rollout also writes one 
 stage moves the previous folder aside, never deletes it. One process at a time writes a run folder
 (:class:`~hrl_highway.run_folder.RunFolderLock`).
 
-``learn_stage`` trains one stage the same way on the stage's own env config, without prerequisites, model
+``learn_stage`` trains one stage the same way on an env config its caller gives, without prerequisites, model
 selection or final evaluation: the runs of the training curves (:mod:`hrl_highway.curves`) train through it.
+
+The envs take their frozen networks as policies, not as files (a lane change's ``handover_policy``, the options
+env's ``maneuver_policies``): :func:`stage_env_config` loads the run folder's through the policy store before the
+envs are built, and the records (``config.yaml``, ``command.txt``) keep the profile's settings, no policies.
 """
 
 from __future__ import annotations
@@ -52,7 +56,7 @@ from tqdm.auto import tqdm
 
 from hrl_highway.agents import ManeuverA2C, NumpyPolicy
 from hrl_highway.agents.maneuver_a2c import paper_policy_kwargs
-from hrl_highway.agents.policy_store import ManeuverNetworks
+from hrl_highway.agents.policy_store import ManeuverNetworks, load_handover_policy, load_maneuver_policies
 from hrl_highway.agents.schedules import LinearToZero
 from hrl_highway.agents.vec_env import make_maneuver_vec_env
 from hrl_highway.config import (
@@ -359,15 +363,16 @@ def save_checkpoint(model, folder: Path, selection: BestModelSelection | None = 
 
 
 def stage_env_config(stage: StageConfig, run_dir: Path, evaluation: bool = False) -> dict[str, Any]:
-    """The env config of a stage, with the trained networks its env needs from earlier stages.
+    """The env config of a stage, with the policies its env needs from earlier stages: the run folder's networks
+    (a lane change's hand-over, the master's maneuvers), loaded by the policy store.
 
     :param evaluation: the config the stage is evaluated with: ``env_config`` updated by ``eval_env_config``
     """
     config = {**stage.env_config, **stage.eval_env_config} if evaluation else dict(stage.env_config)
     if stage.entry.changes_lane:
-        config["handover_policy"] = str(run_dir)  # the run's networks of the stage's hand-over
+        config["handover_policy"] = load_handover_policy(stage.name, run_dir)
     if stage.entry.option_policy:
-        config["maneuver_policies"] = str(run_dir)
+        config["maneuver_policies"] = load_maneuver_policies(run_dir)
         config.setdefault("gamma", stage.hyperparams.get("gamma", 0.99))
     return config
 
@@ -467,21 +472,22 @@ def train_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, for
 
 
 def learn_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, progress: bool = True,
-                command: str | None = None) -> dict[str, Any]:
-    """Train (or resume, or skip) one stage on its own env config, without prerequisites or final evaluation; return
-    its ``done.json`` content.
+                command: str | None = None, env_config: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Train (or resume, or skip) one stage on the env config given, without prerequisites or final evaluation;
+    return its ``done.json`` content.
 
-    This is :func:`train_stage` for a stage whose env config names the networks its env needs itself (a lane
-    change's ``handover_policy``: a run folder, or ``None`` for the shipped networks), as the runs of
-    :mod:`hrl_highway.curves` do: ``<run_dir>/<stage>/`` gets the same files (``config.yaml``, ``command.txt``,
-    ``tensorboard/``, ``checkpoints/``, the models, ``done.json`` last), under the same lock, and resumes alike,
-    but no ``evaluation.json``, and ``done.json`` has no ``evaluation``.
+    This is :func:`train_stage` for a stage whose env does not take its policies from the run folder (a lane
+    change handing over to another run's or the shipped networks), as the runs of :mod:`hrl_highway.curves` do:
+    ``<run_dir>/<stage>/`` gets the same files (``config.yaml``, ``command.txt``, ``tensorboard/``,
+    ``checkpoints/``, the models, ``done.json`` last), under the same lock, and resumes alike, but no
+    ``evaluation.json``, and ``done.json`` has no ``evaluation``.
 
-    :param stage: the stage's settings; its ``env_config`` is the env's whole config
+    :param stage: the stage's settings (its ``config.yaml`` records them)
     :param pipeline: the whole profile (written beside the stage for the record)
     :param run_dir: the run folder
     :param progress: show a progress bar
     :param command: the command line to record
+    :param env_config: the env's whole config, its policies given (``None``: the stage's ``env_config``)
     :raises ValueError: for a stage with model selection (``select_freq``), which evaluates with the run folder's
         networks
     """
@@ -492,7 +498,8 @@ def learn_stage(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, pro
     with RunFolderLock(run_dir, command):
         if is_done(run_dir, stage.name):
             return read_json(run_dir / stage.name / DONE)
-        record = _learn(stage, pipeline, run_dir, progress, command, BestModelSelection, dict(stage.env_config))
+        record = _learn(stage, pipeline, run_dir, progress, command, BestModelSelection,
+                        dict(stage.env_config if env_config is None else env_config))
         write_json(run_dir / stage.name / DONE, record)
         return record
 

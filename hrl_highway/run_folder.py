@@ -33,12 +33,7 @@ from typing import Any
 import yaml
 
 from hrl_highway.agents.numpy_policy import NumpyPolicy
-from hrl_highway.agents.policy_store import (
-    SINGLE_NETWORK,
-    ManeuverNetworks,
-    load_network,
-    load_single_network,
-)
+from hrl_highway.agents.policy_store import SINGLE_NETWORK, load_single_network, load_stage_networks
 from hrl_highway.envs import registry
 from hrl_highway.envs.indicators import SUBSETS
 
@@ -349,8 +344,8 @@ def stage_learner(run_dir: Path, stage: str) -> str:
 def load_pair(run_dir: Path, stage: str):
     """A stage's two networks (a maneuver's or the flat baseline's) as a
     :class:`~hrl_highway.agents.policy_store.ManeuverNetworks`, by
-    :func:`~hrl_highway.agents.policy_store.load_network` (spaces checked against the stage's env)."""
-    return ManeuverNetworks(*(load_network(run_dir, stage, role)[0] for role in registry.ROLES))
+    :func:`~hrl_highway.agents.policy_store.load_stage_networks` (spaces checked against the stage's env)."""
+    return load_stage_networks(run_dir, stage)
 
 
 def load_master(run_dir: Path):

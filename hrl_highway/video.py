@@ -11,7 +11,8 @@
 Policies come from a run folder (``--run-dir``, as ``hrl-highway train-all`` writes it; default: the
 shipped policies in ``hrl_highway/pretrained/``) or, with ``--stand-ins``, from the hand-written stand-in
 controllers (:func:`~hrl_highway.envs.maneuver_selection.stand_in_policies`) under the rule-based
-:class:`RuleBasedMaster`, so that a video needs no training. With a run folder, each episode uses the
+:class:`RuleBasedMaster`, a lane change handing over to the env's stand-in, so that a video needs no training
+(nor the shipped files). With a run folder, each episode uses the
 stage's env config from its ``config.yaml`` (noise, traffic, option lengths, time limit), with the start
 and the destination of the ``--protocol``: ``paper`` (the paper's simulation: start on the low-speed
 right lane at a random speed, destination 800-1000 m ahead on the same lane) or ``random`` (random
@@ -49,7 +50,7 @@ import gymnasium as gym
 import numpy as np
 
 import hrl_highway.envs  # noqa: F401  (registration)
-from hrl_highway.agents.policy_store import pretrained_folder
+from hrl_highway.agents.policy_store import load_handover_policy, load_maneuver_policies, pretrained_folder
 from hrl_highway.envs import registry
 from hrl_highway.envs.driving_task import DrivingTaskEnv
 from hrl_highway.envs.highway import format_distance
@@ -67,7 +68,7 @@ from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 from hrl_highway.episodes import PROTOCOLS, Actor, masked_model_actor, policy_actor, simulation_env
 from hrl_highway.evaluation import check_stages, check_writable
 from hrl_highway.failures import OUTCOME_WORDS, episode_outcome
-from hrl_highway.run_folder import load_pair, load_stage_policy, recorded_env_config
+from hrl_highway.run_folder import load_stage_policy, recorded_env_config
 
 #: policies the ``video`` command records: env id and the stages whose models it needs; the driving-task policies
 #: with a trained master or none (:data:`~hrl_highway.envs.registry.TASK_POLICIES`), then each maneuver on its own
@@ -421,10 +422,10 @@ def build_episode(policy: str, run_dir: Path | None, protocol: str = "paper") ->
             raise VideoError(f"--stand-ins has no {policy} policy: record it from a run folder (--run-dir)")
         return env_id, config, policy_actor(stand_ins[policy]), title
     if task is not None and task.master is not None:
-        config["maneuver_policies"] = str(run_dir)
+        config["maneuver_policies"] = load_maneuver_policies(run_dir)
         return env_id, config, masked_model_actor(load_stage_policy(run_dir, task.stage)), title
     if entry.changes_lane:
-        config["handover_policy"] = load_pair(run_dir, entry.handover)
+        config["handover_policy"] = load_handover_policy(main_stage, run_dir)
     return env_id, config, policy_actor(load_stage_policy(run_dir, main_stage)), title
 
 

@@ -23,7 +23,7 @@ from gymnasium import spaces
 from stable_baselines3 import A2C
 
 from hrl_highway.agents.numpy_policy import NumpyPolicy
-from hrl_highway.agents.policy_store import stage_spaces
+from hrl_highway.agents.policy_store import load_maneuver_policies, stage_spaces
 from hrl_highway.envs.maneuver_selection import (
     DRIVING_IN_LANE,
     MANEUVER_STAGES,
@@ -110,8 +110,8 @@ def benchmark_inference(n_inner_steps: int = 20_000, seed: int = 0, torch_thread
     """Time per 40 Hz option step with the maneuver networks run by NumpyPolicy vs SB3's ``model.predict``.
 
     Untrained A2C pairs with the paper's networks (2 x 256 ELU, separate policy and value nets) for the four
-    stages are saved to a temporary run folder; the env loads them (NumpyPolicy), and a second env gets the
-    same models as callables around ``model.predict(obs, deterministic=True)``. Both run the same seeded
+    stages are saved to a temporary run folder; the policy store loads them for one env (NumpyPolicy), and a
+    second env gets the same models as callables around ``model.predict(obs, deterministic=True)``. Both run the same seeded
     master steps (alternately driving in lane and the available lane change) until ``n_inner_steps`` 40 Hz
     steps are done; the stand-in controllers give the cost of the env itself.
 
@@ -158,7 +158,7 @@ def benchmark_inference(n_inner_steps: int = 20_000, seed: int = 0, torch_thread
                                           device="cpu", policy_kwargs=kwargs)
                 models[stage, role].save(os.path.join(folder, stage, f"{role}.zip"))
         return {
-            "numpy": run(folder),
+            "numpy": run(load_maneuver_policies(folder)),
             "torch": run({stage: sb3_pair(models[stage, "lateral"], models[stage, "longitudinal"]) for stage in MANEUVER_STAGES}),
             "stand_in": run(stand_in_policies()),
         }

@@ -13,6 +13,7 @@ from env_helpers import DRIVING_TASK, LANE_CHANGE_LEFT, LANE_KEEPING, SCENARIOS,
 from gymnasium.envs.registration import load_env_creator
 
 from hrl_highway.envs import validation as check
+from hrl_highway.envs.controllers import LaneKeepingController
 from hrl_highway.envs.driving_task import DrivingTaskEnv
 
 MANEUVER_SELECTION = "hrl_highway/ManeuverSelection-v0"
@@ -135,11 +136,16 @@ def test_lane_key_belongs_only_to_lane_keeping():
         gym.make(DRIVING_TASK, config={"lane": "left"})
 
 
-def test_handover_policy_must_be_callable_or_a_run_folder(tmp_path):
-    with pytest.raises(ValueError, match="handover_policy"):
+def test_handover_policy_must_be_callable_or_none(tmp_path):
+    with pytest.raises(ValueError, match="handover_policy.*allowed: None.*or a callable"):
         gym.make(LANE_CHANGE_LEFT, config={"handover_policy": 42})
-    with pytest.raises(FileNotFoundError, match="lane_keeping_left"):
-        gym.make(LANE_CHANGE_LEFT, config={"handover_policy": str(tmp_path)})
+    for path in (str(tmp_path), tmp_path):  # the envs open no files: a run folder is refused, naming the loader
+        with pytest.raises(ValueError, match=r"'handover_policy'.*not a file path.*load_handover_policy"):
+            gym.make(LANE_CHANGE_LEFT, config={"handover_policy": path})
+    env = gym.make(LANE_CHANGE_LEFT)
+    env.reset(seed=0)
+    assert isinstance(env.unwrapped.handover_policy, LaneKeepingController)  # None: the rule-based driver
+    assert env.unwrapped.handover_policy.lane == "left"
 
 
 def test_bad_config_at_reset_fails_before_anything_changes():

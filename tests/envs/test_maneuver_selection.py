@@ -271,6 +271,8 @@ def test_lane_change_controller_waits_for_a_gap():
         ({"noise_scale": -1.0}, "noise_scale"),
         ({"start_lane": "middle"}, "start_lane"),
         ({"maneuver_policies": 3}, "maneuver_policies"),
+        ({"maneuver_policies": "runs"}, "maneuver_policies.*not a file path.*load_maneuver_policies"),
+        ({"maneuver_policies": Path("runs")}, "maneuver_policies.*not a file path.*load_maneuver_policies"),
     ],
 )
 def test_bad_config_fails_at_construction_naming_the_key(config, key):
@@ -290,14 +292,31 @@ def test_stand_in_dict_must_have_every_stage_callable():
         ManeuverSelectionEnv({"maneuver_policies": policies})
 
 
+def test_no_maneuver_policies_is_refused_naming_the_key_and_the_ways_to_get_them():
+    for make_env in (ManeuverSelectionEnv, lambda: gym.make(ENV_ID), lambda: ManeuverSelectionEnv({"gamma": 0.9})):
+        with pytest.raises(ValueError) as error:
+            make_env()
+        message = str(error.value)
+        assert "'maneuver_policies': got None" in message
+        assert "load_maneuver_policies" in message and "stand_in_policies()" in message
+
+
+def test_the_options_env_drives_the_policies_it_is_given():
+    policies = store.load_maneuver_policies()  # the shipped networks
+    env = make(maneuver_policies=policies)
+    assert env.policies == policies and env.policies is not policies  # its own dict of the same policies
+    env.reset(options={"config": {"lane_keeping_duration": 10}})  # a reconfiguration keeps them
+    assert all(env.policies[stage] is policies[stage] for stage in MANEUVER_STAGES)
+
+
 def test_missing_shipped_policies_explain_how_to_get_them(tmp_path, monkeypatch):
     folder = tmp_path / "pretrained"
-    monkeypatch.setattr(ms, "pretrained_folder", lambda: folder)
+    monkeypatch.setattr(store, "pretrained_folder", lambda: folder)
     with pytest.raises(FileNotFoundError) as error:
-        ManeuverSelectionEnv()
+        store.load_maneuver_policies()
     message = str(error.value)
     assert str(folder) in message and "make train-all" in message and "hrl-highway train" in message
-    assert "maneuver_policies" in message
+    assert "stand_in_policies()" in message
 
 
 def test_pretrained_folder_is_inside_the_installed_package():
@@ -353,7 +372,7 @@ def stage_obs(stage: str, role: str, n: int, seed: int) -> np.ndarray:
 
 def test_loaded_networks_act_as_sb3_predict(run_folder):
     folder, models = run_folder
-    env = make(maneuver_policies=str(folder), start_lane="right")
+    env = make(maneuver_policies=store.load_maneuver_policies(folder), start_lane="right")
     for stage in MANEUVER_STAGES:
         networks = env.policies[stage]
         assert isinstance(networks, store.ManeuverNetworks)
@@ -383,11 +402,11 @@ def test_npz_exports_beside_the_zips_are_preferred_unless_older(run_folder, tmp_
     zip_file = copy / "lane_keeping_left" / "lateral.zip"
     os.utime(zip_file, (1_000_000, 1_000_000))
     obs = stage_obs("lane_keeping_left", "lateral", 300, seed=5)
-    env = make(maneuver_policies=copy)
+    env = make(maneuver_policies=store.load_maneuver_policies(copy))
     assert env.policies["lane_keeping_left"].files["lateral"] == npz
     assert np.array_equal(env.policies["lane_keeping_left"].lateral.predict(obs), other.predict(obs, deterministic=True)[0])
     os.utime(npz, (500_000, 500_000))  # a stale export: the zip wins
-    env = make(maneuver_policies=copy)
+    env = make(maneuver_policies=store.load_maneuver_policies(copy))
     assert env.policies["lane_keeping_left"].files["lateral"] == zip_file
     expected = models["lane_keeping_left", "lateral"].predict(obs, deterministic=True)[0]
     assert np.array_equal(env.policies["lane_keeping_left"].lateral.predict(obs), expected)
@@ -405,7 +424,7 @@ def test_a_network_of_the_wrong_spaces_is_refused_naming_both_and_the_file(run_f
     wrong = copy / "lane_keeping_left" / "lateral.zip"
     random_model(n_obs, n_actions).save(wrong)
     with pytest.raises(ValueError) as error:
-        make(maneuver_policies=copy)
+        store.load_maneuver_policies(copy)
     message = str(error.value)
     assert str(wrong) in message and needed in message and found in message
 
@@ -416,10 +435,10 @@ def test_missing_files_and_folders_are_named(run_folder, tmp_path):
     shutil.copytree(folder, copy)
     (copy / "lane_change_right" / "longitudinal.zip").unlink()
     with pytest.raises(FileNotFoundError, match=str(copy / "lane_change_right" / "longitudinal.zip")):
-        make(maneuver_policies=copy)
+        store.load_maneuver_policies(copy)
     shutil.rmtree(copy / "lane_change_right")
     with pytest.raises(FileNotFoundError, match=str(copy / "lane_change_right")):
-        make(maneuver_policies=copy)
+        store.load_maneuver_policies(copy)
 
 
 def test_env_with_npz_exports_runs_without_torch(run_folder, tmp_path):
@@ -432,7 +451,8 @@ def test_env_with_npz_exports_runs_without_torch(run_folder, tmp_path):
         f"""
         import sys, gymnasium as gym
         import hrl_highway.envs
-        env = gym.make("{ENV_ID}", config={{"maneuver_policies": {str(tmp_path)!r}}})
+        from hrl_highway.agents.policy_store import load_maneuver_policies
+        env = gym.make("{ENV_ID}", config={{"maneuver_policies": load_maneuver_policies({str(tmp_path)!r})}})
         env.reset(seed=0)
         obs, reward, terminated, truncated, info = env.step(0)
         print(info["option_steps"] >= 1, "torch" in sys.modules)

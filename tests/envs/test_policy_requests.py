@@ -9,6 +9,7 @@ import pytest
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.policy_store import (
     ManeuverNetworks,
+    load_handover_policy,
     load_maneuver_policies,
     load_network,
     pretrained_folder,
@@ -68,7 +69,7 @@ def lane_change_actions(networks: ManeuverNetworks, obs: dict[str, np.ndarray]) 
 def test_batched_lane_change_hand_overs_give_the_single_env_trajectories(env_id, batch_sizes):
     stage = "lane_change_left" if env_id.endswith("Left-v0") else "lane_change_right"
     driver = ManeuverNetworks(*(load_network(pretrained_folder(), stage, role)[0] for role in ("lateral", "longitudinal")))
-    config = {"start_in_acceptable_gap": True}
+    config = {"start_in_acceptable_gap": True, "handover_policy": load_handover_policy(stage)}  # the shipped networks
     batched = make_maneuver_vec_env(env_id, n_envs=N_ENVS, n_workers=1, env_kwargs={"config": config}, seed=5,
                                     vec_env="batched")
     singles = [gym.make(env_id, config=config) for _ in range(N_ENVS)]
@@ -106,7 +107,8 @@ def test_batched_lane_change_hand_overs_give_the_single_env_trajectories(env_id,
 
 
 def test_batched_options_give_the_single_env_trajectories(batch_sizes):
-    env_id, config = "hrl_highway/ManeuverSelection-v0", {"mask": "safe", "destination_approach": 600.0}
+    env_id = "hrl_highway/ManeuverSelection-v0"
+    config = {"maneuver_policies": load_maneuver_policies(), "mask": "safe", "destination_approach": 600.0}
     batched = make_maneuver_vec_env(env_id, n_envs=N_ENVS, n_workers=1, env_kwargs={"config": config}, seed=9,
                                     vec_env="batched")
     singles = [gym.make(env_id, config=config) for _ in range(N_ENVS)]
@@ -211,8 +213,10 @@ def test_prepared_steps_only_through_transparent_wrappers():
 def _trained_weights(layout: str) -> list[np.ndarray]:
     from hrl_highway.agents.maneuver_a2c import ManeuverA2C
 
-    model = ManeuverA2C("hrl_highway/LaneChangeLeft-v0", n_envs=4, vec_env=layout, seed=3,
-                        env_kwargs={"config": {"start_in_acceptable_gap": True}},
+    # the shipped hand-over networks, pickled with the config to the worker process of the second block of envs
+    config = {"start_in_acceptable_gap": True, "handover_policy": load_handover_policy("lane_change_left")}
+    model = ManeuverA2C("hrl_highway/LaneChangeLeft-v0", n_envs=4, vec_env=layout, n_workers=2, seed=3,
+                        env_kwargs={"config": config},
                         policy_kwargs={"net_arch": [16]})
     try:
         model.learn(400)
@@ -232,7 +236,8 @@ def test_maneuver_a2c_learns_the_same_weights_on_the_batched_layout():
 def test_maskable_ppo_trains_on_the_batched_options_env():
     from sb3_contrib import MaskablePPO
 
-    venv = make_maneuver_vec_env("hrl_highway/ManeuverSelection-v0", n_envs=2, env_kwargs={"config": {"mask": "safe"}},
+    config = {"maneuver_policies": load_maneuver_policies(), "mask": "safe"}
+    venv = make_maneuver_vec_env("hrl_highway/ManeuverSelection-v0", n_envs=2, env_kwargs={"config": config},
                                  seed=0, vec_env="batched")
     try:
         model = MaskablePPO("MlpPolicy", venv, n_steps=8, batch_size=16, n_epochs=1, seed=0,
@@ -265,3 +270,19 @@ def test_an_env_that_raises_leaves_no_prepared_step_behind():
     block.send(("step", [np.array([4, 4]), np.array([4, 4])]))
     ok, (_, rewards, _, _, _) = block.recv()
     assert ok and rewards.shape == (2,) and block.block.envs[1].unwrapped.steps == steps + 1
+
+
+def test_the_envs_of_a_worker_share_the_policies_of_their_config():
+    """A config's policies reach a worker pickled once with its block of envs: they share them, so that their
+    requests batch together."""
+    config = {"handover_policy": load_handover_policy("lane_change_left")}
+    venv = make_maneuver_vec_env("hrl_highway/LaneChangeLeft-v0", n_envs=3, n_workers=1, step_in_process=False,
+                                 env_kwargs={"config": config}, vec_env="batched")
+    try:
+        assert len(venv.processes) == 1
+        venv.reset()
+        first, *others = venv.get_attr("handover_policy")  # the worker's one answer, pickled at once
+        assert all(other is first for other in others) and first is not config["handover_policy"]
+        assert first.files == config["handover_policy"].files
+    finally:
+        venv.close()

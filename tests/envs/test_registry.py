@@ -8,6 +8,7 @@ import pytest
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.envs import ENV_IDS, registry
 from hrl_highway.envs.indicators import SUBSETS
+from hrl_highway.envs.maneuver_selection import stand_in_policies
 
 
 @pytest.mark.parametrize("stage", registry.STAGES.values(), ids=list(registry.STAGES))
@@ -27,7 +28,10 @@ def test_stage_entry_is_consistent(stage):
 @pytest.mark.parametrize("stage", registry.STAGES.values(), ids=list(registry.STAGES))
 def test_stage_env_observes_the_stage_networks(stage):
     """The env made from the entry (its id and fixed env config) observes the entry's indicator subsets."""
-    env = gym.make(stage.env_id, config=dict(stage.env_config))
+    config = dict(stage.env_config)
+    if stage.option_policy:  # the options env has no default maneuver policies
+        config["maneuver_policies"] = stand_in_policies()
+    env = gym.make(stage.env_id, config=config)
     try:
         if not stage.option_policy:
             assert env.unwrapped.networks == stage.networks

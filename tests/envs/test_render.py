@@ -18,6 +18,7 @@ from highway_env.vehicle.graphics import VehicleGraphics
 from hrl_highway.envs import ENV_IDS
 from hrl_highway.envs.ego import EGO_COLOR
 from hrl_highway.envs.highway import format_distance
+from hrl_highway.envs.maneuver_selection import stand_in_policies
 from hrl_highway.envs.road import LANE_NAMES
 from hrl_highway.episodes import simulation_env
 
@@ -80,10 +81,14 @@ def road_band_rows(frame: np.ndarray) -> tuple[int, int]:
     return int(rows.min()), int(rows.max())
 
 
+#: what an id needs besides its defaults: the options env has no default maneuver policies
+REQUIRED_CONFIG = {"hrl_highway/ManeuverSelection-v0": {"maneuver_policies": stand_in_policies()}}
+
+
 @pytest.mark.parametrize("env_id", list(ENV_IDS))
 def test_render_fps_is_the_simulation_frequency_so_videos_play_in_real_time(env_id):
     # gymnasium's RecordVideo takes its frame rate from metadata["render_fps"] when it wraps the env
-    env = gym.make(env_id, render_mode="rgb_array")
+    env = gym.make(env_id, config=REQUIRED_CONFIG.get(env_id, {}), render_mode="rgb_array")
     frequency = simulation_env(env).config["simulation_frequency"]
     assert env.metadata["render_fps"] == frequency == 40
     env.reset(seed=0)  # highway-env sets it anew at every reset (to twice the policy frequency before)

@@ -8,21 +8,27 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.benchmarks.inference import benchmark_inference, benchmark_numpy_vs_torch
 from hrl_highway.benchmarks.simulation import env_throughput, format_stage_table, stage_env
 from hrl_highway.benchmarks.training import benchmark_training_throughput, run_training
 from hrl_highway.cli import main
+from hrl_highway.envs import registry
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "agents"))  # the toy maneuver env of the learners' tests
 from toy_envs import TOY_ENV_ID, ToyManeuverEnv  # noqa: E402
 
 
 def test_stage_envs_use_the_shipped_networks_of_earlier_stages():
+    shipped = pretrained_folder()
     env_id, config = stage_env("lane_change_left")
     assert env_id == "hrl_highway/LaneChangeLeft-v0" and config["start_in_acceptable_gap"] is True
-    assert config["handover_policy"].endswith("pretrained")
+    assert {path.parent for path in config["handover_policy"].files.values()} == {shipped / "lane_keeping_left"}
     env_id, config = stage_env("master")
-    assert env_id == "hrl_highway/ManeuverSelection-v0" and config["maneuver_policies"].endswith("pretrained")
+    assert env_id == "hrl_highway/ManeuverSelection-v0"
+    assert {stage: {path.parent for path in networks.files.values()}
+            for stage, networks in config["maneuver_policies"].items()} == {
+        stage: {shipped / stage} for stage in registry.MANEUVER_STAGES}
 
 
 @pytest.mark.parametrize("layout", ["single", "batched"])

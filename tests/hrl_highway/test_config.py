@@ -335,6 +335,7 @@ def test_a_bad_seed_fails_at_load_naming_it():
 
 
 def test_eval_env_config_is_evaluated_with_and_not_trained_with(tmp_path):
+    from hrl_highway.agents.policy_store import pretrained_folder
     from hrl_highway.pipeline import stage_env_config
 
     path = write(tmp_path, {"base": "paper", "stages": {"master": {
@@ -342,10 +343,12 @@ def test_eval_env_config_is_evaluated_with_and_not_trained_with(tmp_path):
         "eval_env_config": {"destination_approach": 600.0}}}})
     master = load_config(path).stages["master"]
     assert master.eval_env_config == {"destination_approach": 600.0}
-    trained = stage_env_config(master, tmp_path)
-    evaluated = stage_env_config(master, tmp_path, evaluation=True)
+    trained = stage_env_config(master, pretrained_folder())  # a run folder with the maneuvers
+    evaluated = stage_env_config(master, pretrained_folder(), evaluation=True)
     assert trained["destination_approach"] == 450.0 and evaluated["destination_approach"] == 600.0
     assert trained["mask"] == evaluated["mask"] == "safe"
-    assert {k: v for k, v in evaluated.items() if k != "destination_approach"} == {
-        k: v for k, v in trained.items() if k != "destination_approach"}
+    apart = ("destination_approach", "maneuver_policies")  # the policies: loaded twice, of the same networks
+    assert {k: v for k, v in evaluated.items() if k not in apart} == {k: v for k, v in trained.items() if k not in apart}
+    assert {stage: networks.batch_key for stage, networks in evaluated["maneuver_policies"].items()} == {
+        stage: networks.batch_key for stage, networks in trained["maneuver_policies"].items()}
     assert load_config("default").stages["master"].eval_env_config == {}  # no profile uses it yet

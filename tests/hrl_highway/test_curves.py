@@ -16,7 +16,7 @@ from hrl_highway import curves
 from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.cli import main
 from hrl_highway.curve_figures import DONE_FILE, load_curves, plot_curves, read_scalars
-from hrl_highway.curves import resolve_handover, run_curves
+from hrl_highway.curves import resolve_handover, run_curves, run_env_config
 
 #: A tiny experiment: 5 updates per epoch, 2 epochs, 30-step episodes, in this process
 TINY = dict(seeds=2, epochs=2, settings=(2, 1), updates_per_epoch=5, vec_env="dummy", env_config={"duration": 30},
@@ -87,6 +87,19 @@ def test_lane_change_runs_record_their_hand_over(experiment):
             assert run.info["env_config"]["handover_policy"] is None
         else:
             assert run.info["handover"] is None and "handover_policy" not in run.info["env_config"]
+
+
+def test_a_run_trains_with_the_networks_its_hand_over_records(tmp_path):
+    """``run.json`` records a folder (or ``None``: the shipped networks); the run's env gets their networks."""
+    recorded = {"handover_policy": None, "duration": 30}
+    config = run_env_config({"stage": "lane_change_left", "env_config": recorded})
+    networks = {path.parent for path in config["handover_policy"].files.values()}
+    assert networks == {pretrained_folder() / "lane_keeping_left"} and config["duration"] == 30
+    shutil.copytree(pretrained_folder() / "lane_keeping_left", tmp_path / "lane_keeping_left")
+    config = run_env_config({"stage": "lane_change_left", "env_config": {"handover_policy": str(tmp_path)}})
+    assert {path.parent for path in config["handover_policy"].files.values()} == {tmp_path / "lane_keeping_left"}
+    assert recorded == {"handover_policy": None, "duration": 30}  # the record is left as it was
+    assert run_env_config({"stage": "lane_keeping_left", "env_config": {"duration": 30}}) == {"duration": 30}
 
 
 def test_load_curves_skips_unfinished_runs(experiment, tmp_path):

@@ -28,7 +28,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
                "hrl_highway.envs.indicators", "hrl_highway.envs.validation", "hrl_highway.envs.policy_requests",
                "hrl_highway.envs.lane_change_safety", "hrl_highway.envs.controllers",
                "hrl_highway.envs.registry")),
-    # the scenarios (gymnasium envs), which take policies as callables
+    # the scenarios (gymnasium envs), which take policies as callables and open no files
     ("scenarios", ("hrl_highway.envs",)),
     # the policies: numpy inference of frozen networks and the policy store that loads their files
     ("policies", ("hrl_highway.agents.numpy_policy", "hrl_highway.agents.policy_store")),
@@ -39,16 +39,6 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # the command line
     ("cli", ("hrl_highway.cli",)),
 )
-
-#: imports that point up a layer on purpose, (importer, imported) -> why. Nothing else may point up, and none of
-#: these may close a cycle (:func:`test_no_import_cycles` has no exceptions).
-UPWARD_ALLOWED: dict[tuple[str, str], str] = {
-    # The one known inversion: the scenarios load model files. Config keys maneuver_policies and handover_policy
-    # take a run folder (or None: the shipped policies) besides callables, and an env made by gymnasium in a
-    # subprocess worker gets only its config, so the env resolves the folder through the policy store.
-    ("hrl_highway.envs.maneuver_selection", "hrl_highway.agents.policy_store"): "maneuver_policies: a run folder",
-    ("hrl_highway.envs.lane_change", "hrl_highway.agents.policy_store"): "handover_policy: a run folder",
-}
 
 #: the function-local imports of project modules, (importer, imported) -> why; each is a deliberate deferral of a
 #: heavy import and says so in a comment (``deferred``) on its line or above its group of imports. Every other
@@ -200,16 +190,9 @@ def test_imports_point_down_the_layers():
         f"(layer {LAYERS[layer(imported)][0]})"
         for importer, edges in import_graph().items()
         for imported, line in edges.items()
-        if layer(imported) > layer(importer) and (importer, imported) not in UPWARD_ALLOWED
+        if layer(imported) > layer(importer)
     ]
     assert not upward, "imports that point up a layer:\n" + "\n".join(upward)
-
-
-@pytest.mark.parametrize("edge", sorted(UPWARD_ALLOWED))
-def test_allowed_upward_imports_still_exist(edge):
-    """An allowed exception that the code no longer needs is taken off the list."""
-    importer, imported = edge
-    assert imported in import_graph()[importer]
 
 
 def test_function_local_imports_are_the_commented_deferrals():

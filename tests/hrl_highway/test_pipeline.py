@@ -444,12 +444,18 @@ def test_the_master_learns_with_one_torch_thread_even_in_a_process_of_its_own(sm
 
 def test_lane_change_env_hands_over_to_the_runs_driving_in_lane_networks(smoke_run):
     from hrl_highway.agents.policy_store import ManeuverNetworks
+    from hrl_highway.pipeline import stage_env_config
 
-    env = gym.make("hrl_highway/LaneChangeRight-v0", config={"handover_policy": str(smoke_run)})
+    stage = load_config("smoke").stages["lane_change_right"]
+    env = gym.make(stage.env_id, config=stage_env_config(stage, smoke_run))
     env.reset(seed=0)
     policy = env.unwrapped.handover_policy
     assert isinstance(policy, ManeuverNetworks)
-    assert all("lane_keeping_right" in str(path) for path in policy.files.values())
+    assert set(policy.files.values()) == {smoke_run / "lane_keeping_right" / f"{role}.npz"
+                                          for role in ("lateral", "longitudinal")}
+    # the stage's record keeps its settings, no policies
+    assert "handover_policy" not in yaml.safe_load((smoke_run / stage.name / "config.yaml").read_text())["stage"][
+        "env_config"]
 
 
 def test_ctrl_c_inside_a_rollout_checkpoints_the_weights_of_the_rollouts_start(tmp_path, monkeypatch):

@@ -10,6 +10,7 @@ import torch as th
 from stable_baselines3 import A2C
 
 from hrl_highway.agents import MaskableA2C
+from hrl_highway.agents.policy_store import load_maneuver_policies
 from hrl_highway.config import STAGES
 from hrl_highway.shipping import export_run
 
@@ -37,8 +38,9 @@ def test_export_rounds_the_weights_to_float16_keeps_records_and_quarters_the_fil
     for stage in STAGES:
         for name in ("config.yaml", "evaluation.json", "done.json"):
             assert (destination / stage / name).is_file()
-    # the options env takes the exported folder as its maneuver policies
-    options = gym.make("hrl_highway/ManeuverSelection-v0", config={"maneuver_policies": str(destination)})
+    # the options env drives the exported folder's maneuver networks
+    options = gym.make("hrl_highway/ManeuverSelection-v0",
+                       config={"maneuver_policies": load_maneuver_policies(destination)})
     options.reset(seed=0)
     _, _, _, _, info = options.step(0)
     assert info["option_steps"] >= 1
