@@ -28,7 +28,7 @@ stages:
     total_timesteps: 600000    # below the paper's 1.92M, to fit the budget (docs/decisions.md#d7)
     checkpoint_freq: 200000
     select_freq: 150000        # model selection as driving in lane; lane changes are short episodes
-    select_episodes: 10
+    select_episodes: 50        # 10 kept a network that crossed the line in 12 % of changes (docs/decisions.md#d23)
     # beyond the paper: start only where the master's safety mask would allow the change (docs/decisions.md#d8),
     # and a success must also be courteous to the new follower (docs/decisions.md#d9)
     env_config: {start_in_acceptable_gap: true, courteous_success: true}
@@ -38,7 +38,7 @@ stages:
     total_timesteps: 600000    # as the right lane change
     checkpoint_freq: 200000
     select_freq: 150000        # as the right lane change
-    select_episodes: 10
+    select_episodes: 50        # as the right lane change
     env_config: {start_in_acceptable_gap: true, courteous_success: true}   # as the right lane change
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
