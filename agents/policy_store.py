@@ -234,7 +234,7 @@ def load_maneuver_policies(folder: str | os.PathLike | None = None) -> dict[str,
             f"no shipped maneuver policies in {source} (expected sub-folders {list(MANEUVER_STAGES)}): train them "
             "with `make train-all` or `hrl-highway train STAGE` and load the run folder's "
             "(load_maneuver_policies('runs')), or use the stand-ins "
-            "hrl_highway.envs.maneuver_selection.stand_in_policies()"
+            "hrl_highway.envs.controllers.stand_in_policies()"
         )
     if not source.is_dir():
         raise FileNotFoundError(

@@ -1,8 +1,14 @@
-r"""A simple driving-in-lane controller that stands in for trained driving-in-lane networks.
+r"""The hand-written policies that stand in for trained ones: the maneuvers' controllers and a master.
 
-It reads only the driving-in-lane observation of its lane (the ``lk_<lane>_sp`` and
-``lk_<lane>_ap`` subsets, turned back into the paper's units) and answers an action of ``MultiDiscrete([9, 9])``, so it is a
-policy like any other and can be handed to the lane-change envs as ``handover_policy``.
+Tests, videos and the ``rule`` evaluation policy drive the scenarios with them before (or without) any
+training: :class:`LaneKeepingController` and :class:`LaneChangeController` answer a maneuver's observation
+like its pair of networks, :func:`stand_in_policies` gives the four of them as the options env's config
+``maneuver_policies``, and :class:`RuleBasedMaster` is an actor that chooses the options env's maneuvers.
+
+Driving in lane (:class:`LaneKeepingController`) reads only the driving-in-lane observation of its lane (the
+``lk_<lane>_sp`` and ``lk_<lane>_ap`` subsets, turned back into the paper's units) and answers an action of
+``MultiDiscrete([9, 9])``, so it is a policy like any other and can be handed to the lane-change envs as
+``handover_policy``.
 
 Lateral: a speed-scheduled PD law on the lateral offset :math:`e` from the lane centre and the
 heading :math:`\phi`, :math:`\delta^* = -(k_e e + k_\phi \phi)` with
@@ -16,6 +22,7 @@ Each demand is turned into the nearest allowed increment.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,7 +34,10 @@ from hrl_highway.envs.ego import (
     BicycleParameters,
 )
 from hrl_highway.envs.indicators import NAMES, SUBSETS, from_network_input
-from hrl_highway.envs.road import LANE_NAMES
+from hrl_highway.envs.road import LANE_NAMES, LEFT
+
+if TYPE_CHECKING:
+    import gymnasium as gym
 
 _STEP_DEG = float(STEERING_INCREMENTS_DEG[1] - STEERING_INCREMENTS_DEG[0])
 _STEP_ACC = float(ACCELERATION_INCREMENTS[1] - ACCELERATION_INCREMENTS[0])
@@ -218,3 +228,65 @@ class LaneChangeController:
         demand = float(np.clip(demand, -6.0, 2.0))
         accel = int(np.clip(round((demand - x["A"]) / _STEP_ACC), -NO_CHANGE, NO_CHANGE)) + NO_CHANGE
         return np.array([steer, accel], dtype=np.int64)
+
+
+def stand_in_policies(lane_width: float = 3.75) -> dict[str, LaneKeepingController | LaneChangeController]:
+    """Hand-written stand-ins for the four stages' networks (for tests and before training).
+
+    :param lane_width: lane width [m] of the road they drive on
+    :return: stage -> :class:`LaneKeepingController` (driving in lane) or
+        :class:`LaneChangeController` (lane changes)
+    """
+    return {
+        **{registry.lane_keeping_stage(lane): LaneKeepingController(lane, lane_width=lane_width) for lane in LANE_NAMES},
+        **{registry.lane_change_stage(lane): LaneChangeController(lane, lane_width=lane_width) for lane in LANE_NAMES},
+    }
+
+
+class RuleBasedMaster:
+    """A hand-written master: for videos and tests without training, and the reference of what the maneuvers
+    allow (``hrl-highway eval --policies rule``).
+
+    From the master's (noisy) observation, the 26 indicators: within ``approach`` metres of the destination
+    (``D_D``) it wants the destination lane (``L_D``); farther away the high-speed left lane (the task pays
+    more there), but from the right lane only while more than ``approach + margin`` metres remain. In the lane
+    it wants it drives in lane; in the other it chooses the lane change towards it if the action mask allows
+    it and, with ``gap``, if the target lane has room: at least ``gap`` metres to the car ahead and behind
+    there, plus 2 s of the speed at which the faster of the two closes in (the car behind when changing left,
+    the ego car on the one ahead when changing right). Without ``gap``, gap acceptance is the lane-change
+    policy's (the stand-in waits for a gap); a change that times out comes back to this rule.
+
+    :param approach: distance to the destination below which the destination lane is wanted [m]
+    :param gap: minimal gaps in the target lane [m], ``None`` for no check
+    :param margin: distance beyond ``approach`` needed to change to the left lane [m]
+    """
+
+    def __init__(self, approach: float = 300.0, gap: float | None = None, margin: float = 0.0) -> None:
+        self.approach, self.gap, self.margin = approach, gap, margin
+        self._names = [NAMES[i] for i in SUBSETS["master"]]
+        #: its actions, the options env's: driving in lane, and the lane change into lane index i at [i]
+        self._driving_in_lane = registry.MANEUVERS.index("driving_in_lane")
+        self._lane_change = [registry.STAGES[registry.lane_change_stage(lane)].maneuver for lane in LANE_NAMES]
+
+    def _room(self, ind: dict[str, float], target: int) -> bool:
+        if self.gap is None:
+            return True
+        closing = 2.0 / 3.6  # [s * m/s per km/h] 2 s of the closing speed
+        if target == LEFT:
+            return ind["D_LF"] > self.gap and ind["D_LB"] > self.gap + closing * max(0.0, ind["V_LB"] - ind["V"])
+        return ind["D_RF"] > self.gap + closing * max(0.0, ind["V"] - ind["V_RF"]) and ind["D_RB"] > self.gap
+
+    def __call__(self, observation: np.ndarray, env: gym.Env) -> int:
+        ind = dict(zip(self._names, from_network_input(np.reshape(observation, -1), SUBSETS["master"]), strict=True))
+        lane = int(round(ind["L_C"]))
+        if ind["D_D"] < self.approach:
+            wanted = int(round(ind["L_D"]))
+        elif lane == LEFT or ind["D_D"] > self.approach + self.margin:
+            wanted = LEFT
+        else:
+            wanted = lane
+        if wanted != lane:
+            action = self._lane_change[wanted]
+            if env.unwrapped.action_masks()[action] and self._room(ind, wanted):
+                return action
+        return self._driving_in_lane

@@ -68,11 +68,12 @@ with the four stages of :data:`~hrl_highway.envs.registry.MANEUVER_STAGES`, the 
 stage's networks' ``"lateral"`` and ``"longitudinal"`` inputs: trained networks
 (:func:`hrl_highway.agents.policy_store.load_maneuver_policies`, a run folder's or, without one, the shipped
 ones, each stage a :class:`~hrl_highway.agents.policy_store.ManeuverNetworks` run by numpy) or stand-ins such as
-:func:`stand_in_policies`. The env opens no files: a path is refused, naming the loader. There is no default
-(``None`` is refused at construction, naming the ways to get policies): the maneuvers are the master's actions,
-so an options env quietly falling back to stand-ins (or to the shipped networks) where other policies were meant
-would train or evaluate a master on another semi-MDP. The lane changes' hand-over, which only judges how a change
-ends, does default to a rule-based driver (:mod:`~hrl_highway.envs.lane_change`).
+:func:`~hrl_highway.envs.controllers.stand_in_policies`. The env opens no files: a path is refused, naming the
+loader. There is no default (``None`` is refused at construction, naming the ways to get policies): the maneuvers
+are the master's actions, so an options env quietly falling back to stand-ins (or to the shipped networks) where
+other policies were meant would train or evaluate a master on another semi-MDP. The lane changes' hand-over, which
+only judges how a change ends, does default to a rule-based driver (:mod:`~hrl_highway.envs.lane_change`).
+A hand-written master to drive this env, :class:`~hrl_highway.envs.controllers.RuleBasedMaster`, is there too.
 """
 
 from __future__ import annotations
@@ -86,9 +87,8 @@ from gymnasium import spaces
 
 from hrl_highway.envs import registry
 from hrl_highway.envs import validation as check
-from hrl_highway.envs.controllers import LaneChangeController, LaneKeepingController
 from hrl_highway.envs.driving_task import DrivingTaskEnv
-from hrl_highway.envs.indicators import NAMES, SUBSETS, box, from_network_input, network_input
+from hrl_highway.envs.indicators import SUBSETS, box, network_input
 from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.lane_change_safety import MAX_BRAKING_IMPOSED, LaneChangeCourtesy, gap_acceptable
 from hrl_highway.envs.policy_requests import PolicyRequest, StepRequests, drive
@@ -110,21 +110,7 @@ MANEUVER_STAGES = registry.MANEUVER_STAGES
 MANEUVER_POLICIES = (f"a dict stage -> callable(observation dict) -> action with the stages {list(MANEUVER_STAGES)}: "
                      "trained networks, hrl_highway.agents.policy_store.load_maneuver_policies(folder) (a run "
                      "folder's; without one, the shipped ones), or stand-ins, "
-                     "hrl_highway.envs.maneuver_selection.stand_in_policies()")
-
-
-# ---------------------------------------------------------------------- stand-in maneuver policies
-def stand_in_policies(lane_width: float = 3.75) -> dict[str, ManeuverPolicy]:
-    """Hand-written stand-ins for the four stages' networks (for tests and before training).
-
-    :param lane_width: lane width [m] of the road they drive on
-    :return: stage -> :class:`~hrl_highway.envs.controllers.LaneKeepingController` (driving in lane) or
-        :class:`~hrl_highway.envs.controllers.LaneChangeController` (lane changes)
-    """
-    return {
-        **{registry.lane_keeping_stage(lane): LaneKeepingController(lane, lane_width=lane_width) for lane in LANE_NAMES},
-        **{registry.lane_change_stage(lane): LaneChangeController(lane, lane_width=lane_width) for lane in LANE_NAMES},
-    }
+                     "hrl_highway.envs.controllers.stand_in_policies()")
 
 
 def _maneuver_policies_rule(key: str, value: Any) -> None:
@@ -153,53 +139,6 @@ def _maneuver_policies_rule(key: str, value: Any) -> None:
 def _gamma_rule(key: str, value: Any) -> None:
     if not check.is_number(value) or not 0.0 < value <= 1.0:
         raise ValueError(f"config key {key!r}: got {value!r}, allowed: a number in (0, 1]")
-
-
-# ---------------------------------------------------------------------- the rule-based master
-class RuleBasedMaster:
-    """A hand-written master: for videos and tests without training, and the reference of what the maneuvers
-    allow (``hrl-highway eval --policies rule``).
-
-    From the master's (noisy) observation, the 26 indicators: within ``approach`` metres of the destination
-    (``D_D``) it wants the destination lane (``L_D``); farther away the high-speed left lane (the task pays
-    more there), but from the right lane only while more than ``approach + margin`` metres remain. In the lane
-    it wants it drives in lane; in the other it chooses the lane change towards it if the action mask allows
-    it and, with ``gap``, if the target lane has room: at least ``gap`` metres to the car ahead and behind
-    there, plus 2 s of the speed at which the faster of the two closes in (the car behind when changing left,
-    the ego car on the one ahead when changing right). Without ``gap``, gap acceptance is the lane-change
-    policy's (the stand-in waits for a gap); a change that times out comes back to this rule.
-
-    :param approach: distance to the destination below which the destination lane is wanted [m]
-    :param gap: minimal gaps in the target lane [m], ``None`` for no check
-    :param margin: distance beyond ``approach`` needed to change to the left lane [m]
-    """
-
-    def __init__(self, approach: float = 300.0, gap: float | None = None, margin: float = 0.0) -> None:
-        self.approach, self.gap, self.margin = approach, gap, margin
-        self._names = [NAMES[i] for i in SUBSETS["master"]]
-
-    def _room(self, ind: dict[str, float], target: int) -> bool:
-        if self.gap is None:
-            return True
-        closing = 2.0 / 3.6  # [s * m/s per km/h] 2 s of the closing speed
-        if target == LEFT:
-            return ind["D_LF"] > self.gap and ind["D_LB"] > self.gap + closing * max(0.0, ind["V_LB"] - ind["V"])
-        return ind["D_RF"] > self.gap + closing * max(0.0, ind["V"] - ind["V_RF"]) and ind["D_RB"] > self.gap
-
-    def __call__(self, observation: np.ndarray, env: gym.Env) -> int:
-        ind = dict(zip(self._names, from_network_input(np.reshape(observation, -1), SUBSETS["master"]), strict=True))
-        lane = int(round(ind["L_C"]))
-        if ind["D_D"] < self.approach:
-            wanted = int(round(ind["L_D"]))
-        elif lane == LEFT or ind["D_D"] > self.approach + self.margin:
-            wanted = LEFT
-        else:
-            wanted = lane
-        if wanted != lane:
-            action = LEFT_LANE_CHANGE if wanted == LEFT else RIGHT_LANE_CHANGE
-            if env.unwrapped.action_masks()[action] and self._room(ind, wanted):
-                return action
-        return DRIVING_IN_LANE
 
 
 # ---------------------------------------------------------------------- the options env

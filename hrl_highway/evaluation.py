@@ -47,7 +47,8 @@ import numpy as np
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.policy_store import load_handover_policy, load_maneuver_policies, pretrained_folder
 from hrl_highway.envs import registry
-from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, RuleBasedMaster
+from hrl_highway.envs.controllers import RuleBasedMaster
+from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv
 from hrl_highway.episodes import (
     MANEUVER_COLUMNS,
     PROTOCOLS,
@@ -78,7 +79,7 @@ from hrl_highway.tables import format_table
 #: needs); ``rule`` drives the maneuvers under a hand-written master (:data:`RULE_MASTER`): what they allow without a
 #: learned master
 TASK_POLICIES = registry.TASK_POLICIES
-#: the rule-based master of the ``rule`` policy (:class:`~hrl_highway.envs.maneuver_selection.RuleBasedMaster`):
+#: the rule-based master of the ``rule`` policy (:class:`~hrl_highway.envs.controllers.RuleBasedMaster`):
 #: back to the destination lane from 450 m before it, to the left lane only with 750 m or more to go, gaps of
 #: at least 15 m (plus 2 s of closing speed) in the target lane
 RULE_MASTER = {"approach": 450.0, "gap": 15.0, "margin": 300.0}

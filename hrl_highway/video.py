@@ -10,9 +10,9 @@
 
 Policies come from a run folder (``--run-dir``, as ``hrl-highway train-all`` writes it; default: the
 shipped policies in ``hrl_highway/pretrained/``) or, with ``--stand-ins``, from the hand-written stand-in
-controllers (:func:`~hrl_highway.envs.maneuver_selection.stand_in_policies`) under the rule-based
-:class:`RuleBasedMaster`, a lane change handing over to the env's stand-in, so that a video needs no training
-(nor the shipped files). With a run folder, each episode uses the
+controllers (:func:`~hrl_highway.envs.controllers.stand_in_policies`) under the rule-based
+:class:`~hrl_highway.envs.controllers.RuleBasedMaster`, a lane change handing over to the env's stand-in, so that a
+video needs no training (nor the shipped files). With a run folder, each episode uses the
 stage's env config from its ``config.yaml`` (noise, traffic, option lengths, time limit), with the start
 and the destination of the ``--protocol``: ``paper`` (the paper's simulation: start on the low-speed
 right lane at a random speed, destination 800-1000 m ahead on the same lane) or ``random`` (random
@@ -52,6 +52,7 @@ import numpy as np
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.policy_store import load_handover_policy, load_maneuver_policies, pretrained_folder
 from hrl_highway.envs import registry
+from hrl_highway.envs.controllers import RuleBasedMaster, stand_in_policies
 from hrl_highway.envs.driving_task import DrivingTaskEnv
 from hrl_highway.envs.highway import format_distance
 from hrl_highway.envs.lane_change import LaneChangeEnv
@@ -61,8 +62,6 @@ from hrl_highway.envs.maneuver_selection import (
     LEFT_LANE_CHANGE,
     MANEUVERS,
     ManeuverSelectionEnv,
-    RuleBasedMaster,
-    stand_in_policies,
 )
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 from hrl_highway.episodes import PROTOCOLS, Actor, masked_model_actor, policy_actor, simulation_env
@@ -390,7 +389,7 @@ def build_episode(policy: str, run_dir: Path | None, protocol: str = "paper") ->
 
     :param policy: a key of :data:`POLICIES`
     :param run_dir: the run folder, ``None`` for the stand-ins (:class:`RuleBasedMaster` over
-        :func:`~hrl_highway.envs.maneuver_selection.stand_in_policies`)
+        :func:`~hrl_highway.envs.controllers.stand_in_policies`)
     :param protocol: a key of :data:`PROTOCOLS` (for ``hrl`` and ``flat``)
     :raises VideoError: ``flat`` with stand-ins (there is no stand-in flat policy)
     """

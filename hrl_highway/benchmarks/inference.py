@@ -24,12 +24,12 @@ from stable_baselines3 import A2C
 
 from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.agents.policy_store import load_maneuver_policies, stage_spaces
+from hrl_highway.envs.controllers import stand_in_policies
 from hrl_highway.envs.maneuver_selection import (
     DRIVING_IN_LANE,
     MANEUVER_STAGES,
     ManeuverPolicy,
     ManeuverSelectionEnv,
-    stand_in_policies,
 )
 from hrl_highway.envs.registry import ROLES
 

@@ -233,7 +233,8 @@ def test_learner_needs_a_semi_mdp_buffer():
 def test_learner_on_the_maneuver_selection_env_with_stand_ins():
     from stable_baselines3.common.env_util import make_vec_env
 
-    from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, stand_in_policies
+    from hrl_highway.envs.controllers import stand_in_policies
+    from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv
 
     config = {"maneuver_policies": stand_in_policies(), "lane_keeping_duration": 20, "traffic_density": 5.0}
     venv = make_vec_env(ManeuverSelectionEnv, n_envs=2, seed=0, env_kwargs={"config": config})

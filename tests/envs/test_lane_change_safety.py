@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 from env_helpers import DRIVING_TASK, LANE_CHANGE_LEFT, make, scene
 
+from hrl_highway.envs.controllers import stand_in_policies
 from hrl_highway.envs.lane_change_safety import (
     MAX_BRAKING_IMPOSED,
     LaneChangeCourtesy,
     gap_acceptable,
     imposed_decelerations,
 )
-from hrl_highway.envs.maneuver_selection import stand_in_policies
 from hrl_highway.envs.road import LEFT, RIGHT
 from hrl_highway.envs.traffic import idm_acceleration
 

@@ -24,7 +24,7 @@ from hrl_highway.agents import policy_store as store
 from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.agents.policy_store import MANEUVER_STAGES
 from hrl_highway.envs import maneuver_selection as ms
-from hrl_highway.envs.controllers import LaneChangeController
+from hrl_highway.envs.controllers import LaneChangeController, RuleBasedMaster, stand_in_policies
 from hrl_highway.envs.indicators import (
     INPUT_OFFSET,
     INPUT_SCALE,
@@ -35,7 +35,7 @@ from hrl_highway.envs.indicators import (
     from_network_input,
     network_input,
 )
-from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv, stand_in_policies
+from hrl_highway.envs.maneuver_selection import ManeuverSelectionEnv
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
 th.set_num_threads(1)
@@ -508,7 +508,7 @@ def _master_obs(**values: float) -> np.ndarray:
 
 
 def test_rule_based_master_changes_left_only_into_a_gap_and_far_from_the_destination():
-    rule, blind = ms.RuleBasedMaster(approach=450.0, gap=15.0, margin=300.0), ms.RuleBasedMaster(approach=450.0)
+    rule, blind = RuleBasedMaster(approach=450.0, gap=15.0, margin=300.0), RuleBasedMaster(approach=450.0)
     right = _LaneMasks(RIGHT)
     assert rule(_master_obs(L_C=RIGHT), right) == ms.LEFT_LANE_CHANGE
     # a faster car 20 m behind in the left lane closes in at 20 km/h: 15 m + 2 s x 5.6 m/s > 20 m
@@ -521,7 +521,7 @@ def test_rule_based_master_changes_left_only_into_a_gap_and_far_from_the_destina
 
 
 def test_rule_based_master_returns_to_the_destination_lane_when_there_is_room():
-    rule, left = ms.RuleBasedMaster(approach=450.0, gap=15.0, margin=300.0), _LaneMasks(LEFT)
+    rule, left = RuleBasedMaster(approach=450.0, gap=15.0, margin=300.0), _LaneMasks(LEFT)
     assert rule(_master_obs(L_C=LEFT, D_D=900.0), left) == ms.DRIVING_IN_LANE
     assert rule(_master_obs(L_C=LEFT, D_D=400.0), left) == ms.RIGHT_LANE_CHANGE
     # closing in at 40 km/h on a car 30 m ahead in the right lane: 15 m + 2 s x 11.1 m/s > 30 m

@@ -7,8 +7,8 @@ import pytest
 
 import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.envs import ENV_IDS, registry
+from hrl_highway.envs.controllers import stand_in_policies
 from hrl_highway.envs.indicators import SUBSETS
-from hrl_highway.envs.maneuver_selection import stand_in_policies
 
 
 @pytest.mark.parametrize("stage", registry.STAGES.values(), ids=list(registry.STAGES))

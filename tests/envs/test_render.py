@@ -16,9 +16,9 @@ from highway_env.road.graphics import RoadObjectGraphics
 from highway_env.vehicle.graphics import VehicleGraphics
 
 from hrl_highway.envs import ENV_IDS
+from hrl_highway.envs.controllers import stand_in_policies
 from hrl_highway.envs.ego import EGO_COLOR
 from hrl_highway.envs.highway import format_distance
-from hrl_highway.envs.maneuver_selection import stand_in_policies
 from hrl_highway.envs.road import LANE_NAMES
 from hrl_highway.episodes import simulation_env
 

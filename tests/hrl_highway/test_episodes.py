@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import hrl_highway.envs  # noqa: F401
-from hrl_highway.envs.maneuver_selection import stand_in_policies
+from hrl_highway.envs.controllers import stand_in_policies
 from hrl_highway.episodes import PROTOCOLS, TaskSetting, drive_task
 from hrl_highway.evaluation import summarize_tasks
 
