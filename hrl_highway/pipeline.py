@@ -200,7 +200,7 @@ class PeriodicCallback(EveryNTimesteps):
 
 class BestModelSelection(PeriodicCallback):
     """Model selection: every ``every`` env steps, drive ``episodes`` deterministic episodes of the stage's env
-    on fixed seeds and keep the model with the highest mean return in ``folder/best`` (as rl-baselines3-zoo's
+    on fixed seeds and keep the model with the highest mean return in ``folder/best`` (as SB3's
     ``EvalCallback`` keeps ``best_model.zip``); ``folder/selection.json`` records every evaluation with the
     step and the :func:`weights_digest` of the weights it evaluated.
 
@@ -216,6 +216,22 @@ class BestModelSelection(PeriodicCallback):
 
     Every statistic of an evaluation is logged as ``eval/<statistic>`` (``eval/mean_return``, ``eval/crash_rate``,
     ...; as SB3's ``EvalCallback``) and dumped at once, at the step whose weights were evaluated.
+
+    Why not a subclass of SB3's ``EvalCallback``, which also evaluates periodically and keeps the best model:
+    a subclass would replace its ``__init__``, ``_init_callback`` and ``_on_step`` whole and keep nothing of it.
+    ``EvalCallback.__init__`` takes one ``eval_env`` for the whole run, and ``_on_step`` runs ``evaluate_policy``
+    on it, so each evaluation continues that env's episodes and random stream; here each evaluation builds the
+    stage's evaluation env anew from the run folder (:func:`stage_env_config`: a lane change's hand-over networks,
+    the master's maneuvers) and drives the same seeded episodes (:func:`~hrl_highway.episodes.run_episodes`).
+    ``_on_step`` fires every ``eval_freq`` calls, inside a rollout, on steps not learned from yet; this fires at a
+    rollout's start on absolute multiples of ``every`` (:class:`PeriodicCallback`), so the step labels the weights
+    and a resumed run keeps the cadence. ``evaluate_policy`` acts through ``model.predict`` (torch, no action
+    masks); this drives the numpy exports that ``eval`` and ``video`` drive (a :class:`ManeuverA2C` pair, the
+    master masked). ``EvalCallback`` keeps ``best_mean_reward`` and ``evaluations_*`` in memory and
+    ``evaluations.npz`` and saves ``best_model.zip`` in place, with no way back; this keeps the history with the
+    weights' digests in ``selection.json``, replaces ``best/`` (a pair is two models) whole, hands its state to
+    each checkpoint, which :meth:`restore` takes it back to, and does not evaluate a step again that it has
+    evaluated with the same weights.
 
     :param stage: the stage's settings
     :param run_dir: the run folder (earlier stages' networks for the stage's env)
