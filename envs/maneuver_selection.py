@@ -440,6 +440,9 @@ class ManeuverSelectionEnv(gym.Env):
         wrapper = self._record_video_wrapper
         if wrapper is not None:
             if getattr(wrapper, "recording", False):
+                # private, as highway-env itself calls it (highway_env/envs/common/abstract.py,
+                # AbstractEnv._automatic_rendering): gymnasium's RecordVideo has no public call that captures a
+                # frame between two env steps
                 wrapper._capture_frame()
         elif self.render_mode == "human":
             self.task.render()
