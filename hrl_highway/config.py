@@ -59,6 +59,7 @@ STAGE_RULES: dict[str, check.Rule] = {
     "eval_episodes": check.integer(1),
     "select_freq": check.integer(0),
     "select_episodes": check.integer(1),
+    "select_max_offset": check.optional(check.number(0, strict_minimum=True), "by mean return alone"),
     "log_interval": check.integer(1),
     "env_config": check.optional(check.mapping("a mapping of the env's config keys"), "the env's defaults"),
     "eval_env_config": check.optional(check.mapping("a mapping of the env's config keys"), "env_config as it is"),
@@ -151,6 +152,9 @@ class StageConfig:
     :param eval_episodes: episodes of the stage's short evaluation
     :param select_freq: env steps between evaluations for model selection (0: the final model is the last one)
     :param select_episodes: deterministic episodes of each selection evaluation
+    :param select_max_offset: model selection prefers evaluations whose mean absolute offset from the lane centre
+        is at most this [m] (driving in lane, whose evaluations measure it): the best return among them, the best
+        return of all while there is none; ``None``: the best return
     :param log_interval: learner iterations (updates) between two log dumps to TensorBoard
     :param env_config: config of the env
     :param hyperparams: learner constructor arguments
@@ -169,6 +173,7 @@ class StageConfig:
     eval_episodes: int = 20
     select_freq: int = 0
     select_episodes: int = 5
+    select_max_offset: float | None = None
     log_interval: int = 10
     env_config: dict[str, Any] = field(default_factory=dict)
     hyperparams: dict[str, Any] = field(default_factory=dict)
@@ -566,6 +571,9 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
                 raise ValueError(f"{key_path}.learner: got {section['learner']!r}, allowed for this stage: "
                                  f"{' | '.join(map(repr, entry.learners))}")
             learner = section["learner"]
+        if section.get("select_max_offset") is not None and not hasattr(_env_class(env_id), "lane_index"):
+            raise ValueError(f"{key_path}.select_max_offset: got {section['select_max_offset']!r}, allowed: null "
+                             f"(only a stage driving in a lane measures its offset from the lane centre)")
         env_config = _mapping_or_empty(section, "env_config")
         for key, fixed in entry.fixed_env_config(learner).items():
             if env_config.setdefault(key, fixed) != fixed:
@@ -587,7 +595,7 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
             hyperparams=hyperparams,
             eval_env_config=eval_env_config,
             **{k: section[k] for k in ("total_timesteps", "n_envs", "vec_env", "checkpoint_freq", "eval_episodes",
-                                  "select_freq", "select_episodes", "log_interval")
+                                  "select_freq", "select_episodes", "select_max_offset", "log_interval")
                if k in section},
         )
     return PipelineConfig(profile=path.stem, source=_source(path), seed=data.get("seed", 0), stages=stages,

@@ -97,19 +97,24 @@ def run_episodes(
     :param episodes: number of episodes
     :param seed: seed of the first episode
     :return: per episode: ``return``, ``length`` (env steps), ``duration_s`` (simulated), ``crashed``,
-        ``lane_departure``, ``mean_speed_kmh`` and, where the env reports them, ``success``,
+        ``lane_departure``, ``mean_speed_kmh``, for driving in lane ``mean_abs_offset_m`` (from the lane
+        centre, per env step, as :func:`maneuver_episode`'s) and, where the env reports them, ``success``,
         ``reached_destination``
     """
     env = gym.make(env_id, config=env_config)
+    sim = env.unwrapped
+    keeping = getattr(sim, "lane_index", None)  # driving in lane: the lane whose centre it should keep
     records = []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
-        total, length, speeds = 0.0, 0, []
+        total, length, speeds, offsets = 0.0, 0, [], []
         while True:
             obs, reward, terminated, truncated, info = env.step(actor(obs, env))
             total += float(reward)
             length += 1
             speeds.append(float(info["speed"]) * 3.6)
+            if keeping is not None:
+                offsets.append(abs(sim.vehicle.y - sim.road.lane_center(keeping)))
             if terminated or truncated:
                 break
         simulation = simulation_env(env)
@@ -121,6 +126,8 @@ def run_episodes(
             "lane_departure": bool(info.get("lane_departure", False)),
             "mean_speed_kmh": float(np.mean(speeds)),
         }
+        if keeping is not None:
+            record["mean_abs_offset_m"] = float(np.mean(offsets))
         for key in ("success", "reached_destination"):
             if key in info:
                 record[key] = bool(info[key])
@@ -134,8 +141,9 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, float]:
     summary: dict[str, float] = {"episodes": float(len(records))}
     if not records:
         return summary
-    for key in ("return", "length", "duration_s", "mean_speed_kmh"):
-        summary[f"mean_{key}" if not key.startswith("mean") else key] = float(np.mean([r[key] for r in records]))
+    for key in ("return", "length", "duration_s", "mean_speed_kmh", "mean_abs_offset_m"):
+        if all(key in r for r in records):
+            summary[f"mean_{key}" if not key.startswith("mean") else key] = float(np.mean([r[key] for r in records]))
     for key in ("crashed", "lane_departure", "success", "reached_destination"):
         values = [r[key] for r in records if key in r]
         if values:

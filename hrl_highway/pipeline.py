@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import math
 import os
 import shlex
 import shutil
@@ -202,7 +203,9 @@ class BestModelSelection(PeriodicCallback):
     """Model selection: every ``every`` env steps, drive ``episodes`` deterministic episodes of the stage's env
     on fixed seeds and keep the model with the highest mean return in ``folder/best`` (as SB3's
     ``EvalCallback`` keeps ``best_model.zip``); ``folder/selection.json`` records every evaluation with the
-    step and the :func:`weights_digest` of the weights it evaluated.
+    step and the :func:`weights_digest` of the weights it evaluated. A stage with ``select_max_offset`` keeps
+    the highest mean return among the evaluations that drove within that mean offset from the lane centre
+    (:meth:`better`): the return alone hardly sees the offset (docs/decisions.md#d24).
 
     A2C with a constant learning rate does not converge to a fixed policy: the deterministic policy of a
     maneuver can be clean at one million steps and depart from its lane a few hundred thousand steps
@@ -292,7 +295,7 @@ class BestModelSelection(PeriodicCallback):
         records = run_episodes(self.stage.env_id, config, actor, self.episodes, seed=20_000 + self.seed)
         entry = {"step": step, "weights": weights, **canonical_statistics(summarize(records))}
         self.history.append(entry)
-        if self.best is None or entry["mean_return"] > self.best["mean_return"]:
+        if self.better(entry):
             tmp = temporary_name(self.best_folder)
             shutil.rmtree(tmp, ignore_errors=True)
             save_model(self.model, tmp)
@@ -302,6 +305,20 @@ class BestModelSelection(PeriodicCallback):
         crash_point("evaluation", step)
         self.log(entry)
         return entry
+
+    def admissible(self, entry: dict[str, Any]) -> bool:
+        """Whether an evaluation meets the stage's ``select_max_offset`` (always, without one)."""
+        bound = self.stage.select_max_offset
+        return bound is None or entry.get("mean_abs_offset_m", math.inf) <= bound
+
+    def better(self, entry: dict[str, Any]) -> bool:
+        """Whether an evaluation beats the best so far: an admissible one beats one that is not, then the higher
+        mean return wins (the earlier on a tie)."""
+        if self.best is None:
+            return True
+        if self.admissible(entry) != self.admissible(self.best):
+            return self.admissible(entry)
+        return entry["mean_return"] > self.best["mean_return"]
 
     def log(self, entry: dict[str, Any]) -> None:
         """Log an evaluation's statistics under ``eval/`` and dump them at its step (nothing for a model that has

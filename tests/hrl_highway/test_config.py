@@ -78,6 +78,9 @@ def test_base_profile_is_deep_merged(tmp_path):
         ({"flat": {"total_timesteps": 10, "hyperparams": {"learning_rate": "lin_-1.0"}}}, r"learning_rate.*lin_<rate>"),
         ({"master": {"total_timesteps": 10, "learner": "dqn"}}, r"learner.*maskable_a2c"),
         ({"takeover": {"total_timesteps": 10}}, r"unknown stage.*takeover"),
+        ({"lane_keeping_left": {"total_timesteps": 10, "select_max_offset": 0}}, r"select_max_offset.*> 0"),
+        ({"lane_change_left": {"total_timesteps": 10, "select_max_offset": 0.3}},
+         r"stages\.lane_change_left\.select_max_offset: got 0\.3, allowed: null \(only a stage driving in a lane"),
     ],
 )
 def test_bad_values_fail_at_load_naming_file_and_key(tmp_path, stages, message):

@@ -1,0 +1,59 @@
+"""Model selection's rule (:class:`hrl_highway.pipeline.BestModelSelection`): the best mean return, and with
+``select_max_offset`` the best among the evaluations that kept to the lane centre; the offset it measures."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hrl_highway.envs  # noqa: F401
+from hrl_highway.config import StageConfig
+from hrl_highway.envs.controllers import LaneKeepingController
+from hrl_highway.episodes import maneuver_episode, policy_actor, run_episodes, summarize
+from hrl_highway.pipeline import BestModelSelection
+
+
+def selection(tmp_path, bound):
+    stage = StageConfig(name="lane_keeping_left", env_id="hrl_highway/LaneKeeping-v0", learner="maneuver_a2c",
+                        total_timesteps=10, select_max_offset=bound)
+    return BestModelSelection(stage, tmp_path, tmp_path, every=5, episodes=1, seed=0)
+
+
+def entry(step, mean_return, offset):
+    return {"step": step, "mean_return": mean_return, "mean_abs_offset_m": offset}
+
+
+@pytest.mark.parametrize(("bound", "kept"), [(None, 2), (0.3, 3), (0.05, 2)])
+def test_the_best_return_among_the_evaluations_within_the_offset_bound(tmp_path, bound, kept):
+    """Evaluations 1-4: a centred one, a better-paid one 0.6 m off, a centred one paid less than that, a worse
+    centred one. Without a bound the best return wins; with 0.3 m the best centred one; when none is within the
+    bound (0.05 m), the best return of all."""
+    chooser = selection(tmp_path, bound)
+    for step, mean_return, offset in ((1, 100.0, 0.1), (2, 300.0, 0.6), (3, 200.0, 0.2), (4, 150.0, 0.25)):
+        if chooser.better(entry(step, mean_return, offset)):
+            chooser.best = entry(step, mean_return, offset)
+    assert chooser.best["step"] == kept
+
+
+def test_an_evaluation_without_an_offset_is_not_within_a_bound(tmp_path):
+    chooser = selection(tmp_path, 0.3)
+    chooser.best = entry(1, 100.0, 0.2)
+    assert not chooser.better({"step": 2, "mean_return": 500.0})
+    assert selection(tmp_path, None).admissible({"step": 2, "mean_return": 500.0})
+
+
+def test_selection_episodes_measure_the_offset_as_the_maneuver_evaluation_does():
+    """The rule-based controller drives two episodes of driving in lane: run_episodes' offset (model selection)
+    is the maneuver evaluation's mean_abs_offset_m; lane changes report none."""
+    config = {"lane": "left", "duration": 300}
+    controller = LaneKeepingController("left")
+    records = run_episodes("hrl_highway/LaneKeeping-v0", config, policy_actor(controller), 2, seed=5)
+    env = gym.make("hrl_highway/LaneKeeping-v0", config=config)
+    rows = [maneuver_episode(env, controller, "lane_keeping_left", i, 5 + i, 1.0) for i in range(2)]
+    assert [r["mean_abs_offset_m"] for r in records] == pytest.approx([r["mean_abs_offset_m"] for r in rows])
+    assert all(r["mean_abs_offset_m"] > 0 for r in records)
+    assert summarize(records)["mean_abs_offset_m"] == pytest.approx(np.mean([r["mean_abs_offset_m"] for r in rows]))
+    keep_going = policy_actor(lambda obs: np.array([4, 4]))  # no change of steering or acceleration
+    changes = run_episodes("hrl_highway/LaneChangeLeft-v0", {"duration": 40}, keep_going, 1, seed=5)
+    assert "mean_abs_offset_m" not in changes[0] and "mean_abs_offset_m" not in summarize(changes)
