@@ -11,10 +11,10 @@ jobs in the order given (the registry's order for ``train-all``).
   two-worker smoke ``train-all`` with a one-process one, digest by digest).
 - **Why it is faster.** A stage keeps about one core busy with its learner and part of another with its env
   workers, so on two cores two stages at once use the time one stage leaves idle.
-- **What others wait for first.** A job that no other job needs (the flat baseline, the master) runs at a lower CPU
-  priority (``nice`` :data:`LEAF_NICENESS`): it takes the cores the others leave idle and does not slow the chain
-  of driving in lane, lane changes and master, which sets the whole run's length. Priorities change the order of
-  work, never a result.
+- **One priority.** Every job runs at the CPU priority of ``train-all``. The flat baseline, which nothing waits
+  for, is the longest stage (43 min alone on the 2-core machine): run at a lower priority beside the chain of
+  driving in lane, lane changes and master, it was left to finish alone and lengthened the whole run
+  (docs/training_speed.md, "Stages side by side").
 - **One writer.** The processes are forked from the one holding the run folder's
   :class:`~hrl_highway.run_folder.RunFolderLock`: they share its open lock file, so the folder stays locked while
   any of them lives (a killed parent included), and a stage's own lock is re-entrant in its process.
@@ -27,7 +27,6 @@ jobs in the order given (the registry's order for ``train-all``).
 from __future__ import annotations
 
 import multiprocessing
-import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from multiprocessing.connection import wait
@@ -35,16 +34,6 @@ from multiprocessing.connection import wait
 
 class JobFailed(RuntimeError):
     """One or more jobs' processes exited with an error (their tracebacks were printed by the processes)."""
-
-
-#: the CPU priority (``nice``) of a job that no other job waits for: it takes the cores the others leave idle
-LEAF_NICENESS = 10
-
-
-def _run(target: Callable[[str], object], name: str, niceness: int) -> None:
-    if niceness:
-        os.nice(niceness)  # the job's own env workers, forked later, inherit it
-    target(name)
 
 
 def run_when_ready(jobs: Sequence[str], needs: Mapping[str, Sequence[str]], target: Callable[[str], object],
@@ -65,7 +54,6 @@ def run_when_ready(jobs: Sequence[str], needs: Mapping[str, Sequence[str]], targ
     pending = list(dict.fromkeys(jobs))
     within = set(pending)
     _check_acyclic(pending, {job: [n for n in needs.get(job, ()) if n in within] for job in pending})
-    awaited = {need for job in pending for need in needs.get(job, ()) if need in within}
     context = multiprocessing.get_context("fork")  # the lock file is shared with the children (module docstring)
     say = log or (lambda line: None)
     running: dict[int, tuple[str, multiprocessing.process.BaseProcess, float]] = {}  # by process sentinel
@@ -75,8 +63,7 @@ def run_when_ready(jobs: Sequence[str], needs: Mapping[str, Sequence[str]], targ
         while pending or running:
             ready = [j for j in pending if all(n not in within or n in finished for n in needs.get(j, ()))]
             for job in ready[:workers - len(running)] if not failed else []:
-                niceness = 0 if job in awaited else LEAF_NICENESS
-                process = context.Process(target=_run, args=(target, job, niceness), name=f"hrl-highway {job}")
+                process = context.Process(target=target, args=(job,), name=f"hrl-highway {job}")
                 process.start()
                 running[process.sentinel] = (job, process, time.time())
                 pending.remove(job)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -16,7 +15,7 @@ from hrl_highway.cli import main
 from hrl_highway.config import STAGES
 from hrl_highway.envs import registry
 from hrl_highway.run_folder import RunFolderError, RunFolderLock
-from hrl_highway.stage_processes import LEAF_NICENESS, JobFailed, run_when_ready
+from hrl_highway.stage_processes import JobFailed, run_when_ready
 
 #: a small graph shaped like the pipeline's: two chains, a job needing both, and a free one
 NEEDS = {"a1": (), "b1": (), "a2": ("a1",), "b2": ("b1",), "top": ("a2", "b2"), "free": ()}
@@ -25,7 +24,6 @@ NEEDS = {"a1": (), "b1": (), "a2": ("a1",), "b2": ("b1",), "top": ("a2", "b2"), 
 def recording(folder: Path, seconds: float = 0.2, fail: str | None = None):
     def target(job: str) -> None:
         (folder / f"{job}.start").write_text(repr(time.time()))
-        (folder / f"{job}.nice").write_text(str(os.nice(0)))
         time.sleep(seconds)
         if job == fail:
             raise RuntimeError(f"{job} fails on purpose")
@@ -51,13 +49,6 @@ def test_a_job_starts_after_what_it_needs_and_never_more_than_workers_run(tmp_pa
         assert sum(s <= start < e for s, e in spans.values()) <= workers
     if workers > 1:  # independent jobs did overlap
         assert any(s1 < e2 and s2 < e1 for j1, (s1, e1) in spans.items() for j2, (s2, e2) in spans.items() if j1 < j2)
-
-
-def test_a_job_nothing_waits_for_runs_at_a_lower_cpu_priority(tmp_path):
-    run_when_ready(list(NEEDS), NEEDS, recording(tmp_path, 0.0), 2, log=None)
-
-    niceness = {job: int((tmp_path / f"{job}.nice").read_text()) - os.nice(0) for job in NEEDS}
-    assert niceness == {"a1": 0, "b1": 0, "a2": 0, "b2": 0, "top": LEAF_NICENESS, "free": LEAF_NICENESS}
 
 
 def test_a_failed_job_stops_what_needs_it_and_names_both(tmp_path, capfd):
