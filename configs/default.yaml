@@ -10,6 +10,9 @@ stages:
     # periodic evaluations on their own seeds is kept (docs/decisions.md#d2)
     select_freq: 150000
     select_episodes: 5
+    # of those, the best that kept within 0.3 m of the lane centre on average: the return hardly sees the offset
+    # (docs/decisions.md#d24)
+    select_max_offset: 0.3
     # the lateral reward pays for the lane centre, not the paper's 1 anywhere in the lane (docs/decisions.md#d3)
     env_config: {centring: 0.5}
     hyperparams:
@@ -21,6 +24,7 @@ stages:
     checkpoint_freq: 200000
     select_freq: 150000        # as the left lane
     select_episodes: 5
+    select_max_offset: 0.3     # as the left lane
     env_config: {centring: 0.5}                               # as the left lane
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}   # as the left lane
