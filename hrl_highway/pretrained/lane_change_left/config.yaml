@@ -12,7 +12,8 @@ stage:
   checkpoint_freq: 200000
   eval_episodes: 20
   select_freq: 150000
-  select_episodes: 10
+  select_episodes: 50
+  select_max_offset: null
   log_interval: 10
   env_config:
     noise_scale: 1.0

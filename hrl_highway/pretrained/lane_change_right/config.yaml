@@ -12,7 +12,7 @@ stage:
   checkpoint_freq: 200000
   eval_episodes: 20
   select_freq: 150000
-  select_episodes: 10
+  select_episodes: 50
   log_interval: 10
   env_config:
     noise_scale: 1.0
@@ -25,4 +25,5 @@ stage:
     ent_coef: 0.01
     longitudinal_kwargs:
       ent_coef: 0.05
+      gamma: 0.995
   eval_env_config: {}

@@ -13,6 +13,7 @@ stage:
   eval_episodes: 20
   select_freq: 150000
   select_episodes: 5
+  select_max_offset: 0.3
   log_interval: 10
   env_config:
     noise_scale: 1.0

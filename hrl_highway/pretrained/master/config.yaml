@@ -13,6 +13,7 @@ stage:
   eval_episodes: 20
   select_freq: 25000
   select_episodes: 20
+  select_max_offset: null
   log_interval: 10
   env_config:
     mask: safe
