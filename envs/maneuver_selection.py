@@ -94,9 +94,10 @@ from hrl_highway.envs.lane_change_safety import MAX_BRAKING_IMPOSED, LaneChangeC
 from hrl_highway.envs.policy_requests import PolicyRequest, StepRequests, drive
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
-#: master actions, the paper's maneuvers
-DRIVING_IN_LANE, LEFT_LANE_CHANGE, RIGHT_LANE_CHANGE = 0, 1, 2
 MANEUVERS = registry.MANEUVERS
+#: master actions, the paper's maneuvers: their indices in the registry's :data:`~hrl_highway.envs.registry.MANEUVERS`
+DRIVING_IN_LANE, LEFT_LANE_CHANGE, RIGHT_LANE_CHANGE = (
+    MANEUVERS.index(name) for name in ("driving_in_lane", "left_lane_change", "right_lane_change"))
 
 #: how an option ended (``info["option_end"]``)
 COMPLETED, TIMEOUT, DURATION, LEFT_LANE, TERMINATED, TRUNCATED = (
