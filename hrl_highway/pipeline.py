@@ -313,12 +313,13 @@ class BestModelSelection(PeriodicCallback):
 
     def better(self, entry: dict[str, Any]) -> bool:
         """Whether an evaluation beats the best so far: an admissible one beats one that is not, then the higher
-        mean return wins (the earlier on a tie)."""
+        mean return wins, the later on a tie: the same evidence for a model trained longer
+        (`docs/decisions.md#d12`)."""
         if self.best is None:
             return True
         if self.admissible(entry) != self.admissible(self.best):
             return self.admissible(entry)
-        return entry["mean_return"] > self.best["mean_return"]
+        return entry["mean_return"] >= self.best["mean_return"]
 
     def log(self, entry: dict[str, Any]) -> None:
         """Log an evaluation's statistics under ``eval/`` and dump them at its step (nothing for a model that has

@@ -1,4 +1,4 @@
-"""Model selection's rule (:class:`hrl_highway.pipeline.BestModelSelection`): the best mean return, and with
+"""Model selection's rule (:class:`hrl_highway.pipeline.BestModelSelection`): the best mean return (the later on a tie), and with
 ``select_max_offset`` the best among the evaluations that kept to the lane centre; the offset it measures."""
 
 from __future__ import annotations
@@ -34,6 +34,17 @@ def test_the_best_return_among_the_evaluations_within_the_offset_bound(tmp_path,
         if chooser.better(entry(step, mean_return, offset)):
             chooser.best = entry(step, mean_return, offset)
     assert chooser.best["step"] == kept
+
+
+def test_a_tie_keeps_the_later_evaluation_and_a_worse_one_does_not_replace_it(tmp_path):
+    """A master's selection tasks often end alike for networks trained longer (seed 0's master tied at six of eight
+    evaluations): the later of equal returns is kept, a lower one never is, and an inadmissible one never beats an
+    admissible one, however it is paid."""
+    chooser = selection(tmp_path, 0.3)
+    for step, mean_return, offset in ((1, 100.0, 0.1), (2, 100.0, 0.2), (3, 99.9, 0.1), (4, 100.0, 0.5)):
+        if chooser.better(entry(step, mean_return, offset)):
+            chooser.best = entry(step, mean_return, offset)
+    assert chooser.best["step"] == 2
 
 
 def test_an_evaluation_without_an_offset_is_not_within_a_bound(tmp_path):
