@@ -28,12 +28,14 @@ import numpy as np
 from threadpoolctl import ThreadpoolController
 
 import hrl_highway.envs  # noqa: F401  (registration)
-from hrl_highway.agents.policy_store import load_network, pretrained_folder
+from hrl_highway.agents.numpy_policy import NumpyPolicy
+from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.agents.vec_env import make_maneuver_vec_env
 from hrl_highway.config import load_config
 from hrl_highway.envs import registry
 from hrl_highway.envs.road import LANE_NAMES, LEFT
 from hrl_highway.pipeline import stage_env_config
+from hrl_highway.run_folder import load_stage_policy
 from hrl_highway.tables import markdown_table
 
 SCENARIO_IDS = (
@@ -94,7 +96,10 @@ def stage_batch_policy(stage_name: str, seed: int) -> BatchPolicy:
         rng = np.random.default_rng(seed)
         return lambda obs, masks: np.array([rng.choice(np.flatnonzero(m)) for m in masks])
 
-    lateral, longitudinal = (load_network(pretrained_folder(), stage_name, role)[0] for role in registry.ROLES)
+    policy = load_stage_policy(pretrained_folder(), stage_name)
+    if isinstance(policy, NumpyPolicy):  # one network deciding both increments (the shipped flat baseline)
+        return lambda obs, masks: policy.predict(obs)
+    lateral, longitudinal = policy.lateral, policy.longitudinal
     return lambda obs, masks: np.stack([lateral.predict(obs["lateral"]), longitudinal.predict(obs["longitudinal"])], 1)
 
 

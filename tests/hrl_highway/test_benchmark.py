@@ -39,6 +39,13 @@ def test_env_throughput_counts_learner_steps_and_the_masters_inner_steps(layout)
     assert master["inner_steps_per_s"] > 10 * master["steps_per_s"] > 0  # an option is many 40 Hz steps
 
 
+def test_env_throughput_drives_every_stage_with_its_shipped_policy():
+    """The flat baseline is shipped as one network on one observation, the maneuvers as pairs: bench-env drives
+    each training env with the shipped policy of its stage."""
+    for stage in registry.STAGES:
+        assert env_throughput(stage, "multi", n_envs=2, steps=4)["steps_per_s"] > 0
+
+
 def test_env_throughput_rejects_an_unknown_layout():
     with pytest.raises(ValueError, match="layout: got 'dummy', allowed: single, multi, batched"):
         env_throughput("lane_keeping_left", "dummy", n_envs=2, steps=2)
