@@ -13,6 +13,7 @@ stages:
     # of those, the best that kept within 0.3 m of the lane centre on average: the return hardly sees the offset
     # (docs/decisions.md#d24)
     select_max_offset: 0.3
+    select_min_speed: 100.0    # km/h, the lane's lower limit: a network that stops keeps to the centre too
     # the lateral reward pays for the lane centre, not the paper's 1 anywhere in the lane (docs/decisions.md#d3)
     env_config: {centring: 0.5}
     hyperparams:
@@ -25,6 +26,7 @@ stages:
     select_freq: 150000        # as the left lane
     select_episodes: 5
     select_max_offset: 0.3     # as the left lane
+    select_min_speed: 60.0     # km/h, this lane's lower limit
     env_config: {centring: 0.5}                               # as the left lane
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}   # as the left lane

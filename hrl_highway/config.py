@@ -60,6 +60,7 @@ STAGE_RULES: dict[str, check.Rule] = {
     "select_freq": check.integer(0),
     "select_episodes": check.integer(1),
     "select_max_offset": check.optional(check.number(0, strict_minimum=True), "by mean return alone"),
+    "select_min_speed": check.optional(check.number(0, strict_minimum=True), "at any speed"),
     "log_interval": check.integer(1),
     "env_config": check.optional(check.mapping("a mapping of the env's config keys"), "the env's defaults"),
     "eval_env_config": check.optional(check.mapping("a mapping of the env's config keys"), "env_config as it is"),
@@ -155,6 +156,8 @@ class StageConfig:
     :param select_max_offset: model selection prefers evaluations whose mean absolute offset from the lane centre
         is at most this [m] (driving in lane, whose evaluations measure it): the best return among them, the best
         return of all while there is none; ``None``: the best return
+    :param select_min_speed: model selection prefers, as with ``select_max_offset``, evaluations whose mean speed
+        is at least this [km/h] (a driving-in-lane network that stops keeps to the lane centre); ``None``: any
     :param log_interval: learner iterations (updates) between two log dumps to TensorBoard
     :param env_config: config of the env
     :param hyperparams: learner constructor arguments
@@ -174,6 +177,7 @@ class StageConfig:
     select_freq: int = 0
     select_episodes: int = 5
     select_max_offset: float | None = None
+    select_min_speed: float | None = None
     log_interval: int = 10
     env_config: dict[str, Any] = field(default_factory=dict)
     hyperparams: dict[str, Any] = field(default_factory=dict)
@@ -595,7 +599,8 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
             hyperparams=hyperparams,
             eval_env_config=eval_env_config,
             **{k: section[k] for k in ("total_timesteps", "n_envs", "vec_env", "checkpoint_freq", "eval_episodes",
-                                  "select_freq", "select_episodes", "select_max_offset", "log_interval")
+                                  "select_freq", "select_episodes", "select_max_offset", "select_min_speed",
+                                  "log_interval")
                if k in section},
         )
     return PipelineConfig(profile=path.stem, source=_source(path), seed=data.get("seed", 0), stages=stages,

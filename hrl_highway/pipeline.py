@@ -205,7 +205,8 @@ class BestModelSelection(PeriodicCallback):
     ``EvalCallback`` keeps ``best_model.zip``); ``folder/selection.json`` records every evaluation with the
     step and the :func:`weights_digest` of the weights it evaluated. A stage with ``select_max_offset`` keeps
     the highest mean return among the evaluations that drove within that mean offset from the lane centre
-    (:meth:`better`): the return alone hardly sees the offset (docs/decisions.md#d24).
+    (:meth:`better`), and with ``select_min_speed`` at least that mean speed: the return alone hardly sees the
+    offset, and a network that stops keeps to the centre (docs/decisions.md#d24).
 
     A2C with a constant learning rate does not converge to a fixed policy: the deterministic policy of a
     maneuver can be clean at one million steps and depart from its lane a few hundred thousand steps
@@ -307,9 +308,11 @@ class BestModelSelection(PeriodicCallback):
         return entry
 
     def admissible(self, entry: dict[str, Any]) -> bool:
-        """Whether an evaluation meets the stage's ``select_max_offset`` (always, without one)."""
-        bound = self.stage.select_max_offset
-        return bound is None or entry.get("mean_abs_offset_m", math.inf) <= bound
+        """Whether an evaluation meets the stage's ``select_max_offset`` and ``select_min_speed`` (always, without
+        them)."""
+        bound, slowest = self.stage.select_max_offset, self.stage.select_min_speed
+        return ((bound is None or entry.get("mean_abs_offset_m", math.inf) <= bound)
+                and (slowest is None or entry.get("mean_speed_kmh", 0.0) >= slowest))
 
     def better(self, entry: dict[str, Any]) -> bool:
         """Whether an evaluation beats the best so far: an admissible one beats one that is not, then the higher

@@ -14,9 +14,9 @@ from hrl_highway.episodes import maneuver_episode, policy_actor, run_episodes, s
 from hrl_highway.pipeline import BestModelSelection
 
 
-def selection(tmp_path, bound):
+def selection(tmp_path, bound, slowest=None):
     stage = StageConfig(name="lane_keeping_left", env_id="hrl_highway/LaneKeeping-v0", learner="maneuver_a2c",
-                        total_timesteps=10, select_max_offset=bound)
+                        total_timesteps=10, select_max_offset=bound, select_min_speed=slowest)
     return BestModelSelection(stage, tmp_path, tmp_path, every=5, episodes=1, seed=0)
 
 
@@ -45,6 +45,20 @@ def test_a_tie_keeps_the_later_evaluation_and_a_worse_one_does_not_replace_it(tm
         if chooser.better(entry(step, mean_return, offset)):
             chooser.best = entry(step, mean_return, offset)
     assert chooser.best["step"] == 2
+
+
+def test_a_network_that_stops_in_its_lane_is_not_kept_over_one_that_drives(tmp_path):
+    """Seed 0's right driving in lane once stopped (4.5 km/h) 0.26 m off the centre at the only evaluation within
+    0.3 m; with ``select_min_speed`` an evaluation must also drive at least that fast to be preferred, even when it
+    is paid less."""
+    runs = ((1, 12363.5, 0.56, 65.7), (2, 731.2, 0.26, 4.5), (3, 700.0, 0.29, 64.1))
+    for slowest, kept in ((None, 2), (60.0, 3)):
+        chooser = selection(tmp_path, 0.3, slowest)
+        for step, mean_return, offset, speed in runs:
+            record = {**entry(step, mean_return, offset), "mean_speed_kmh": speed}
+            if chooser.better(record):
+                chooser.best = record
+        assert chooser.best["step"] == kept
 
 
 def test_an_evaluation_without_an_offset_is_not_within_a_bound(tmp_path):
