@@ -30,9 +30,6 @@ from typing import Any
 
 from hrl_highway.extras import available, install_hint, require
 
-#: Values of :attr:`RunExecutor.mode`
-MODES = ("ray", "serial")
-
 
 @dataclass
 class _Pending:

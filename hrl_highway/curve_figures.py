@@ -38,7 +38,6 @@ aggregate of the rliable paper's sample-efficiency curves.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -49,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from hrl_highway.envs import registry
+from hrl_highway.run_folder import DONE, read_json
 from hrl_highway.stats import BOOTSTRAP_REPS, iqm_and_interval, mean_and_interval
 from hrl_highway.tables import layout_table
 
@@ -63,7 +63,6 @@ CURVE_STAGES: Mapping[str, registry.Stage] = registry.Derived(lambda: {
     if stage.learner == registry.MANEUVER_LEARNER})
 UPDATES_PER_EPOCH = 1000
 RUN_FILE = "run.json"
-DONE_FILE = "done.json"
 #: Epoch grid points of the IQM curves (each point is one stratified bootstrap over the seeds)
 IQM_POINTS = 51
 
@@ -116,12 +115,12 @@ def load_curves(folder: str | os.PathLike, include_unfinished: bool = False) -> 
     runs = []
     for settings_file in Path(folder).glob(f"*/n*_seed*/{RUN_FILE}"):
         run_dir = settings_file.parent
-        done = run_dir / DONE_FILE
+        done = run_dir / DONE
         if not done.is_file() and not include_unfinished:
             continue
-        info = json.loads(settings_file.read_text())
+        info = read_json(settings_file)
         if done.is_file():
-            info.update(json.loads(done.read_text()))
+            info.update(read_json(done))
         steps_per_epoch = info["n_envs"] * info["n_steps"] * info["updates_per_epoch"]
         series = {}
         for role, tag in TAGS.items():

@@ -73,7 +73,6 @@ from hrl_highway.cluster import RunExecutor, absolute, add_cluster_arguments, ex
 from hrl_highway.config import PipelineConfig, StageConfig, load_config
 from hrl_highway.curve_figures import (
     CURVE_STAGES,
-    DONE_FILE,
     RUN_FILE,
     UPDATES_PER_EPOCH,
     final_iqm_table,
@@ -87,7 +86,7 @@ from hrl_highway.curve_figures import (
 from hrl_highway.envs import registry
 from hrl_highway.extras import available, install_hint
 from hrl_highway.pipeline import learn_stage
-from hrl_highway.run_folder import RunFolderLock, write_atomic
+from hrl_highway.run_folder import DONE, RunFolderLock, read_json, write_atomic
 
 DEFAULT_STAGES: Mapping[str, registry.Stage] = registry.Derived(
     lambda: {stage.name: stage for stage in registry.maneuver_stages()})
@@ -240,7 +239,7 @@ def _resumable(folder: Path, settings: dict[str, Any]) -> bool:
     """Whether an unfinished run's folder holds a stage folder that was trained with the same settings."""
     recorded = folder / RUN_FILE
     return (recorded.is_file() and (folder / settings["stage"]).is_dir()
-            and _comparable(json.loads(recorded.read_text())) == _comparable(settings))
+            and _comparable(read_json(recorded)) == _comparable(settings))
 
 
 def train_run(settings: dict[str, Any], pipeline: PipelineConfig, folder: str | os.PathLike, progress: bool = False,
@@ -274,7 +273,7 @@ def train_run(settings: dict[str, Any], pipeline: PipelineConfig, folder: str | 
         "updates_per_second": round((done["timesteps"] - resumed_at) / rollout / seconds, 2),
         "env_steps_per_second": round((done["timesteps"] - resumed_at) / seconds, 1),
     }
-    write_atomic(folder / DONE_FILE, json.dumps(record, indent=2) + "\n")
+    write_atomic(folder / DONE, json.dumps(record, indent=2) + "\n")
     return record
 
 
@@ -349,8 +348,8 @@ def run_curves(
                 planned.append((run, run_folder(out, stage, n_envs, seed)))
     missing: list[tuple[dict[str, Any], Path]] = []
     for run, folder in planned:
-        if (folder / DONE_FILE).is_file():
-            recorded = _comparable(json.loads((folder / RUN_FILE).read_text()))
+        if (folder / DONE).is_file():
+            recorded = _comparable(read_json(folder / RUN_FILE))
             if recorded != _comparable(run):
                 changed = sorted(key for key in RUN_KEYS if recorded.get(key) != _comparable(run).get(key))
                 raise ValueError(
@@ -391,7 +390,7 @@ def run_curves(
         trained_runs = {folder: done for (_, folder), done in zip(missing, dones, strict=True)}
         for run, folder in planned:
             trained = folder in trained_runs
-            done = trained_runs[folder] if trained else json.loads((folder / DONE_FILE).read_text())
+            done = trained_runs[folder] if trained else read_json(folder / DONE)
             records.append({**run, "folder": str(folder), "trained": trained, **done})
     return records
 

@@ -10,9 +10,9 @@ import yaml
 
 from hrl_highway.cli import main
 from hrl_highway.cluster import RunExecutor
-from hrl_highway.curve_figures import DONE_FILE
 from hrl_highway.curves import run_curves
 from hrl_highway.extras import MissingExtraError
+from hrl_highway.run_folder import DONE
 from hrl_highway.sweep import parse_seeds
 
 ray = pytest.importorskip("ray", reason="the extra 'cluster' (in 'dev') is not installed")
@@ -61,7 +61,7 @@ def test_curves_runs_train_as_ray_tasks(local_ray, tmp_path):
     assert [(r["seed"], r["trained"]) for r in records] == [(0, True), (1, True)]
     for seed in (0, 1):
         folder = tmp_path / "lane_keeping_left" / f"n1_seed{seed}"
-        assert json.loads((folder / DONE_FILE).read_text())["env_steps"] == 5 * 10
+        assert json.loads((folder / DONE).read_text())["env_steps"] == 5 * 10
         assert json.loads((folder / "run.json").read_text())["seed"] == seed
     assert any("as Ray tasks" in line for line in lines)
     assert sum(" done in " in line for line in lines) == 2

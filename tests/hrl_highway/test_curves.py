@@ -15,8 +15,9 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 from hrl_highway import curves
 from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.cli import main
-from hrl_highway.curve_figures import DONE_FILE, load_curves, plot_curves, read_scalars
+from hrl_highway.curve_figures import load_curves, plot_curves, read_scalars
 from hrl_highway.curves import resolve_handover, run_curves, run_env_config
+from hrl_highway.run_folder import DONE
 
 #: A tiny experiment: 5 updates per epoch, 2 epochs, 30-step episodes, in this process
 TINY = dict(seeds=2, epochs=2, settings=(2, 1), updates_per_epoch=5, vec_env="dummy", env_config={"duration": 30},
@@ -45,7 +46,7 @@ def test_runs_write_tensorboard_logs_that_load_curves_reads(experiment):
     ]
     for run in loaded:
         folder = out / run.stage / f"n{run.n_envs}_seed{run.seed}"
-        assert (folder / DONE_FILE).is_file()
+        assert (folder / DONE).is_file()
         # same number of updates (10) for both settings, so twice the env steps with 2 envs
         assert run.info["updates"] == 10 and run.info["env_steps"] == 10 * run.n_envs * 10
         assert set(run.series) == {"lateral", "longitudinal"}
@@ -70,7 +71,7 @@ def test_runs_train_through_the_pipelines_stage_runner(experiment):
         assert config["stage"]["total_timesteps"] == record["env_steps"] == 10 * record["n_envs"] * 10
         assert config["stage"]["env_config"] == record["env_config"]  # the run's, with its hand-over
         assert (folder / stage / "command.txt").is_file() and (folder / stage / "lateral.zip").is_file()
-        done = json.loads((folder / stage / DONE_FILE).read_text())
+        done = json.loads((folder / stage / DONE).read_text())
         assert done["timesteps"] == record["env_steps"] and "evaluation" not in done
         assert not (folder / stage / "evaluation.json").exists()  # no final evaluation
         points = read_scalars(folder / stage / "tensorboard", "lateral/ep_rew_mean")
@@ -106,7 +107,7 @@ def test_load_curves_skips_unfinished_runs(experiment, tmp_path):
     out, _ = experiment
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
-    (copy / "lane_keeping_left" / "n1_seed1" / DONE_FILE).unlink()
+    (copy / "lane_keeping_left" / "n1_seed1" / DONE).unlink()
     assert len(load_curves(copy)) == 7
     assert len(load_curves(copy, include_unfinished=True)) == 8
 
@@ -120,7 +121,7 @@ def test_finished_runs_are_skipped_and_interrupted_ones_retrained(tmp_path, monk
     first = run_curves(tmp_path, stages=("lane_keeping_right",), **tiny)
     assert len(calls) == 2 and all(record["trained"] for record in first)
     before = _event_files(tmp_path)
-    done_before = {path: path.read_text() for path in tmp_path.rglob(DONE_FILE)}
+    done_before = {path: path.read_text() for path in tmp_path.rglob(DONE)}
     assert len(before) == 2
 
     lines = []
@@ -129,14 +130,14 @@ def test_finished_runs_are_skipped_and_interrupted_ones_retrained(tmp_path, monk
     assert not any(record["trained"] for record in second)
     assert "0 to train" in lines[0]
     assert _event_files(tmp_path) == before
-    assert {path: path.read_text() for path in tmp_path.rglob(DONE_FILE)} == done_before
+    assert {path: path.read_text() for path in tmp_path.rglob(DONE)} == done_before
     assert [record["train_seconds"] for record in second] == [record["train_seconds"] for record in first]
 
     # an interrupted run (no done.json) with the same settings resumes from its stage's last checkpoint (here the
     # final one, so nothing is trained again), the other one is left alone
     interrupted = tmp_path / "lane_keeping_right" / "n1_seed1"
-    (interrupted / DONE_FILE).unlink()
-    (interrupted / "lane_keeping_right" / DONE_FILE).unlink()
+    (interrupted / DONE).unlink()
+    (interrupted / "lane_keeping_right" / DONE).unlink()
     third = run_curves(tmp_path, stages=("lane_keeping_right",), **tiny)
     assert calls[2:] == [interrupted]
     assert [record["trained"] for record in third] == [False, True]
@@ -146,8 +147,8 @@ def test_finished_runs_are_skipped_and_interrupted_ones_retrained(tmp_path, monk
     # an unfinished run made with other settings is deleted and trained again from scratch
     settings = json.loads((interrupted / "run.json").read_text())
     (interrupted / "run.json").write_text(json.dumps({**settings, "env_config": {"duration": 40}}))
-    (interrupted / DONE_FILE).unlink()
-    (interrupted / "lane_keeping_right" / DONE_FILE).unlink()
+    (interrupted / DONE).unlink()
+    (interrupted / "lane_keeping_right" / DONE).unlink()
     fourth = run_curves(tmp_path, stages=("lane_keeping_right",), **tiny)
     assert calls[3:] == [interrupted]
     assert [record["trained"] for record in fourth] == [False, True] and fourth[1]["resumed_from"] is None
@@ -175,7 +176,7 @@ def test_a_run_killed_mid_way_resumes_on_its_log_grid(tmp_path):
     assert sorted(path.name for path in (stage / "checkpoints").iterdir()) == ["step_1000", "step_1100"]
     (before,) = load_curves(tmp_path)
     # what kill -9 after step 1000 leaves: no done.json, the checkpoint of step 1000, the logs up to the kill
-    for path in (folder / DONE_FILE, stage / DONE_FILE):
+    for path in (folder / DONE, stage / DONE):
         path.unlink()
     shutil.rmtree(stage / "checkpoints" / "step_1100")
     events = set(_event_files(tmp_path))
