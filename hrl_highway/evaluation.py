@@ -369,6 +369,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     for stage in maneuvers:
         for episode in range(maneuver_episodes):
             jobs.append(("maneuver", str(folder), stage, episode, seed + 100_000 + episode, noise_scale, overrides))
+    revision = git_revision()  # of the code that evaluates, before this evaluation rewrites files of the checkout
     started = time.perf_counter()
     results = run_jobs(jobs, workers)
     elapsed = time.perf_counter() - started
@@ -382,7 +383,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
     result = {
         "command": command or shlex.join(sys.argv),
         "policies_from": "shipped (hrl_highway/pretrained)" if shipped else display_path(folder),
-        "git_revision": git_revision(),
+        "git_revision": revision,
         "settings": {"tasks": tasks, "protocols": list(protocols), "policies": list(policies),
                      "maneuver_episodes": maneuver_episodes, "maneuvers": list(maneuvers),
                      "noise_scale": noise_scale, "seed": seed, "overrides": overrides, "masks": masks,

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import hrl_highway.envs  # noqa: F401
+from hrl_highway import evaluation
 from hrl_highway.cli import main
 from hrl_highway.episodes import MANEUVER_COLUMNS, PROTOCOLS, TASK_COLUMNS, TRACE_COLUMNS
 from hrl_highway.evaluation import (
@@ -116,6 +117,16 @@ def test_serial_and_parallel_runs_give_the_same_numbers(smoke_run, evaluated, tm
     evaluate(smoke_run, tmp_path, tasks=3, maneuver_episodes=2, workers=1, overrides=SHORT, seed=5)
     for name in ("tasks.csv", "maneuvers.csv", "traces.csv"):
         assert (tmp_path / name).read_text() == (out / name).read_text()
+
+
+def test_the_revision_is_the_checkouts_before_the_evaluation_writes_its_files(smoke_run, tmp_path, monkeypatch):
+    """An evaluation written into the checkout (the report's ``report/data``) changes the checkout; the revision
+    it records is the one its code ran at."""
+    out = tmp_path / "out"
+    monkeypatch.setattr(evaluation, "git_revision", lambda: "dirty" if (out / "tasks.csv").exists() else "clean")
+    result = evaluate(smoke_run, out, tasks=1, policies=("hrl",), protocols=("paper",), maneuver_episodes=0,
+                      workers=1, overrides=SHORT)
+    assert result["git_revision"] == "clean"
 
 
 def test_paired_time_ratio_uses_only_tasks_both_reached():
