@@ -19,13 +19,14 @@ from typing import Any
 import numpy as np
 
 from hrl_highway.envs import registry
+from hrl_highway.envs.highway import TwoLaneHighwayEnv
 
 #: the maneuver a trace row's driving stage belongs to (the master's choice)
 MANEUVER_OF_STAGE = registry.Derived(
     lambda: {stage.name: stage.maneuver for stage in registry.maneuver_stages()})
 MANEUVER_NAMES = registry.MANEUVER_LABELS
-#: the paper's lane limits [km/h], drawn behind the speed
-LANE_LIMITS_KMH = {"left": (100.0, 120.0), "right": (60.0, 100.0)}
+#: the lane limits [km/h] drawn behind the speed: the world's defaults (the paper's)
+LANE_LIMITS_KMH = {lane: tuple(limits) for lane, limits in TwoLaneHighwayEnv.default_config()["speed_limits"].items()}
 #: the figures' name of each network of the noise sensitivity: the maneuvers and the master
 NETWORK_LABELS = registry.Derived(
     lambda: {stage.name: stage.label for stage in (*registry.maneuver_stages(), registry.option_stage())})
@@ -79,7 +80,7 @@ def select_trace(traces: list[dict[str, Any]], policy: str, protocol: str, task:
     return sorted(rows, key=lambda r: r["t_s"])
 
 
-def plot_timeline(traces: list[dict[str, Any]], path: str | Path, policy: str = "hrl", protocol: str = "paper"):
+def plot_timeline(traces: list[dict[str, Any]], path: str | Path, policy: str = registry.HIERARCHY_POLICY, protocol: str = "paper"):
     """The paper's simulation figure for the first task of ``policy`` under ``protocol``.
 
     :param traces: rows of ``traces.csv`` (:func:`read_csv`)
@@ -91,7 +92,7 @@ def plot_timeline(traces: list[dict[str, Any]], path: str | Path, policy: str = 
     t = np.array([r["t_s"] for r in rows])
     fig, axes = plt.subplots(5, 1, figsize=(10, 11), sharex=True)
     ax = axes[0]
-    if policy == "hrl":
+    if policy == registry.HIERARCHY_POLICY:
         choice = np.array([MANEUVER_OF_STAGE[r["maneuver"]] for r in rows])
         ax.step(t, choice, where="post", color="k")
         ax.set_yticks(range(len(MANEUVER_NAMES)), MANEUVER_NAMES)
@@ -125,7 +126,7 @@ def plot_timeline(traces: list[dict[str, Any]], path: str | Path, policy: str = 
     axes[4].set_ylabel("speed of car [km/h]")
     axes[3].legend(loc="upper right", fontsize=8, ncol=4)
     axes[4].set_xlabel("time [s]")
-    fig.suptitle(f"{'H-RL' if policy == 'hrl' else 'flat baseline'}, {protocol} protocol, task 0")
+    fig.suptitle(f"{'H-RL' if policy == registry.HIERARCHY_POLICY else 'flat baseline'}, {protocol} protocol, task 0")
     _save(fig, path)
     plt.close(fig)
     return fig
