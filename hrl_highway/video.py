@@ -25,7 +25,7 @@ highway-env's ``_automatic_rendering``). Both hooks call a ``RecordVideo``-like 
 ``_capture_frame``; :func:`record_episode` installs one. An episode of ``n`` simulation steps is a video
 of ``n`` frames, and at ``fps = 40`` it plays in real time.
 
-Each frame is the env's view of the road (:meth:`~hrl_highway.envs.highway.TwoLaneHighwayEnv.render`: the road
+Each frame (:mod:`hrl_highway.video_panel` draws its panel) is the env's view of the road (:meth:`~hrl_highway.envs.highway.TwoLaneHighwayEnv.render`: the road
 scaled to fill it, config ``scaling`` being the zoom, with each lane's limits and the labelled destination
 marker) above a panel: the active maneuver in colour (and the policy driving it), the master's action mask
 at its last decision (available maneuvers green, the chosen one framed), the simulated time, and the one
@@ -53,8 +53,6 @@ import hrl_highway.envs  # noqa: F401  (registration)
 from hrl_highway.agents.policy_store import load_handover_policy, load_maneuver_policies, pretrained_folder
 from hrl_highway.envs import registry
 from hrl_highway.envs.controllers import RuleBasedMaster, stand_in_policies
-from hrl_highway.envs.driving_task import DrivingTaskEnv
-from hrl_highway.envs.highway import format_distance
 from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.lane_keeping import LaneKeepingEnv
 from hrl_highway.envs.maneuver_selection import (
@@ -68,6 +66,7 @@ from hrl_highway.episodes import PROTOCOLS, Actor, masked_model_actor, policy_ac
 from hrl_highway.evaluation import check_stages, check_writable
 from hrl_highway.failures import OUTCOME_WORDS, episode_outcome
 from hrl_highway.run_folder import load_stage_policy, recorded_env_config
+from hrl_highway.video_panel import PanelState, compose_frame, draw_panel, live_state
 
 #: policies the ``video`` command records: env id and the stages whose models it needs; the driving-task policies
 #: with a trained master or none (:data:`~hrl_highway.envs.registry.TASK_POLICIES`), then each maneuver on its own
@@ -75,17 +74,6 @@ POLICIES: Mapping[str, tuple[str, tuple[str, ...]]] = registry.Derived(lambda: {
     **{name: (task.env_id, task.stages) for name, task in registry.TASK_POLICIES.items() if task.master != "rule"},
     **{stage.name: (stage.env_id, (*stage.prerequisites, stage.name)) for stage in registry.maneuver_stages()},
 })
-#: start and destination of each ``--protocol`` (DrivingTask config keys)
-#: what the panel calls each maneuver, and its colour
-MANEUVER_LABELS = registry.MANEUVER_LABELS
-MANEUVER_COLORS = ((110, 190, 255), (255, 175, 60), (235, 115, 235))
-MASK_LABELS = ("in lane", "left change", "right change")
-PANEL_HEIGHT = 76  # [px] below highway-env's view
-
-_BACKGROUND, _TEXT, _DIM = (28, 28, 32), (235, 235, 235), (140, 140, 150)
-_GOOD, _WARN, _OFF = (90, 200, 110), (255, 150, 50), (70, 70, 78)
-
-
 class VideoError(RuntimeError):
     """A video cannot be made (unwritable output, missing policies); raised before any frame is rendered."""
 
@@ -119,129 +107,6 @@ class VideoInfo:
     def duration_s(self) -> float:
         """Playing time of the file [s]."""
         return self.frames / self.fps
-
-
-# ---------------------------------------------------------------------- the panel
-@dataclass
-class PanelState:
-    """What the panel shows besides the live simulation state.
-
-    :param maneuver: index into :data:`MANEUVERS` of the active maneuver, ``None`` for the flat policy
-    :param detail: which policy drives (a stage name), in small print beside the maneuver
-    :param mask: the master's action mask at its last decision, ``None`` without a master
-    :param decisions: master decisions (env steps) so far
-    :param title: the policy and where it came from, shown in the panel's corner
-    """
-
-    maneuver: int | None = None
-    detail: str = ""
-    mask: np.ndarray | None = None
-    decisions: int = 0
-    title: str = ""
-
-
-def _font(size: int):
-    """pygame's default font (made anew each time, 0.1 ms: closing a viewer quits pygame's font module,
-    which invalidates fonts kept from before)."""
-    import pygame
-
-    if not pygame.font.get_init():
-        pygame.font.init()
-    return pygame.font.Font(None, size)
-
-
-def live_state(env: gym.Env, state: PanelState) -> PanelState:
-    """``state`` with what the scenario itself tells about the active maneuver (a lane-change env's
-    hand-over to driving in lane, the maneuver of a single-maneuver env)."""
-    sim = env.unwrapped
-    if isinstance(sim, LaneChangeEnv):
-        if sim.completed:
-            return PanelState(DRIVING_IN_LANE, f"hand-over to {sim.stage.handover}", None, state.decisions,
-                              state.title)
-        return PanelState(sim.stage.maneuver, sim.stage.name, None, state.decisions, state.title)
-    if isinstance(sim, LaneKeepingEnv):
-        return PanelState(DRIVING_IN_LANE, registry.lane_keeping_stage(sim.config["lane"]), None, state.decisions,
-                          state.title)
-    return state
-
-
-def draw_panel(env: gym.Env, state: PanelState, width: int, height: int = PANEL_HEIGHT) -> np.ndarray:
-    """The info panel for the current state of ``env`` as an ``(height, width, 3)`` uint8 image.
-
-    :param env: the recorded env (its simulation gives time, speed, lane and destination)
-    :param state: the maneuver and mask to show (see :class:`PanelState`)
-    :param width: panel width [px], the frame's
-    :param height: panel height [px]
-    """
-    import pygame
-
-    sim = simulation_env(env)
-    surface = pygame.Surface((width, height))
-    surface.fill(_BACKGROUND)
-    big, small = _font(26), _font(20)
-    x, y = 8, 6
-    # row 1: the active maneuver
-    if state.maneuver is None:
-        label, color = "FLAT POLICY", _TEXT
-    else:
-        label, color = MANEUVER_LABELS[state.maneuver].upper(), MANEUVER_COLORS[state.maneuver]
-    text = big.render(label, True, color)
-    surface.blit(text, (x, y))
-    detail = state.detail + (f"   decision {state.decisions}" if state.mask is not None else "")
-    surface.blit(small.render(detail, True, _DIM), (x + text.get_width() + 12, y + 5))
-    clock = big.render(f"t {sim.steps / sim.config['simulation_frequency']:6.2f} s", True, _TEXT)
-    surface.blit(clock, (width - clock.get_width() - 8, y))
-    # row 2: the master's action mask
-    y = 32
-    surface.blit(small.render("mask", True, _DIM), (x, y + 3))
-    cx = x + 48
-    if state.mask is None:
-        text = small.render("- (no master)", True, _DIM)
-        surface.blit(text, (cx, y + 3))
-        cx += text.get_width()
-    else:
-        cx = x + 48
-        for index, name in enumerate(MASK_LABELS):
-            chip = small.render(name, True, (20, 20, 20) if state.mask[index] else _DIM)
-            box = pygame.Rect(cx, y, chip.get_width() + 14, 20)
-            pygame.draw.rect(surface, _GOOD if state.mask[index] else _OFF, box, border_radius=4)
-            if index == state.maneuver:
-                pygame.draw.rect(surface, _TEXT, box.inflate(4, 4), width=2, border_radius=5)
-            surface.blit(chip, (cx + 7, y + 3))
-            cx = box.right + 10
-    if state.title:
-        title, room = state.title, width - cx - 24
-        while len(title) > 1 and small.size(title)[0] > room:  # a long run folder: keep its end
-            title = "..." + title[4:] if title.startswith("...") else "..." + title[1:]
-        text = small.render(title, True, _DIM)
-        surface.blit(text, (width - text.get_width() - 8, y + 3))
-    # row 3: speed, lane and destination
-    y = 56
-    lane = sim.current_lane()
-    lower, upper = sim.lane_limits_kmh[lane]
-    speed = sim.vehicle.u * 3.6
-    text = small.render(f"V {speed:5.1f} km/h", True, _GOOD if lower <= speed <= upper else _WARN)
-    surface.blit(text, (x, y))
-    cx = x + text.get_width() + 14
-    parts = [f"{LANE_NAMES[lane]} lane {lower:g}-{upper:g} km/h"]
-    if isinstance(sim, DrivingTaskEnv):
-        distance = sim.destination_x - sim.vehicle.x
-        parts.append(f"destination {format_distance(distance, 5)}, {LANE_NAMES[sim.destination_lane]} lane")
-    surface.blit(small.render("   ".join(parts), True, _TEXT), (cx, y))
-    return np.ascontiguousarray(np.moveaxis(pygame.surfarray.array3d(surface), 0, 1))
-
-
-def compose_frame(view: np.ndarray, panel: np.ndarray) -> np.ndarray:
-    """``view`` above ``panel``, padded with black to even width and height (H.264 in yuv420p needs them).
-
-    :param view: highway-env's frame, ``(h, w, 3)`` uint8
-    :param panel: the info panel, ``(p, w, 3)`` uint8
-    """
-    frame = np.concatenate([view, panel], axis=0)
-    pad_h, pad_w = frame.shape[0] % 2, frame.shape[1] % 2
-    if pad_h or pad_w:
-        frame = np.pad(frame, ((0, pad_h), (0, pad_w), (0, 0)))
-    return frame
 
 
 # ---------------------------------------------------------------------- recording

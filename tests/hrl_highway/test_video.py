@@ -14,7 +14,8 @@ import hrl_highway.envs  # noqa: F401
 from hrl_highway.cli import main
 from hrl_highway.envs.controllers import RuleBasedMaster, stand_in_policies
 from hrl_highway.episodes import policy_actor
-from hrl_highway.video import PANEL_HEIGHT, compose_frame, record_episode
+from hrl_highway.video import record_episode
+from hrl_highway.video_panel import PANEL_HEIGHT, compose_frame
 
 #: highway-env's view of the road in this project's envs [px]
 VIEW_WIDTH, VIEW_HEIGHT = 1280, 160
