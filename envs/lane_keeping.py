@@ -14,7 +14,7 @@ from __future__ import annotations
 from hrl_highway.envs import registry
 from hrl_highway.envs import validation as check
 from hrl_highway.envs.highway import TwoLaneHighwayEnv
-from hrl_highway.envs.road import LANE_NAMES
+from hrl_highway.envs.road import KMH, LANE_NAMES
 
 
 class LaneKeepingEnv(TwoLaneHighwayEnv):
@@ -26,6 +26,9 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
         config.update({
             "lane": "right",  # "left" | "right": the lane to keep, and to start in
             "centring": 0.0,  # [-] weight of the lateral reward's centring term (0: the paper's reward)
+            # [km/h] range of the random start speed; None: the lane's limits. Beyond the paper: in a driving task
+            # a lane change hands the car over at the source lane's speed (up to 120 km/h into the right lane)
+            "start_speed": None,
         })
         return config
 
@@ -34,6 +37,7 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
         rules = super().config_rules()
         rules["lane"] = check.choice(*LANE_NAMES)
         rules["centring"] = check.number(0.0, 1.0)
+        rules["start_speed"] = check.optional(check.interval(minimum=0.0), "the lane's limits")
         return rules
 
     @property
@@ -46,6 +50,13 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
 
     def _start_lane(self) -> int:
         return self.lane_index
+
+    def _start_speed(self, lane: int) -> float:
+        """Random start speed [m/s] within config ``start_speed``, else within the lane's limits."""
+        if self.config["start_speed"] is None:
+            return super()._start_speed(lane)
+        lo, hi = self.config["start_speed"]
+        return float(self.np_random.uniform(lo, hi)) * KMH
 
     def lane_departure(self) -> bool:
         return self.crossed_lane_lines(self.lane_index)

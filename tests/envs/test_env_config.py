@@ -131,6 +131,27 @@ def test_lane_reward_interval_is_a_positive_integer_of_the_driving_task(value):
         gym.make(LANE_KEEPING, config={"lane_reward_interval": 40})
 
 
+@pytest.mark.parametrize("value", [[120.0, 100.0], [-5.0, 60.0], 100.0, "fast"])
+def test_lane_keeping_start_speed_is_none_or_an_ordered_speed_range(value):
+    with pytest.raises(ValueError, match="'start_speed'.*allowed: None \\(the lane's limits\\)"):
+        gym.make(LANE_KEEPING, config={"start_speed": value})
+
+
+def test_lane_keeping_starts_within_start_speed_else_within_the_lanes_limits():
+    def start_speeds(config):
+        env = gym.make(LANE_KEEPING, config=config)
+        speeds = []
+        for seed in range(40):
+            env.reset(seed=seed)
+            speeds.append(env.unwrapped.vehicle.u * 3.6)
+        return np.array(speeds)
+
+    own = start_speeds({"lane": "right"})
+    assert own.min() >= 60.0 - 1e-9 and own.max() <= 100.0 + 1e-9
+    wide = start_speeds({"lane": "right", "start_speed": [100.0, 120.0]})
+    assert wide.min() >= 100.0 - 1e-9 and wide.max() <= 120.0 + 1e-9 and wide.max() - wide.min() > 10.0
+
+
 def test_lane_key_belongs_only_to_lane_keeping():
     with pytest.raises(ValueError, match="unknown config key.*lane"):
         gym.make(DRIVING_TASK, config={"lane": "left"})
