@@ -204,9 +204,10 @@ class BestModelSelection(PeriodicCallback):
     on fixed seeds and keep the model with the highest mean return in ``folder/best`` (as SB3's
     ``EvalCallback`` keeps ``best_model.zip``); ``folder/selection.json`` records every evaluation with the
     step and the :func:`weights_digest` of the weights it evaluated. A stage with ``select_max_offset`` keeps
-    the highest mean return among the evaluations that drove within that mean offset from the lane centre
-    (:meth:`better`), and with ``select_min_speed`` at least that mean speed: the return alone hardly sees the
-    offset, and a network that stops keeps to the centre (docs/decisions.md#d24).
+    the highest mean return among the clean evaluations (no collision, no departure) that drove within that mean
+    offset from the lane centre (:meth:`better`), and with ``select_min_speed`` at least that mean speed: the
+    return alone hardly sees the offset, and a network that stops keeps to the centre; while none does, the best
+    clean one, and while none is clean, the best return (docs/decisions.md#d24).
 
     A2C with a constant learning rate does not converge to a fixed policy: the deterministic policy of a
     maneuver can be clean at one million steps and depart from its lane a few hundred thousand steps
@@ -314,14 +315,23 @@ class BestModelSelection(PeriodicCallback):
         return ((bound is None or entry.get("mean_abs_offset_m", math.inf) <= bound)
                 and (slowest is None or entry.get("mean_speed_kmh", 0.0) >= slowest))
 
+    def rank(self, entry: dict[str, Any]) -> int:
+        """An evaluation's tier: with ``select_max_offset`` or ``select_min_speed``, 2 for one whose episodes were
+        all clean (no collision, no lane departure) and that meets both, 1 for a clean one that does not, 0 for one
+        that crashed or departed; a bound must not make a network that crashes beat one that does not
+        (docs/decisions.md#d24). Without either bound every evaluation is in tier 0: the return alone decides."""
+        if self.stage.select_max_offset is None and self.stage.select_min_speed is None:
+            return 0
+        clean = entry.get("crash_rate", 1.0) == 0.0 and entry.get("lane_departure_rate", 1.0) == 0.0
+        return (1 + self.admissible(entry)) if clean else 0
+
     def better(self, entry: dict[str, Any]) -> bool:
-        """Whether an evaluation beats the best so far: an admissible one beats one that is not, then the higher
-        mean return wins, the later on a tie: the same evidence for a model trained longer
-        (`docs/decisions.md#d12`)."""
+        """Whether an evaluation beats the best so far: a higher tier (:meth:`rank`) wins, then the higher mean
+        return, the later on a tie: the same evidence for a model trained longer (`docs/decisions.md#d12`)."""
         if self.best is None:
             return True
-        if self.admissible(entry) != self.admissible(self.best):
-            return self.admissible(entry)
+        if self.rank(entry) != self.rank(self.best):
+            return self.rank(entry) > self.rank(self.best)
         return entry["mean_return"] >= self.best["mean_return"]
 
     def log(self, entry: dict[str, Any]) -> None:

@@ -20,8 +20,9 @@ def selection(tmp_path, bound, slowest=None):
     return BestModelSelection(stage, tmp_path, tmp_path, every=5, episodes=1, seed=0)
 
 
-def entry(step, mean_return, offset):
-    return {"step": step, "mean_return": mean_return, "mean_abs_offset_m": offset}
+def entry(step, mean_return, offset, crash_rate=0.0, lane_departure_rate=0.0):
+    return {"step": step, "mean_return": mean_return, "mean_abs_offset_m": offset, "crash_rate": crash_rate,
+            "lane_departure_rate": lane_departure_rate}
 
 
 @pytest.mark.parametrize(("bound", "kept"), [(None, 2), (0.3, 3), (0.05, 2)])
@@ -59,6 +60,33 @@ def test_a_network_that_stops_in_its_lane_is_not_kept_over_one_that_drives(tmp_p
             if chooser.better(record):
                 chooser.best = record
         assert chooser.best["step"] == kept
+
+
+def test_a_network_that_crashes_is_not_kept_over_a_clean_one_for_keeping_to_the_centre(tmp_path):
+    """Seed 1's right driving in lane on the machine of 2026-12-19 (step, mean return, offset, speed, crash rate of
+    the selection's 5 episodes): the evaluations within 0.3 m and at 60 km/h or more crashed in 4 or 5 of 5, and the
+    offset bound alone kept 750080, which rear-ended in 16 of 20 of the stage's evaluation episodes. A clean
+    evaluation outranks every crashing one; among clean ones the bounds still rank first (the centred one of step
+    5 below), and without any bound the return alone decides, crashes or not."""
+    history = ((150080, 7983.0, 0.36, 51.6, 0.0), (300160, 3760.3, 0.28, 80.7, 1.0), (450240, 2034.8, 0.34, 90.4, 1.0),
+               (600000, 11144.2, 1.17, 65.2, 0.0), (750080, 4715.5, 0.13, 84.5, 0.8), (900160, 7646.0, 0.18, 55.9, 0.0),
+               (1050240, 11547.4, 0.48, 61.6, 0.0), (1200000, 10579.3, 0.42, 73.9, 0.2))
+
+    def kept(chooser, runs):
+        for step, mean_return, offset, speed, crashes in runs:
+            record = {**entry(step, mean_return, offset, crashes), "mean_speed_kmh": speed}
+            if chooser.better(record):
+                chooser.best = record
+        return chooser.best["step"]
+
+    assert kept(selection(tmp_path, 0.3, 60.0), history) == 1050240
+    assert kept(selection(tmp_path, 0.3, 60.0), (*history, (5, 9000.0, 0.2, 70.0, 0.0))) == 5
+    assert kept(selection(tmp_path, None), history) == 1050240
+    assert kept(selection(tmp_path, None), (*history, (6, 12000.0, 0.2, 70.0, 0.2))) == 6
+    departed = {**entry(7, 20000.0, 0.1, 0.0, 0.2), "mean_speed_kmh": 70.0}
+    chooser = selection(tmp_path, 0.3, 60.0)
+    kept(chooser, history)
+    assert not chooser.better(departed)
 
 
 def test_an_evaluation_without_an_offset_is_not_within_a_bound(tmp_path):
