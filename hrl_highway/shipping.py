@@ -29,7 +29,7 @@ from hrl_highway.agents.maskable_a2c import MaskableA2C
 from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.config import STAGES, learner_class
 from hrl_highway.envs import registry
-from hrl_highway.run_folder import DONE, MASTER_FILE, model_file, stage_learner
+from hrl_highway.run_folder import DONE, MASTER_FILE, model_file, replace_folder, stage_learner
 
 
 def pretrained_dir() -> Path:
@@ -121,9 +121,7 @@ def export_run(run_dir: Path, destination: Path | None = None, stages: Sequence[
                 NumpyPolicy.from_model(model).save_npz(target / f"{role}.npz", storage_dtype=np.float16)
         for name in ("config.yaml", "evaluation.json", DONE):
             shutil.copy2(source / name, target / name)
-    if destination.exists():
-        shutil.rmtree(destination)
-    staging.rename(destination)
+    replace_folder(staging, destination)  # a kill leaves the old or the new folder, never a half-written one
     return destination
 
 
