@@ -27,7 +27,9 @@ stages:
     select_episodes: 5
     select_max_offset: 0.3     # as the left lane
     select_min_speed: 60.0     # km/h, this lane's lower limit
-    env_config: {centring: 0.5}                               # as the left lane
+    # beyond the paper: start at 60-120 km/h, not only within the lane's limits: a right lane change hands the car
+    # over at the left lane's speed (docs/decisions.md#d25)
+    env_config: {centring: 0.5, start_speed: [60.0, 120.0]}   # centring as the left lane
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}   # as the left lane
   lane_change_right:

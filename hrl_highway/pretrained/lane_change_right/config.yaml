@@ -13,6 +13,8 @@ stage:
   eval_episodes: 20
   select_freq: 150000
   select_episodes: 50
+  select_max_offset: null
+  select_min_speed: null
   log_interval: 10
   env_config:
     noise_scale: 1.0

@@ -1,7 +1,8 @@
 profile: default
 source: configs/default.yaml
 seed: 0
-overrides: []
+overrides:
+- lane_keeping_right.env_config.start_speed=[60.0, 120.0]
 stage:
   name: lane_keeping_right
   env_id: hrl_highway/LaneKeeping-v0
@@ -13,10 +14,15 @@ stage:
   eval_episodes: 20
   select_freq: 150000
   select_episodes: 5
+  select_max_offset: 0.3
+  select_min_speed: 60.0
   log_interval: 10
   env_config:
     noise_scale: 1.0
     centring: 0.5
+    start_speed:
+    - 60.0
+    - 120.0
     lane: right
   hyperparams:
     learning_rate: 0.0001

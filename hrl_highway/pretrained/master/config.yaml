@@ -14,6 +14,7 @@ stage:
   select_freq: 25000
   select_episodes: 20
   select_max_offset: null
+  select_min_speed: null
   log_interval: 10
   env_config:
     mask: safe
