@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from hrl_highway.envs import registry
-from hrl_highway.run_folder import DONE, read_json
+from hrl_highway.run_folder import DONE, read_json, temporary_name
 from hrl_highway.stats import BOOTSTRAP_REPS, iqm_and_interval, mean_and_interval
 from hrl_highway.tables import layout_table
 
@@ -463,7 +463,7 @@ def _save(figure, path: str | os.PathLike, dpi: int) -> None:
     figure.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
+    tmp = temporary_name(path, ".png")  # matplotlib picks the format by the suffix
     figure.savefig(tmp, dpi=dpi)
     os.replace(tmp, path)
 

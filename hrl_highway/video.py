@@ -65,7 +65,7 @@ from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 from hrl_highway.episodes import PROTOCOLS, Actor, masked_model_actor, policy_actor, simulation_env
 from hrl_highway.evaluation import check_stages, check_writable
 from hrl_highway.failures import OUTCOME_WORDS, episode_outcome
-from hrl_highway.run_folder import load_stage_policy, recorded_env_config
+from hrl_highway.run_folder import load_stage_policy, recorded_env_config, temporary_name
 from hrl_highway.video_panel import PanelState, compose_frame, draw_panel, live_state
 
 #: policies the ``video`` command records: env id and the stages whose models it needs; the driving-task policies
@@ -159,7 +159,7 @@ def record_episode(env: gym.Env, actor: Actor, path: str | os.PathLike, fps: flo
     if not fps > 0:
         raise ValueError(f"fps must be positive, got {fps!r}")
     path = Path(path)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.part{path.suffix or '.mp4'}")
+    tmp = temporary_name(path, path.suffix or ".mp4")  # imageio picks the format by the suffix
     state = PanelState(title=title)
     frames: list[int] = [0]
     shown: list[str | None] = []
