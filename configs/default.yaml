@@ -65,12 +65,15 @@ stages:
       # beyond the paper: a lane change only when MOBIL's safety criterion holds for the new follower and the ego
       # car, with time gaps of at least 1 s; configs/paper.yaml keeps the paper's lanes mask (docs/decisions.md#d14)
       mask: safe
+      # 0.25 s of driving in lane per decision (the env's default: 1 s; the paper decides at 40 Hz): the master sees
+      # the gaps of the lane it heads for four times as often (docs/decisions.md#d16)
+      lane_keeping_duration: 10
       # the lane rewards per 5 steps instead of the paper's per step, so they no longer dwarf the +200 of reaching
       # the destination (docs/decisions.md#d15)
       lane_reward_interval: 5
-      # beyond the paper: within 600 m of the destination the master may only head for the destination's lane (a
+      # beyond the paper: within 550 m of the destination the master may only head for the destination's lane (a
       # route planner's lane constraint); the safety mask still decides when (docs/decisions.md#d16)
-      destination_approach: 600.0
+      destination_approach: 550.0
       approach_ego_braking: 4.0   # [m/s^2] on the way back; IDM brakes up to 5 comfortably (docs/decisions.md#d16)
       reward_scale: 0.01       # option returns of order 1 for PPO's value and entropy weights
     hyperparams:
