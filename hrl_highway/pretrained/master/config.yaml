@@ -1,7 +1,9 @@
 profile: default
 source: configs/default.yaml
 seed: 0
-overrides: []
+overrides:
+- master.env_config.lane_keeping_duration=10
+- master.env_config.destination_approach=550.0
 stage:
   name: master
   env_id: hrl_highway/ManeuverSelection-v0
@@ -19,9 +21,10 @@ stage:
   env_config:
     mask: safe
     lane_reward_interval: 5
-    destination_approach: 600.0
+    destination_approach: 550.0
     approach_ego_braking: 4.0
     reward_scale: 0.01
+    lane_keeping_duration: 10
   hyperparams:
     learning_rate: 0.0003
     n_steps: 64
