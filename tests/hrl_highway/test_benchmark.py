@@ -36,7 +36,10 @@ def test_env_throughput_counts_learner_steps_and_the_masters_inner_steps(layout)
     lane_change = env_throughput("lane_change_right", layout, n_envs=2, steps=80)
     assert lane_change["steps_per_s"] == lane_change["inner_steps_per_s"] > 0
     master = env_throughput("master", layout, n_envs=2, steps=4)
-    assert master["inner_steps_per_s"] > 10 * master["steps_per_s"] > 0  # an option is many 40 Hz steps
+    # every option is at least the profile's driving in lane per decision (a lane change: its hand-over too)
+    per_decision = stage_env("master")[1]["lane_keeping_duration"]
+    assert per_decision > 1
+    assert master["inner_steps_per_s"] >= (per_decision - 1e-6) * master["steps_per_s"] > 0
 
 
 def test_env_throughput_drives_every_stage_with_its_shipped_policy():
