@@ -61,6 +61,7 @@ STAGE_RULES: dict[str, check.Rule] = {
     "select_episodes": check.integer(1),
     "select_max_offset": check.optional(check.number(0, strict_minimum=True), "by mean return alone"),
     "select_min_speed": check.optional(check.number(0, strict_minimum=True), "at any speed"),
+    "select_max_over_limit": check.optional(check.number(0.0, 1.0), "however long over the limit"),
     "log_interval": check.integer(1),
     "env_config": check.optional(check.mapping("a mapping of the env's config keys"), "the env's defaults"),
     "eval_env_config": check.optional(check.mapping("a mapping of the env's config keys"), "env_config as it is"),
@@ -158,6 +159,8 @@ class StageConfig:
         return of all while there is none; ``None``: the best return
     :param select_min_speed: model selection prefers, as with ``select_max_offset``, evaluations whose mean speed
         is at least this [km/h] (a driving-in-lane network that stops keeps to the lane centre); ``None``: any
+    :param select_max_over_limit: model selection prefers, as with ``select_max_offset``, evaluations that drove
+        above the upper speed limit of the car's lane for at most this share of their steps [-]; ``None``: any
     :param log_interval: learner iterations (updates) between two log dumps to TensorBoard
     :param env_config: config of the env
     :param hyperparams: learner constructor arguments
@@ -178,6 +181,7 @@ class StageConfig:
     select_episodes: int = 5
     select_max_offset: float | None = None
     select_min_speed: float | None = None
+    select_max_over_limit: float | None = None
     log_interval: int = 10
     env_config: dict[str, Any] = field(default_factory=dict)
     hyperparams: dict[str, Any] = field(default_factory=dict)
@@ -600,7 +604,7 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
             eval_env_config=eval_env_config,
             **{k: section[k] for k in ("total_timesteps", "n_envs", "vec_env", "checkpoint_freq", "eval_episodes",
                                   "select_freq", "select_episodes", "select_max_offset", "select_min_speed",
-                                  "log_interval")
+                                  "select_max_over_limit", "log_interval")
                if k in section},
         )
     return PipelineConfig(profile=path.stem, source=_source(path), seed=data.get("seed", 0), stages=stages,

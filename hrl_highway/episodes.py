@@ -5,7 +5,8 @@ read the env, e.g. the options env's action masks. :func:`policy_actor` makes on
 (``policy(observation) -> action``), :func:`masked_model_actor` of a maskable master.
 
 - **any env** (:func:`run_episodes`): episodes on consecutive seeds, one record each (return, length, simulated
-  time, collision, lane departure, mean speed, success or destination where the env reports them);
+  time, collision, lane departure, mean speed, time over the speed limit, success or destination where the env
+  reports them);
   :func:`summarize` turns the records into rates and means. The training pipeline's short per-stage evaluations
   (model selection, the stage's own evaluation) are these.
 - **a driving task** (:func:`drive_task`, everything it depends on in a :class:`TaskSetting`): H-RL (the master
@@ -14,8 +15,9 @@ read the env, e.g. the options env's action masks. :func:`policy_actor` makes on
   lane at a random speed, destination 800-1000 m ahead on the same lane; ``random``, random lanes, 500-1000 m).
   The options env reports every 40 Hz step of an option to a step observer (:class:`_Tracer`), so a task is
   measured per 40 Hz step whether the master or the flat networks drive it. Per task (:data:`TASK_COLUMNS`):
-  destination reached, collision, driving time, mean speed, total task reward (undiscounted, SPEC section 4), lane
-  changes, share of time in the high-speed lane, and the lane changes the master chose: attempts, timeouts (no
+  destination reached, collision, driving time, mean speed, share of time over the speed limit
+  (:func:`over_speed_limit`), total task reward (undiscounted, SPEC section 4), lane changes, share of time in the
+  high-speed lane, and the lane changes the master chose: attempts, timeouts (no
   completion within the options env's ``lane_change_timeout``; the master drives on from the source lane) and
   failures (a collision or a lane line crossed before completion or within :data:`HANDOVER_STEPS` after it: the
   lane-change scenarios' rule, with the options env's ``lane_change_handover_steps`` as the hand-over, or the
@@ -24,7 +26,7 @@ read the env, e.g. the options env's action masks. :func:`policy_actor` makes on
   and :data:`TRACE_INDICATORS` too (:data:`TRACE_COLUMNS`).
 - **a maneuver episode** (:func:`maneuver_episode`): driving in lane on its lane for ``duration`` steps (t_max =
   5000), or a lane change with its hand-over (:data:`MANEUVER_COLUMNS`): collisions, lane departures, lane-change
-  success and duration.
+  success and duration, mean speed and share of steps over the speed limit.
 
 Step counts and times are the simulation's (:func:`simulation_env`: the options env's driving task, else the env
 itself), at 40 Hz. Many tasks and episodes over worker processes, and the files they fill, are
@@ -45,7 +47,7 @@ from hrl_highway.agents.numpy_policy import NumpyPolicy
 from hrl_highway.envs import registry
 from hrl_highway.envs.lane_change import LaneChangeEnv
 from hrl_highway.envs.registry import TASK_POLICIES
-from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
+from hrl_highway.envs.road import KMH, LANE_NAMES, LEFT, RIGHT
 from hrl_highway.failures import COURTESY_KEYS, classify_failure, episode_outcome
 
 #: start and destination of each protocol (DrivingTask config keys)
@@ -56,7 +58,7 @@ PROTOCOLS: dict[str, dict[str, Any]] = {
 #: columns of ``tasks.csv``, one row per driving task
 TASK_COLUMNS = (
     "policy", "mask", "protocol", "task", "seed", "noise_scale", "reached_destination", "collision", "outcome",
-    "failure", "driving_time_s", "mean_speed_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "overtook",
+    "failure", "driving_time_s", "mean_speed_kmh", "over_speed_limit_share", "total_reward", "lane_changes", "high_speed_lane_share", "overtook",
     "steps",
     "decisions", "lane_change_attempts", "lane_change_timeouts", "lane_change_failures", "discourteous_lane_changes",
     *COURTESY_KEYS, "start_lane", "destination_lane", "destination_distance_m",
@@ -67,8 +69,8 @@ HANDOVER_STEPS: int = LaneChangeEnv.default_config()["handover_steps"]
 #: columns of ``maneuvers.csv``, one row per maneuver episode
 MANEUVER_COLUMNS = (
     "stage", "episode", "seed", "noise_scale", "steps", "collision", "lane_departure", "clean", "success",
-    "courteous_success", "failure", *COURTESY_KEYS, "lane_change_duration_s", "mean_speed_kmh", "mean_abs_offset_m",
-    "return",
+    "courteous_success", "failure", *COURTESY_KEYS, "lane_change_duration_s", "mean_speed_kmh", "over_speed_limit_share",
+    "mean_abs_offset_m", "return",
 )
 #: indicators (noise-free) kept per 40 Hz step in ``traces.csv``: the ego car and its four neighbours
 TRACE_INDICATORS = ("delta", "V", "A", "D_M", "D_LF", "V_LF", "D_LB", "V_LB", "D_RF", "V_RF", "D_RB", "V_RB", "D_D")
@@ -97,22 +99,25 @@ def run_episodes(
     :param episodes: number of episodes
     :param seed: seed of the first episode
     :return: per episode: ``return``, ``length`` (env steps), ``duration_s`` (simulated), ``crashed``,
-        ``lane_departure``, ``mean_speed_kmh``, for driving in lane ``mean_abs_offset_m`` (from the lane
-        centre, per env step, as :func:`maneuver_episode`'s) and, where the env reports them, ``success``,
+        ``lane_departure``, ``mean_speed_kmh``, ``over_speed_limit_share`` (of the env steps; the options env's at
+        the end of each decision), for driving in lane ``mean_abs_offset_m`` (from the lane centre, per env step,
+        as :func:`maneuver_episode`'s) and, where the env reports them, ``success``,
         ``reached_destination``
     """
     env = gym.make(env_id, config=env_config)
     sim = env.unwrapped
     keeping = getattr(sim, "lane_index", None)  # driving in lane: the lane whose centre it should keep
+    world = simulation_env(env)
     records = []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
-        total, length, speeds, offsets = 0.0, 0, [], []
+        total, length, speeds, offsets, over = 0.0, 0, [], [], 0
         while True:
             obs, reward, terminated, truncated, info = env.step(actor(obs, env))
             total += float(reward)
             length += 1
             speeds.append(float(info["speed"]) * 3.6)
+            over += over_speed_limit(world)
             if keeping is not None:
                 offsets.append(abs(sim.vehicle.y - sim.road.lane_center(keeping)))
             if terminated or truncated:
@@ -125,6 +130,7 @@ def run_episodes(
             "crashed": bool(info.get("crashed", False)),
             "lane_departure": bool(info.get("lane_departure", False)),
             "mean_speed_kmh": float(np.mean(speeds)),
+            "over_speed_limit_share": over / length,
         }
         if keeping is not None:
             record["mean_abs_offset_m"] = float(np.mean(offsets))
@@ -144,6 +150,8 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, float]:
     for key in ("return", "length", "duration_s", "mean_speed_kmh", "mean_abs_offset_m"):
         if all(key in r for r in records):
             summary[f"mean_{key}" if not key.startswith("mean") else key] = float(np.mean([r[key] for r in records]))
+    if all("over_speed_limit_share" in r for r in records):  # a share of steps, averaged over the episodes
+        summary["over_speed_limit_share"] = float(np.mean([r["over_speed_limit_share"] for r in records]))
     for key in ("crashed", "lane_departure", "success", "reached_destination"):
         values = [r[key] for r in records if key in r]
         if values:
@@ -174,6 +182,12 @@ def simulation_env(env: gym.Env):
     """The env that simulates at 40 Hz: the options env's driving task, or the env itself."""
     unwrapped = env.unwrapped
     return getattr(unwrapped, "task", None) or unwrapped
+
+
+def over_speed_limit(sim) -> bool:
+    """Whether the ego car of ``sim`` (a :func:`simulation_env`) drives faster than the upper speed limit of the lane
+    its centre is in (left 120, right 100 km/h)."""
+    return sim.vehicle.u / KMH > sim.lane_limits_kmh[sim.current_lane()][1]
 
 
 # ---------------------------------------------------------------------- one driving task, one maneuver episode
@@ -207,6 +221,7 @@ class _Tracer:
         self.keep = keep
         self.lanes: list[int] = []
         self.speeds: list[float] = []
+        self.over_limit = 0  # steps over the speed limit of the car's lane
         self.rewards: list[float] = []
         self.rows: list[dict[str, Any]] = []
         self.maneuver = ""  # the stage that drove the last step
@@ -216,6 +231,7 @@ class _Tracer:
         lane = sim.current_lane()
         self.lanes.append(lane)
         self.speeds.append(sim.vehicle.u * 3.6)
+        self.over_limit += over_speed_limit(sim)
         self.rewards.append(float(reward))
         if self.keep:
             indicators = sim.indicators()
@@ -282,6 +298,7 @@ def drive_task(env: gym.Env, actor: Actor, setting: TaskSetting) -> tuple[dict, 
         "failure": classify_failure(info, tracer.maneuver, reached, truncated),
         "driving_time_s": sim.steps / frequency,
         "mean_speed_kmh": float(np.mean(tracer.speeds)),
+        "over_speed_limit_share": tracer.over_limit / len(tracer.speeds),
         "total_reward": float(np.sum(tracer.rewards)),
         "lane_changes": int(np.count_nonzero(np.diff(np.concatenate([[start_lane], lanes])))),
         "high_speed_lane_share": float(np.mean(lanes == LEFT)),
@@ -321,13 +338,14 @@ def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, epi
     """
     obs, _ = env.reset(seed=seed)
     sim = env.unwrapped
-    total, speeds, offsets, steps, completed_at = 0.0, [], [], 0, None
+    total, speeds, offsets, steps, completed_at, over = 0.0, [], [], 0, None, 0
     keeping = getattr(sim, "lane_index", None)  # driving in lane: the lane whose centre it should keep
     while True:
         obs, reward, terminated, truncated, info = env.step(policy(obs))
         total += float(reward)
         steps += 1
         speeds.append(float(info["speed"]) * 3.6)
+        over += over_speed_limit(sim)
         if keeping is not None:
             offsets.append(abs(sim.vehicle.y - sim.road.lane_center(keeping)))
         if completed_at is None and info.get("completed"):
@@ -346,6 +364,6 @@ def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, epi
         "failure": classify_failure(info, stage, succeeded, truncated),
         **{k: info[k] if lane_change else "" for k in COURTESY_KEYS},
         "lane_change_duration_s": "" if completed_at is None else completed_at / frequency,
-        "mean_speed_kmh": float(np.mean(speeds)), "mean_abs_offset_m": float(np.mean(offsets)) if offsets else "",
+        "mean_speed_kmh": float(np.mean(speeds)), "over_speed_limit_share": over / steps, "mean_abs_offset_m": float(np.mean(offsets)) if offsets else "",
         "return": total,
     }

@@ -205,8 +205,9 @@ class BestModelSelection(PeriodicCallback):
     ``EvalCallback`` keeps ``best_model.zip``); ``folder/selection.json`` records every evaluation with the
     step and the :func:`weights_digest` of the weights it evaluated. A stage with ``select_max_offset`` keeps
     the highest mean return among the clean evaluations (no collision, no departure) that drove within that mean
-    offset from the lane centre (:meth:`better`), and with ``select_min_speed`` at least that mean speed: the
-    return alone hardly sees the offset, and a network that stops keeps to the centre; while none does, the best
+    offset from the lane centre (:meth:`better`), with ``select_min_speed`` at least that mean speed, and with
+    ``select_max_over_limit`` at most that share of steps over the lane's speed limit: the return alone hardly
+    sees the offset, a network that stops keeps to the centre, and one that speeds now and then still earns most; while none does, the best
     clean one, and while none is clean, the best return (docs/decisions.md#d24).
 
     A2C with a constant learning rate does not converge to a fixed policy: the deterministic policy of a
@@ -309,18 +310,21 @@ class BestModelSelection(PeriodicCallback):
         return entry
 
     def admissible(self, entry: dict[str, Any]) -> bool:
-        """Whether an evaluation meets the stage's ``select_max_offset`` and ``select_min_speed`` (always, without
-        them)."""
-        bound, slowest = self.stage.select_max_offset, self.stage.select_min_speed
+        """Whether an evaluation meets the stage's ``select_max_offset``, ``select_min_speed`` and
+        ``select_max_over_limit`` (always, without them)."""
+        bound, slowest, speeding = (self.stage.select_max_offset, self.stage.select_min_speed,
+                                    self.stage.select_max_over_limit)
         return ((bound is None or entry.get("mean_abs_offset_m", math.inf) <= bound)
-                and (slowest is None or entry.get("mean_speed_kmh", 0.0) >= slowest))
+                and (slowest is None or entry.get("mean_speed_kmh", 0.0) >= slowest)
+                and (speeding is None or entry.get("over_speed_limit_share", 1.0) <= speeding))
 
     def rank(self, entry: dict[str, Any]) -> int:
-        """An evaluation's tier: with ``select_max_offset`` or ``select_min_speed``, 2 for one whose episodes were
-        all clean (no collision, no lane departure) and that meets both, 1 for a clean one that does not, 0 for one
+        """An evaluation's tier: with any of the bounds of :meth:`admissible`, 2 for one whose episodes were all
+        clean (no collision, no lane departure) and that meets them, 1 for a clean one that does not, 0 for one
         that crashed or departed; a bound must not make a network that crashes beat one that does not
-        (docs/decisions.md#d24). Without either bound every evaluation is in tier 0: the return alone decides."""
-        if self.stage.select_max_offset is None and self.stage.select_min_speed is None:
+        (docs/decisions.md#d24). Without a bound every evaluation is in tier 0: the return alone decides."""
+        if (self.stage.select_max_offset is None and self.stage.select_min_speed is None
+                and self.stage.select_max_over_limit is None):
             return 0
         clean = entry.get("crash_rate", 1.0) == 0.0 and entry.get("lane_departure_rate", 1.0) == 0.0
         return (1 + self.admissible(entry)) if clean else 0

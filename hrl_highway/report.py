@@ -58,8 +58,8 @@ def _failure_lines(summary: list[dict[str, Any]], columns: tuple[str, ...], keys
             markdown_from_text(table), ""]
 
 
-def _pct(value: float) -> str:
-    return "-" if value is None or value != value else f"{100 * value:.0f} %"
+def _pct(value: float, digits: int = 0) -> str:
+    return "-" if value is None or value != value else f"{100 * value:.{digits}f} %"
 
 
 def _code(text: str) -> str:
@@ -192,7 +192,9 @@ def headline(evaluation: dict[str, Any]) -> dict[str, str]:
                                                         else ""))
     for m in evaluation.get("maneuvers", []):
         if registry.STAGES[m["stage"]].keeps_lane:
-            row[f"{m['stage']}: clean / offset"] = f"{_pct(m['clean_rate'])} / {m['mean_abs_offset_m']:.2f} m"
+            row[f"{m['stage']}: clean / offset / over the limit"] = (
+                f"{_pct(m['clean_rate'])} / {m['mean_abs_offset_m']:.2f} m / "
+                f"{_pct(m.get('over_speed_limit_share', float('nan')), 1)}")
         else:
             row[f"{m['stage']}: success / courteous"] = (f"{_pct(m['success_rate'])} / "
                                                          f"{_pct(m['courteous_success_rate'])}")

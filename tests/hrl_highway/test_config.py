@@ -80,6 +80,8 @@ def test_base_profile_is_deep_merged(tmp_path):
         ({"takeover": {"total_timesteps": 10}}, r"unknown stage.*takeover"),
         ({"lane_keeping_left": {"total_timesteps": 10, "select_max_offset": 0}}, r"select_max_offset.*> 0"),
         ({"lane_keeping_left": {"total_timesteps": 10, "select_min_speed": -1}}, r"select_min_speed.*> 0"),
+        ({"lane_keeping_left": {"total_timesteps": 10, "select_max_over_limit": 1.5}},
+         r"select_max_over_limit: got 1\.5, allowed: .*<= 1"),
         ({"lane_change_left": {"total_timesteps": 10, "select_max_offset": 0.3}},
          r"stages\.lane_change_left\.select_max_offset: got 0\.3, allowed: null \(only a stage driving in a lane"),
     ],

@@ -9,7 +9,7 @@ import pytest
 
 import hrl_highway.envs  # noqa: F401
 from hrl_highway.envs.controllers import stand_in_policies
-from hrl_highway.episodes import PROTOCOLS, TaskSetting, drive_task
+from hrl_highway.episodes import PROTOCOLS, TaskSetting, drive_task, maneuver_episode, run_episodes, summarize
 from hrl_highway.evaluation import summarize_tasks
 
 
@@ -25,6 +25,7 @@ def test_task_figures_against_a_hand_computed_drive():
     assert row["decisions"] == 10  # 40-step options
     speeds = [float(t["V"]) for t in trace]
     assert row["mean_speed_kmh"] == pytest.approx(np.mean(speeds), rel=1e-6)
+    assert row["over_speed_limit_share"] == pytest.approx(np.mean([v > 100.0 for v in speeds]))  # right lane: 100
     assert {t["lane"] for t in trace} == {"right"} and {t["maneuver"] for t in trace} == {"lane_keeping_right"}
 
 
@@ -78,3 +79,17 @@ def test_lane_change_timeouts_and_unsafe_changes_are_counted_apart():
     assert summary["lane_change_success_rate"] == pytest.approx(1 - 2 / 4)
     assert summary["lane_change_failure_rate"] == pytest.approx(1 / 4)
 
+
+
+@pytest.mark.parametrize(("start_kmh", "share"), [(130.0, 1.0), (110.0, 0.0)])
+def test_time_over_the_speed_limit_of_the_lane(start_kmh, share):
+    """Driving in lane on the left lane (limit 120 km/h) with zero increments keeps the start speed for a few
+    steps: every step over the limit from 130 km/h, none from 110; the right lane's limit (100) counts there."""
+    env = gym.make("hrl_highway/LaneKeeping-v0", config={"lane": "left", "start_speed": [start_kmh, start_kmh],
+                                                        "duration": 20, "traffic_density": 0.0})
+    row = maneuver_episode(env, lambda obs: np.zeros(2, dtype=np.float32), "lane_keeping_left", 0, 0, 0.0)
+    assert row["steps"] == 20 and row["over_speed_limit_share"] == share
+    record = run_episodes("hrl_highway/LaneKeeping-v0", {"lane": "right", "start_speed": [110.0, 110.0],
+                                                         "duration": 20, "traffic_density": 0.0},
+                          lambda obs, env: np.zeros(2, dtype=np.float32), 1)[0]
+    assert record["over_speed_limit_share"] == 1.0 and summarize([record])["over_speed_limit_share"] == 1.0

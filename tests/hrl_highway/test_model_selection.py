@@ -62,6 +62,21 @@ def test_a_network_that_stops_in_its_lane_is_not_kept_over_one_that_drives(tmp_p
         assert chooser.best["step"] == kept
 
 
+def test_a_network_that_speeds_is_not_kept_over_one_within_the_limit(tmp_path):
+    """With ``select_max_over_limit`` an evaluation that drove over the lane's speed limit for more than that share
+    of its steps is preferred only while no clean one keeps within it; without the bound the return decides."""
+    runs = ((1, 9000.0, 0.12), (2, 8800.0, 0.004), (3, 9100.0, 0.05))
+    for speeding, kept in ((None, 3), (0.01, 2)):
+        stage = StageConfig(name="lane_keeping_left", env_id="hrl_highway/LaneKeeping-v0", learner="maneuver_a2c",
+                            total_timesteps=10, select_max_over_limit=speeding)
+        chooser = BestModelSelection(stage, tmp_path, tmp_path, every=5, episodes=1, seed=0)
+        for step, mean_return, share in runs:
+            record = {**entry(step, mean_return, 0.1), "over_speed_limit_share": share}
+            if chooser.better(record):
+                chooser.best = record
+        assert chooser.best["step"] == kept
+
+
 def test_a_network_that_crashes_is_not_kept_over_a_clean_one_for_keeping_to_the_centre(tmp_path):
     """Seed 1's right driving in lane on the machine of 2026-12-19 (step, mean return, offset, speed, crash rate of
     the selection's 5 episodes): the evaluations within 0.3 m and at 60 km/h or more crashed in 4 or 5 of 5, and the
