@@ -183,6 +183,7 @@ def headline(evaluation: dict[str, Any]) -> dict[str, str]:
             row[f"H-RL {protocol}: reached / collisions"] = f"{_pct(h['reached_rate'])} / {_pct(h['collision_rate'])}"
             row[f"H-RL {protocol}: fast lane / as in the paper"] = (
                 f"{_pct(h['high_speed_lane_share'])} / {_pct(h.get('overtook_rate', float('nan')))}")
+            row[f"H-RL {protocol}: time over the speed limit"] = _pct(h.get("over_speed_limit_share", float("nan")), 1)
         if f:
             row[f"flat {protocol}: reached / collisions"] = f"{_pct(f['reached_rate'])} / {_pct(f['collision_rate'])}"
         pair = evaluation.get("hrl_vs_flat", {}).get(protocol)
