@@ -235,7 +235,8 @@ def summarize_tasks(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "collision_rate": _mean([r["collision"] for r in group]),
             "driving_time_s_reached": _mean([r["driving_time_s"] for r in reached]),
             "mean_speed_kmh": _mean([r["mean_speed_kmh"] for r in group]),
-            "over_speed_limit_share": _mean([r["over_speed_limit_share"] for r in group]),
+            "over_speed_limit_share": _mean([r["over_speed_limit_share"] for r in group
+                                             if r.get("over_speed_limit_share", "") != ""]),  # "": rows of before
             "total_reward": _mean([r["total_reward"] for r in group]),
             "lane_changes": _mean([r["lane_changes"] for r in group]),
             "high_speed_lane_share": _mean([r["high_speed_lane_share"] for r in group]),
@@ -293,7 +294,8 @@ def summarize_maneuvers(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "success_rate": _mean(successes) if successes else float("nan"),
             "lane_change_duration_s": _mean(durations),
             "mean_speed_kmh": _mean([r["mean_speed_kmh"] for r in group]),
-            "over_speed_limit_share": _mean([r["over_speed_limit_share"] for r in group]),
+            "over_speed_limit_share": _mean([r["over_speed_limit_share"] for r in group
+                                             if r.get("over_speed_limit_share", "") != ""]),  # "": rows of before
             "mean_abs_offset_m": _mean([r["mean_abs_offset_m"] for r in group if r.get("mean_abs_offset_m", "") != ""]),
             "courteous_success_rate": _mean([r["courteous_success"] for r in group if r["courteous_success"] != ""])
             if successes else float("nan"),
