@@ -58,8 +58,8 @@ PROTOCOLS: dict[str, dict[str, Any]] = {
 #: columns of ``tasks.csv``, one row per driving task
 TASK_COLUMNS = (
     "policy", "mask", "protocol", "task", "seed", "noise_scale", "reached_destination", "collision", "outcome",
-    "failure", "driving_time_s", "mean_speed_kmh", "over_speed_limit_share", "total_reward", "lane_changes", "high_speed_lane_share", "overtook",
-    "steps",
+    "failure", "driving_time_s", "mean_speed_kmh", "over_speed_limit_share", "total_reward", "lane_changes",
+    "high_speed_lane_share", "overtook", "steps",
     "decisions", "lane_change_attempts", "lane_change_timeouts", "lane_change_failures", "discourteous_lane_changes",
     *COURTESY_KEYS, "start_lane", "destination_lane", "destination_distance_m",
 )
@@ -69,8 +69,8 @@ HANDOVER_STEPS: int = LaneChangeEnv.default_config()["handover_steps"]
 #: columns of ``maneuvers.csv``, one row per maneuver episode
 MANEUVER_COLUMNS = (
     "stage", "episode", "seed", "noise_scale", "steps", "collision", "lane_departure", "clean", "success",
-    "courteous_success", "failure", *COURTESY_KEYS, "lane_change_duration_s", "mean_speed_kmh", "over_speed_limit_share",
-    "mean_abs_offset_m", "return",
+    "courteous_success", "failure", *COURTESY_KEYS, "lane_change_duration_s", "mean_speed_kmh",
+    "over_speed_limit_share", "mean_abs_offset_m", "return",
 )
 #: indicators (noise-free) kept per 40 Hz step in ``traces.csv``: the ego car and its four neighbours
 TRACE_INDICATORS = ("delta", "V", "A", "D_M", "D_LF", "V_LF", "D_LB", "V_LB", "D_RF", "V_RF", "D_RB", "V_RB", "D_D")
@@ -364,6 +364,7 @@ def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, epi
         "failure": classify_failure(info, stage, succeeded, truncated),
         **{k: info[k] if lane_change else "" for k in COURTESY_KEYS},
         "lane_change_duration_s": "" if completed_at is None else completed_at / frequency,
-        "mean_speed_kmh": float(np.mean(speeds)), "over_speed_limit_share": over / steps, "mean_abs_offset_m": float(np.mean(offsets)) if offsets else "",
+        "mean_speed_kmh": float(np.mean(speeds)), "over_speed_limit_share": over / steps,
+        "mean_abs_offset_m": float(np.mean(offsets)) if offsets else "",
         "return": total,
     }
