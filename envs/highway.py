@@ -286,6 +286,10 @@ class TwoLaneHighwayEnv(AbstractEnv):
         lo, hi = self.lane_limits_kmh[lane]
         return float(self.np_random.uniform(lo, hi)) * KMH
 
+    def _traffic_density(self) -> float:
+        """This episode's traffic density [cars/km/lane]: config ``traffic_density`` (scenarios may draw it)."""
+        return float(self.config["traffic_density"])
+
     def _reset(self) -> None:
         c = self.config
         self.road = TwoLaneHighway(
@@ -310,7 +314,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
         self.traffic = TrafficFlow(
             self.road,
             self.np_random,
-            density=c["traffic_density"],
+            density=self._traffic_density(),
             window=tuple(c["traffic_window"]),
             sensing_range=c["sensing_range"],
             model=c["traffic_model"],

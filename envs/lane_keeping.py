@@ -17,6 +17,17 @@ from hrl_highway.envs.highway import TwoLaneHighwayEnv
 from hrl_highway.envs.road import KMH, LANE_NAMES
 
 
+def _density_range(key: str, value) -> None:
+    """A pair ``[lower, upper]`` of densities within ``traffic_density``'s bounds, 0 to 60 cars/km/lane."""
+    allowed = "a pair [lower, upper] of finite numbers with 0 <= lower <= upper <= 60"
+    try:
+        check.interval(minimum=0.0)(key, value)
+    except check.RuleError:
+        raise check.RuleError(key, value, allowed) from None
+    if value[1] > 60.0:
+        raise check.RuleError(key, value, allowed)
+
+
 class LaneKeepingEnv(TwoLaneHighwayEnv):
     """``hrl_highway/LaneKeeping-v0``: the driving-in-lane maneuver on the configured lane."""
 
@@ -29,6 +40,10 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
             # [km/h] range of the random start speed; None: the lane's limits. Beyond the paper: in a driving task
             # a lane change hands the car over at the source lane's speed (up to 120 km/h into the right lane)
             "start_speed": None,
+            # [cars/km/lane] range of each episode's random traffic density; None: traffic_density. Beyond the
+            # paper: at the profile's density a leader is nearly always within sensing range, and networks trained
+            # only there never learn the lane's speed limit on a free road (docs/decisions.md#d27)
+            "traffic_density_range": None,
         })
         return config
 
@@ -38,6 +53,7 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
         rules["lane"] = check.choice(*LANE_NAMES)
         rules["centring"] = check.number(0.0, 1.0)
         rules["start_speed"] = check.optional(check.interval(minimum=0.0), "the lane's limits")
+        rules["traffic_density_range"] = check.optional(_density_range, "traffic_density")
         return rules
 
     @property
@@ -57,6 +73,13 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
             return super()._start_speed(lane)
         lo, hi = self.config["start_speed"]
         return float(self.np_random.uniform(lo, hi)) * KMH
+
+    def _traffic_density(self) -> float:
+        """Random traffic density within config ``traffic_density_range``, else ``traffic_density``."""
+        if self.config["traffic_density_range"] is None:
+            return super()._traffic_density()
+        lo, hi = self.config["traffic_density_range"]
+        return float(self.np_random.uniform(lo, hi))
 
     def lane_departure(self) -> bool:
         return self.crossed_lane_lines(self.lane_index)

@@ -65,6 +65,12 @@ def test_bad_config_fails_at_construction_naming_the_key(env_id, config, key):
     assert "allowed" in str(error.value)
 
 
+@pytest.mark.parametrize("value", [[12.0, 0.0], [0.0, 70.0], [-1.0, 12.0], 12.0, "0-12"])
+def test_bad_density_range_of_driving_in_lane_names_the_key_and_the_bounds(value):
+    with pytest.raises(ValueError, match=r"'traffic_density_range'.*allowed: None \(traffic_density\) or a pair"):
+        gym.make(LANE_KEEPING, config={"traffic_density_range": value})
+
+
 @pytest.mark.parametrize(("env_id", "config", "key"), list(non_finite_configs()))
 def test_nan_and_infinity_fail_at_construction_naming_the_key(env_id, config, key):
     """No env key takes an infinity as "no limit", so every numeric key rejects NaN and +-inf (the options env's

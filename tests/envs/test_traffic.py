@@ -102,3 +102,22 @@ def test_car_following_regimes():
     assert a[3] <= -0.5 * 10.0**2 / 8.0 + 1e-9  # emergency: at least the kinematic deceleration
     a_idm = idm_acceleration(v, v_des, gap, dv, np.zeros(4))
     assert a_idm[0] > 0 and a_idm[1] < 0 and a_idm[3] <= a_idm[1]
+
+
+def test_driving_in_lane_draws_each_episode_s_density_from_its_range():
+    """``traffic_density_range`` (driving in lane only): each reset draws the density, so the number of cars per
+    lane varies between episodes within the range's bounds; without it every episode has ``traffic_density``."""
+    env = make(LANE_KEEPING, traffic_density_range=[0.0, 30.0])
+    counts = set()
+    for seed in range(20):
+        env.reset(seed=seed)
+        counts.add(env.traffic.cars_per_lane)
+        assert 0 <= env.traffic.cars_per_lane <= make(LANE_KEEPING, traffic_density=30.0).traffic.cars_per_lane
+    assert len(counts) >= 5
+    assert min(counts) <= 3 < 10 <= max(counts)  # sparse and dense roads both come up
+    fixed = make(LANE_KEEPING, traffic_density=12.0)
+    fixed_counts = set()
+    for seed in range(5):
+        fixed.reset(seed=seed)
+        fixed_counts.add(fixed.traffic.cars_per_lane)
+    assert fixed_counts == {6}  # 12 cars/km on the 500 m window
