@@ -334,7 +334,10 @@ class ManeuverA2C(OnPolicyAlgorithm):
     :param n_steps: Steps per env between updates (batch = ``n_steps * n_envs`` transitions per learner)
     :param gamma: Discount factor
     :param gae_lambda: GAE lambda; 1.0 is the classic A2C advantage (discounted return minus value)
-    :param ent_coef: Entropy coefficient
+    :param ent_coef: Entropy coefficient, a float or a schedule of the progress remaining (e.g.
+        :class:`~hrl_highway.agents.schedules.LinearToZero`; also in ``lateral_kwargs``/``longitudinal_kwargs``).
+        SB3's ``A2C`` takes a float: a learner with a schedule keeps it as ``ent_coef_schedule`` (saved in its
+        zip) and gets ``ent_coef`` set from it before each of its updates (logged as ``<role>/train/ent_coef``)
     :param vf_coef: Value-loss coefficient (SB3's default)
     :param max_grad_norm: Gradient-norm clip (SB3's default)
     :param rms_prop_eps: RMSprop epsilon (SB3's A2C default)
@@ -374,7 +377,7 @@ class ManeuverA2C(OnPolicyAlgorithm):
         n_steps: int = 10,
         gamma: float = 0.99,
         gae_lambda: float = 1.0,
-        ent_coef: float = 0.01,
+        ent_coef: float | Schedule = 0.01,
         vf_coef: float = 0.5,
         max_grad_norm: float = 0.5,
         rms_prop_eps: float = 1e-5,
@@ -528,9 +531,13 @@ class ManeuverA2C(OnPolicyAlgorithm):
         for key in self.learner_keys:
             kwargs = self._learner_constructor_kwargs(key)
             verbose = kwargs.pop("verbose", self.verbose)
+            schedule = kwargs["ent_coef"] if callable(kwargs["ent_coef"]) else None
+            if schedule is not None:
+                kwargs["ent_coef"] = float(schedule(1.0))
             # verbose=0 at construction: the pair already said which device it uses
             learner = A2C(env=self.learner_env(key), device=self.device, verbose=0, **kwargs)
             learner.verbose = verbose
+            learner.ent_coef_schedule = schedule  # saved with the learner, so a resumed training keeps it
             self.learners[key] = learner
 
     @property
@@ -748,8 +755,13 @@ class ManeuverA2C(OnPolicyAlgorithm):
         return True
 
     def train(self) -> None:
-        """Update both learners, each with SB3's ``A2C.train()`` on its own rollout buffer."""
+        """Update both learners, each with SB3's ``A2C.train()`` on its own rollout buffer (a learner with an entropy
+        schedule first gets its ``ent_coef`` for the current progress)."""
         for learner in self.learners.values():
+            schedule = getattr(learner, "ent_coef_schedule", None)
+            if schedule is not None:
+                learner.ent_coef = float(schedule(learner._current_progress_remaining))
+                learner.logger.record("train/ent_coef", learner.ent_coef)
             learner.train()
 
     def dump_logs(self, iteration: int = 0) -> None:

@@ -95,6 +95,20 @@ def _rate(key: str, value: Any) -> None:
     _POSITIVE(key, value)
 
 
+def _entropy_weight(key: str, value: Any) -> None:
+    if isinstance(value, str):
+        if linear_schedule_start(value) is None:
+            raise check.RuleError(key, value, f"a finite number >= 0, or '{LINEAR_SCHEDULE_PREFIX}<weight>' with a "
+                                              f"weight > 0 (decayed linearly to 0 over the stage), e.g. lin_0.05")
+        return
+    check.number(0)(key, value)
+
+
+#: The learners whose entropy weight may be a ``lin_<weight>`` schedule (SB3's ``A2C`` and ``PPO`` take a float;
+#: :class:`~hrl_highway.agents.maneuver_a2c.ManeuverA2C` sets its learners' weight before each update)
+ENTROPY_SCHEDULE_LEARNERS = ("maneuver_a2c",)
+
+
 #: Rules of the learners' constructor arguments, by name: one table for every stage and learner
 #: (``ManeuverA2C``, ``SemiMDPMaskableA2C``, ``MaskablePPO``, and the ``A2C`` arguments of ``lateral_kwargs`` /
 #: ``longitudinal_kwargs``). Schedules and classes cannot be written in YAML, so only plain values are allowed.
@@ -106,7 +120,7 @@ HYPERPARAM_RULES: dict[str, check.Rule] = {
     "n_epochs": check.integer(1),
     "gamma": check.number(0, 1),
     "gae_lambda": check.number(0, 1),
-    "ent_coef": check.number(0),
+    "ent_coef": _entropy_weight,  # a schedule only for ENTROPY_SCHEDULE_LEARNERS (checked in _check_arguments)
     "vf_coef": check.number(0),
     "max_grad_norm": check.number(0, strict_minimum=True, allow_inf=True),  # .inf: no gradient clipping (torch)
     "rms_prop_eps": _POSITIVE,
@@ -430,7 +444,7 @@ def _reworded(label: str, keys: str, note: str = "") -> Iterator[None]:
 
 
 def _check_arguments(label: str, keys: str, owner: str, allowed: dict[str, inspect.Parameter],
-                     arguments: Mapping[str, Any]) -> None:
+                     arguments: Mapping[str, Any], entropy_schedule: bool = False) -> None:
     """Check constructor arguments against ``allowed`` and :data:`HYPERPARAM_RULES` (nested per-learner ones too).
 
     :param label: ``config <file>``
@@ -438,6 +452,7 @@ def _check_arguments(label: str, keys: str, owner: str, allowed: dict[str, inspe
     :param owner: the learner, for the messages
     :param allowed: the parameters of the constructor
     :param arguments: the arguments to check
+    :param entropy_schedule: the learner takes a ``lin_<weight>`` entropy weight (:data:`ENTROPY_SCHEDULE_LEARNERS`)
     """
     for key, value in arguments.items():
         if key not in allowed:
@@ -445,9 +460,12 @@ def _check_arguments(label: str, keys: str, owner: str, allowed: dict[str, inspe
         rule = HYPERPARAM_RULES.get(key) or _like_default(allowed[key].default)
         with _reworded(label, keys):
             rule(key, value)
+        if key == "ent_coef" and isinstance(value, str) and not entropy_schedule:
+            raise ValueError(f"{label}: {keys}.ent_coef: got {value!r}, allowed for {owner}: a finite number >= 0 "
+                             f"(an entropy schedule only for {', '.join(ENTROPY_SCHEDULE_LEARNERS)})")
         if key in PER_LEARNER_KWARGS and value is not None:
             _check_arguments(label, f"{keys}.{key}", f"the {key.removesuffix('_kwargs')} A2C of {owner}",
-                             _per_learner_parameters(), value)
+                             _per_learner_parameters(), value, entropy_schedule)
 
 
 def learner_defaults(learner: str) -> dict[str, Any]:
@@ -460,7 +478,8 @@ def learner_defaults(learner: str) -> dict[str, Any]:
 
 
 def _check_hyperparams(label: str, keys: str, learner: str, hyperparams: Mapping[str, Any]) -> None:
-    _check_arguments(label, f"{keys}.hyperparams", learner, _learner_parameters(learner), hyperparams)
+    _check_arguments(label, f"{keys}.hyperparams", learner, _learner_parameters(learner), hyperparams,
+                     entropy_schedule=learner in ENTROPY_SCHEDULE_LEARNERS)
 
 
 def _env_class(env_id: str) -> type:

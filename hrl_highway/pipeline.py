@@ -438,13 +438,14 @@ def learner_kwargs(stage: StageConfig) -> dict[str, Any]:
 
 
 def _with_schedules(arguments: dict[str, Any]) -> dict[str, Any]:
-    """``arguments`` with every ``lin_<rate>`` learning rate (:data:`~hrl_highway.config.LINEAR_SCHEDULE_PREFIX`) as
-    :class:`~hrl_highway.agents.schedules.LinearToZero` from the rate (the per-learner ``*_kwargs`` of a pair too)."""
+    """``arguments`` with every ``lin_<value>`` learning rate or entropy weight
+    (:data:`~hrl_highway.config.LINEAR_SCHEDULE_PREFIX`) as :class:`~hrl_highway.agents.schedules.LinearToZero` from
+    the value (the per-learner ``*_kwargs`` of a pair too)."""
     resolved = {}
     for key, value in arguments.items():
         if isinstance(value, dict):
             value = _with_schedules(value)
-        elif key == "learning_rate" and linear_schedule_start(value) is not None:
+        elif key in ("learning_rate", "ent_coef") and linear_schedule_start(value) is not None:
             value = LinearToZero(linear_schedule_start(value))
         resolved[key] = value
     return resolved

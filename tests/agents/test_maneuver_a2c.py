@@ -21,6 +21,7 @@ from hrl_highway.agents.maneuver_a2c import (
     ManeuverEpisodeStatistics,
     PrefixedLogger,
 )
+from hrl_highway.agents.schedules import LinearToZero
 from hrl_highway.agents.vec_env import MultiEnvSubprocVecEnv, make_maneuver_vec_env
 
 th.set_num_threads(1)
@@ -194,6 +195,35 @@ def test_load_rejects_files_not_saved_together(trained, tmp_path):
     os.replace(tmp_path / "late" / "longitudinal.zip", tmp_path / "early" / "longitudinal.zip")
     with pytest.raises(ValueError, match="not saved together"):
         ManeuverA2C.load(tmp_path / "early")
+
+
+def test_entropy_schedule_decays_one_learner_s_weight_and_survives_save_and_load(tmp_path):
+    """``longitudinal_kwargs=dict(ent_coef=LinearToZero(0.05))``: before each update the longitudinal learner's
+    ``ent_coef`` is the schedule at the pair's progress (logged), the lateral learner keeps its float, and a saved
+    pair brings its schedule back from the zip and goes on with it when training resumes."""
+    rollout = 10 * N_ENVS
+    model = make_model(longitudinal_kwargs=dict(ent_coef=LinearToZero(0.05)))
+    assert model.longitudinal.ent_coef == pytest.approx(0.05)  # a float for SB3's A2C from the start
+    model.set_logger(configure(str(tmp_path / "first"), ["csv"]))
+    model.learn(2 * rollout, log_interval=1)
+    # SB3 dumps a rollout's logs before its update: the first row has no weight yet, the second the first update's
+    logged = [row["longitudinal/train/ent_coef"] for row in read_csv_log(tmp_path / "first")]
+    assert logged[0] == "" and float(logged[1]) == pytest.approx(0.05 * 0.5)  # progress remaining 1 - 80/160
+    assert model.longitudinal.ent_coef == 0.0  # the last update's, at the end of the budget
+    assert model.lateral.ent_coef == 0.01 and model.lateral.ent_coef_schedule is None
+    assert "lateral/train/ent_coef" not in read_csv_log(tmp_path / "first")[-1]
+
+    model.save(tmp_path / "pair")
+    loaded = ManeuverA2C.load(tmp_path / "pair", env=make_env())
+    assert isinstance(loaded.longitudinal.ent_coef_schedule, LinearToZero)
+    assert loaded.longitudinal.ent_coef_schedule.start == 0.05
+    assert loaded.lateral.ent_coef_schedule is None
+    loaded.set_logger(configure(str(tmp_path / "resumed"), ["csv"]))
+    loaded.learn(2 * rollout, reset_num_timesteps=False, log_interval=1)  # SB3: steps 160-320 of a budget of 320
+    logged = [row["longitudinal/train/ent_coef"] for row in read_csv_log(tmp_path / "resumed")]
+    assert logged[0] == "" and float(logged[1]) == pytest.approx(0.05 * (1 - 240 / 320))
+    assert loaded.longitudinal.ent_coef == 0.0
+    assert loaded.lateral.ent_coef == 0.01
 
 
 def read_csv_log(folder) -> list[dict[str, str]]:

@@ -76,6 +76,12 @@ def test_base_profile_is_deep_merged(tmp_path):
         ({"flat": {"total_timesteps": 10, "hyperparams": {"learning_rate": "lin_fast"}}},
          r"hyperparams\.learning_rate: got 'lin_fast', allowed: a finite number > 0, or 'lin_<rate>'"),
         ({"flat": {"total_timesteps": 10, "hyperparams": {"learning_rate": "lin_-1.0"}}}, r"learning_rate.*lin_<rate>"),
+        ({"lane_keeping_left": {"total_timesteps": 10, "hyperparams": {"longitudinal_kwargs": {"ent_coef": "lin_x"}}}},
+         r"longitudinal_kwargs\.ent_coef: got 'lin_x', allowed: a finite number >= 0, or 'lin_<weight>'"),
+        ({"flat": {"total_timesteps": 10, "learner": "ppo", "hyperparams": {"ent_coef": "lin_0.01"}}},
+         r"hyperparams\.ent_coef: got 'lin_0\.01', allowed for ppo: a finite number >= 0 \(an entropy schedule only "
+         r"for maneuver_a2c\)"),
+        ({"master": {"total_timesteps": 10, "hyperparams": {"ent_coef": "lin_0.01"}}}, r"entropy schedule only for"),
         ({"master": {"total_timesteps": 10, "learner": "dqn"}}, r"learner.*maskable_a2c"),
         ({"takeover": {"total_timesteps": 10}}, r"unknown stage.*takeover"),
         ({"lane_keeping_left": {"total_timesteps": 10, "select_max_offset": 0}}, r"select_max_offset.*> 0"),

@@ -477,3 +477,22 @@ def test_ctrl_c_inside_a_rollout_checkpoints_the_weights_of_the_rollouts_start(t
     assert A2C.load(checkpoint / "lateral.zip", device="cpu").num_timesteps == 240
     assert [e["step"] for e in record["selection"]["history"]] == [160]
     assert not (run_dir / ".lock").read_text()  # released on the way out
+
+
+def test_an_entropy_schedule_of_the_profile_reaches_the_maneuver_learner():
+    """``longitudinal_kwargs.ent_coef: lin_0.05`` becomes a :class:`LinearToZero` for that learner only, and the
+    built pair's longitudinal A2C starts at 0.05 with the schedule kept for its updates."""
+    from hrl_highway.agents.maneuver_a2c import ManeuverA2C
+    from hrl_highway.agents.schedules import LinearToZero
+    from hrl_highway.pipeline import learner_kwargs
+
+    config = load_config("smoke", ["lane_keeping_left.hyperparams.longitudinal_kwargs.ent_coef=lin_0.05"])
+    stage = config.stages["lane_keeping_left"]
+    kwargs = learner_kwargs(stage)
+    schedule = kwargs["longitudinal_kwargs"]["ent_coef"]
+    assert isinstance(schedule, LinearToZero) and schedule(0.5) == pytest.approx(0.025)
+    assert not callable(kwargs.get("ent_coef", 0.0)) and "ent_coef" not in kwargs.get("lateral_kwargs", {})
+    model = ManeuverA2C(stage.env_id, n_envs=2, vec_env="dummy", env_kwargs={"config": stage.env_config}, **kwargs)
+    assert model.longitudinal.ent_coef == pytest.approx(0.05) and model.longitudinal.ent_coef_schedule is schedule
+    assert model.lateral.ent_coef_schedule is None
+    model.env.close()
