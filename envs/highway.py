@@ -508,9 +508,15 @@ class TwoLaneHighwayEnv(AbstractEnv):
         lines = self.road.line_y
         return not (lines[lane] <= self.vehicle.y <= lines[lane + 1])
 
-    def longitudinal_speed_reward(self, lane: int) -> float:
-        """The driving-in-lane longitudinal reward of SPEC section 4 for the current speed."""
-        speed = self.vehicle.u * 3.6
+    def longitudinal_speed_reward(self, lane: int, lookahead: float = 0.0) -> float:
+        """The driving-in-lane longitudinal reward of SPEC section 4 for the current speed, or (beyond the paper)
+        for the speed the car reaches after ``lookahead`` seconds at its acceleration when that acceleration is
+        positive: accelerating towards the upper limit then costs as soon as it would pass it.
+
+        :param lane: the lane whose limits apply
+        :param lookahead: [s] 0 for the paper's reward
+        """
+        speed = (self.vehicle.u + lookahead * max(self.vehicle.acceleration, 0.0)) * 3.6
         lower, upper = self.lane_limits_kmh[lane]
         if lower <= speed <= upper:
             return 2.0 - 0.01 * (upper - speed)

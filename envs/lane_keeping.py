@@ -5,7 +5,8 @@ crosses one of the lane's lines (beyond the paper, config ``centring``: the in-l
 ``1 - centring * (offset / half lane width)^2``, so that keeping the centre pays; the paper's reward pays
 the same anywhere in the lane, and its networks drove up to 0.8 m off the centre, see the default
 profile); longitudinal by speed against the lane's limits (see
-:meth:`~hrl_highway.envs.highway.TwoLaneHighwayEnv.longitudinal_speed_reward`), 0 and terminal
+:meth:`~hrl_highway.envs.highway.TwoLaneHighwayEnv.longitudinal_speed_reward`; beyond the paper, config
+``speed_lookahead``: of the speed a positive acceleration reaches that many seconds later), 0 and terminal
 on a collision. The lateral network observes ``lk_<lane>_sp``, the longitudinal ``lk_<lane>_ap``.
 """
 
@@ -44,6 +45,10 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
             # paper: at the profile's density a leader is nearly always within sensing range, and networks trained
             # only there never learn the lane's speed limit on a free road (docs/decisions.md#d27)
             "traffic_density_range": None,
+            # [s] beyond the paper: the longitudinal reward judges the speed reached after this long at a positive
+            # acceleration (0: the current speed, the paper's), so that the increments that overshoot the upper
+            # limit are paid for when they are chosen, not seconds later (docs/decisions.md#d27)
+            "speed_lookahead": 0.0,
         })
         return config
 
@@ -54,6 +59,7 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
         rules["centring"] = check.number(0.0, 1.0)
         rules["start_speed"] = check.optional(check.interval(minimum=0.0), "the lane's limits")
         rules["traffic_density_range"] = check.optional(_density_range, "traffic_density")
+        rules["speed_lookahead"] = check.number(0.0, 10.0)
         return rules
 
     @property
@@ -90,7 +96,8 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
         else:
             offset = (self.vehicle.y - self.road.lane_center(self.lane_index)) / (0.5 * self.road.lane_width)
             lateral = 1.0 - self.config["centring"] * offset * offset
-        longitudinal = 0.0 if self.vehicle.crashed else self.longitudinal_speed_reward(self.lane_index)
+        longitudinal = 0.0 if self.vehicle.crashed else self.longitudinal_speed_reward(
+            self.lane_index, self.config["speed_lookahead"])
         return {"lateral": lateral, "longitudinal": longitudinal}
 
     def _is_terminated(self) -> bool:

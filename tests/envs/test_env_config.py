@@ -71,6 +71,12 @@ def test_bad_density_range_of_driving_in_lane_names_the_key_and_the_bounds(value
         gym.make(LANE_KEEPING, config={"traffic_density_range": value})
 
 
+@pytest.mark.parametrize("value", [-1.0, 11.0, "1 s", True])
+def test_bad_speed_lookahead_of_driving_in_lane_names_the_key(value):
+    with pytest.raises(ValueError, match=r"'speed_lookahead'.*allowed: a finite number >= 0\.0 and <= 10\.0"):
+        gym.make(LANE_KEEPING, config={"speed_lookahead": value})
+
+
 @pytest.mark.parametrize(("env_id", "config", "key"), list(non_finite_configs()))
 def test_nan_and_infinity_fail_at_construction_naming_the_key(env_id, config, key):
     """No env key takes an infinity as "no limit", so every numeric key rejects NaN and +-inf (the options env's

@@ -47,6 +47,28 @@ def test_lane_keeping_longitudinal_reward_branches(lane, speed_kmh, expected):
     assert not terminated
 
 
+@pytest.mark.parametrize(
+    ("lookahead", "acceleration", "speed_kmh", "expected_speed_kmh"),
+    [
+        (0.0, 2.0, 115.0, None),  # the paper's: the speed after the step
+        (1.0, 2.0, 115.0, 7.2),  # 1 s at +2 m/s^2 ahead: 122.4 km/h, over the limit
+        (1.0, -2.0, 105.0, 0.0),  # braking is judged by today's speed (the lower limit is not anticipated)
+        (0.5, 1.0, 100.0, 1.8),
+    ],
+)
+def test_lane_keeping_speed_lookahead_judges_the_speed_a_positive_acceleration_reaches(
+        lookahead, acceleration, speed_kmh, expected_speed_kmh):
+    env = make(LANE_KEEPING, lane="left", noise_scale=0.0, speed_lookahead=lookahead)
+    scene(env, FAR, ego_lane=0, ego_speed=speed_kmh / 3.6)
+    env.vehicle.acceleration = acceleration
+    _, _, _, _, info = env.step(KEEP)
+    judged = env.vehicle.u * 3.6 + (expected_speed_kmh or 0.0)
+    paper = 2.0 - 0.01 * (120.0 - judged) if judged <= 120.0 else 0.5 + 0.01 * (120.0 - judged)
+    assert info["rewards"]["longitudinal"] == pytest.approx(paper, abs=1e-9)
+    if lookahead and acceleration > 0 and judged > 120.0:
+        assert env.vehicle.u * 3.6 < 120.0  # the car itself is still within the limit: only the look-ahead pays less
+
+
 @pytest.mark.parametrize(("lane", "y", "heading_deg"), [("right", 0.5 * W + 0.02, -5.0), ("left", -0.5 * W + 0.02, -5.0),
                                                          ("left", 0.5 * W - 0.02, 5.0)])
 def test_lane_keeping_crossing_a_lane_line_gives_zero_and_ends(lane, y, heading_deg):
