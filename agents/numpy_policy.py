@@ -37,8 +37,14 @@ if TYPE_CHECKING:  # pragma: no cover - typing only, keeps this module torch-fre
     from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.policies import BasePolicy
 
-#: Version of the ``.npz`` layout written by :meth:`NumpyPolicy.save_npz`.
+#: Version of the ``.npz`` layout written by :meth:`NumpyPolicy.save_npz`: 1, or 2 for a network with saturated
+#: inputs (``saturated_inputs`` and ``saturation`` arrays), which a reader of version 1 must not run without them.
 NPZ_FORMAT_VERSION = 1
+NPZ_SATURATED_FORMAT_VERSION = 2
+#: The features extractors :class:`NumpyPolicy` evaluates: SB3's ``FlattenExtractor``, and the learners'
+#: :class:`~hrl_highway.agents.saturated_inputs.SaturatedInputs` (recognised by name: that class is torch code of the
+#: learners' layer, this module is not)
+SATURATED_EXTRACTOR = "SaturatedInputs"
 
 #: Activation names understood by :class:`NumpyPolicy`, keyed by the torch module class name.
 TORCH_ACTIVATIONS = {"Tanh": "tanh", "ReLU": "relu", "ELU": "elu"}
@@ -61,6 +67,9 @@ class NumpyPolicy:
     :param discrete: True for a ``Discrete`` action space (scalar actions), False for ``MultiDiscrete``
     :param elu_alpha: ``alpha`` of the ELU activation
     :param dtype: Floating point type of the computation; ``np.float32`` (default) matches torch
+    :param saturated_inputs: positions of the flattened observation that enter the first layer as
+        ``saturation * tanh(x / saturation)`` (the ``SaturatedInputs`` features extractor); none by default
+    :param saturation: the bound of the saturated inputs
     """
 
     def __init__(
@@ -73,6 +82,8 @@ class NumpyPolicy:
         discrete: bool,
         elu_alpha: float = 1.0,
         dtype: type[np.floating] | np.dtype = np.float32,
+        saturated_inputs: Sequence[int] = (),
+        saturation: float = 4.0,
     ) -> None:
         if activation not in TORCH_ACTIVATIONS.values():
             raise ValueError(
@@ -106,6 +117,13 @@ class NumpyPolicy:
             raise ValueError(
                 f"The last layer has {n_in} outputs but the action space needs {int(self.nvec.sum())} logits"
             )
+        self.saturated_inputs = np.asarray(saturated_inputs, dtype=np.int64).reshape(-1)
+        self.saturation = float(saturation)
+        n_obs = int(np.prod(self.obs_shape))
+        if self.saturated_inputs.size and (self.saturated_inputs.min() < 0 or self.saturated_inputs.max() >= n_obs):
+            raise ValueError(f"saturated inputs {self.saturated_inputs.tolist()} outside an observation of {n_obs}")
+        if not self.saturation > 0:
+            raise ValueError(f"saturation must be > 0, got {self.saturation}")
         ends = np.cumsum(self.nvec)
         self._sub_slices = [slice(int(e - n), int(e)) for e, n in zip(ends, self.nvec, strict=True)]
         self._equal_sub_spaces = bool(np.all(self.nvec == self.nvec[0]))
@@ -127,10 +145,14 @@ class NumpyPolicy:
         from torch import nn
 
         policy = getattr(model, "policy", model)
-        if not isinstance(policy.pi_features_extractor, FlattenExtractor):
-            raise ValueError(
-                f"Only the default FlattenExtractor is supported, got {type(policy.pi_features_extractor).__name__}"
-            )
+        extractor = policy.pi_features_extractor
+        if type(extractor).__name__ == SATURATED_EXTRACTOR:
+            saturated = {"saturated_inputs": list(extractor.saturated_inputs), "saturation": extractor.saturation}
+        elif type(extractor) is FlattenExtractor:
+            saturated = {}
+        else:
+            raise ValueError(f"Only the default FlattenExtractor and {SATURATED_EXTRACTOR} are supported, got "
+                             f"{type(extractor).__name__}")
         _check_spaces(policy.observation_space, policy.action_space)
         weights, biases, activations = [], [], []
         for layer in policy.mlp_extractor.policy_net:
@@ -161,6 +183,7 @@ class NumpyPolicy:
             policy.action_space,
             alphas.pop() if alphas else 1.0,
             dtype,
+            **saturated,
         )
 
     @classmethod
@@ -185,8 +208,15 @@ class NumpyPolicy:
         assert data is not None
         policy_kwargs: dict[str, Any] = data.get("policy_kwargs", {}) or {}
         extractor = policy_kwargs.get("features_extractor_class", FlattenExtractor)
-        if extractor is not FlattenExtractor:
-            raise ValueError(f"Only the default FlattenExtractor is supported, got {extractor.__name__}")
+        if getattr(extractor, "__name__", None) == SATURATED_EXTRACTOR:
+            arguments = policy_kwargs.get("features_extractor_kwargs") or {}
+            saturated = {"saturated_inputs": list(arguments["saturated_inputs"]),
+                         "saturation": float(arguments.get("saturation", 4.0))}
+        elif extractor is FlattenExtractor:
+            saturated = {}
+        else:
+            raise ValueError(f"Only the default FlattenExtractor and {SATURATED_EXTRACTOR} are supported, got "
+                             f"{getattr(extractor, '__name__', extractor)}")
         state = params["policy"]
         # ActorCriticPolicy's default activation_fn, used by A2C / PPO unless policy_kwargs override it
         activation_fn = policy_kwargs.get("activation_fn")
@@ -198,7 +228,7 @@ class NumpyPolicy:
         weights.append(state["action_net.weight"].cpu().numpy())
         biases.append(state["action_net.bias"].cpu().numpy())
         return cls._from_spaces(
-            weights, biases, activation_name, data["observation_space"], data["action_space"], 1.0, dtype
+            weights, biases, activation_name, data["observation_space"], data["action_space"], 1.0, dtype, **saturated
         )
 
     @classmethod
@@ -211,6 +241,8 @@ class NumpyPolicy:
         action_space: Any,
         elu_alpha: float,
         dtype: type[np.floating] | np.dtype,
+        saturated_inputs: Sequence[int] = (),
+        saturation: float = 4.0,
     ) -> NumpyPolicy:
         from gymnasium import spaces
 
@@ -230,6 +262,8 @@ class NumpyPolicy:
             discrete=discrete,
             elu_alpha=elu_alpha,
             dtype=dtype,
+            saturated_inputs=saturated_inputs,
+            saturation=saturation,
         )
 
     # ------------------------------------------------------------------ npz export
@@ -238,7 +272,7 @@ class NumpyPolicy:
         """
         Save the actor as a plain numpy ``.npz`` (no pickle): ``weight_<i>`` (torch layout, out x in),
         ``bias_<i>``, ``n_layers``, ``activation``, ``elu_alpha``, ``nvec``, ``obs_shape``, ``discrete``,
-        ``format_version``.
+        ``format_version`` (1; 2 with ``saturated_inputs`` and ``saturation`` for a network with saturated inputs).
 
         :param path: Destination file (numpy appends ``.npz`` if missing)
         :param storage_dtype: Floating point type of the stored weights and biases; default: the
@@ -249,9 +283,12 @@ class NumpyPolicy:
         for i, (w, b) in enumerate(zip(self._weights_t, self._biases, strict=True)):
             arrays[f"weight_{i}"] = np.ascontiguousarray(w.T, dtype=dtype)
             arrays[f"bias_{i}"] = b.astype(dtype)
+        if self.saturated_inputs.size:
+            arrays["saturated_inputs"] = self.saturated_inputs
+            arrays["saturation"] = np.array(self.saturation)
         np.savez(
             path,
-            format_version=np.array(NPZ_FORMAT_VERSION),
+            format_version=np.array(NPZ_SATURATED_FORMAT_VERSION if self.saturated_inputs.size else NPZ_FORMAT_VERSION),
             n_layers=np.array(len(self._weights_t)),
             activation=np.array(self.activation),
             elu_alpha=np.array(self.elu_alpha),
@@ -303,8 +340,8 @@ class NumpyPolicy:
             raise unreadable("no array 'format_version'") from None
         except (TypeError, ValueError) as error:
             raise unreadable(f"format_version: {error}") from None
-        if version != NPZ_FORMAT_VERSION:
-            raise unreadable(f"format version {version}, supported: {NPZ_FORMAT_VERSION}")
+        if version not in (NPZ_FORMAT_VERSION, NPZ_SATURATED_FORMAT_VERSION):
+            raise unreadable(f"format version {version}, supported: {NPZ_FORMAT_VERSION}, {NPZ_SATURATED_FORMAT_VERSION}")
         try:
             n_layers = int(arrays["n_layers"])
             weights = [arrays[f"weight_{i}"] for i in range(n_layers)]
@@ -316,6 +353,9 @@ class NumpyPolicy:
                 discrete=bool(arrays["discrete"]),
                 elu_alpha=float(arrays["elu_alpha"]),
             )
+            if version == NPZ_SATURATED_FORMAT_VERSION:
+                fields["saturated_inputs"] = arrays["saturated_inputs"].tolist()
+                fields["saturation"] = float(arrays["saturation"])
         except KeyError as error:
             raise unreadable(f"no array {error.args[0]!r}") from None
         except (TypeError, ValueError) as error:
@@ -386,12 +426,23 @@ class NumpyPolicy:
     def _as_batch(self, obs: np.ndarray) -> tuple[np.ndarray, bool]:
         obs = np.asarray(obs)
         if obs.shape == self.obs_shape:
-            return obs.reshape(1, -1).astype(self.dtype, copy=False), True
+            return self._saturate(obs.reshape(1, -1).astype(self.dtype, copy=False)), True
         if obs.ndim == len(self.obs_shape) + 1 and obs.shape[1:] == self.obs_shape:
-            return obs.reshape(obs.shape[0], -1).astype(self.dtype, copy=False), False
+            return self._saturate(obs.reshape(obs.shape[0], -1).astype(self.dtype, copy=False)), False
         raise ValueError(
             f"Observation of shape {obs.shape} does not match {self.obs_shape} or (batch, *{self.obs_shape})"
         )
+
+    def _saturate(self, x: np.ndarray, copy: bool = True) -> np.ndarray:
+        """The flattened batch ``x`` with the saturated inputs bounded, ``saturation * tanh(x / saturation)`` in the
+        computation's dtype, as the ``SaturatedInputs`` extractor computes it (a copy unless ``copy`` is False)."""
+        if not self.saturated_inputs.size:
+            return x
+        if copy:
+            x = x.copy()
+        bound = self.dtype.type(self.saturation)
+        x[:, self.saturated_inputs] = bound * np.tanh(x[:, self.saturated_inputs] / bound)
+        return x
 
     def _forward(self, x: np.ndarray) -> np.ndarray:
         """Logits of a flattened batch ``(b, prod(obs_shape))``.
@@ -421,7 +472,10 @@ class NumpyPolicy:
     def __repr__(self) -> str:
         sizes = [w.shape[0] for w in self._weights_t] + [self._weights_t[-1].shape[1]]
         space = f"Discrete({self.nvec[0]})" if self.discrete else f"MultiDiscrete({self.nvec.tolist()})"
-        return f"NumpyPolicy(layers={sizes}, activation={self.activation!r}, actions={space}, dtype={self.dtype})"
+        saturated = (f", saturated_inputs={self.saturated_inputs.tolist()} (bound {self.saturation})"
+                     if self.saturated_inputs.size else "")
+        return (f"NumpyPolicy(layers={sizes}, activation={self.activation!r}, actions={space}, dtype={self.dtype}"
+                f"{saturated})")
 
 
 def _accumulation_weights(w: np.ndarray) -> np.ndarray:
@@ -515,6 +569,7 @@ class StackedPolicies:
         x = np.zeros((len(self.policies), rows, self._width), dtype=self.dtype)
         for i, obs in enumerate(observations):
             x[i, :batch, : self.n_inputs[i]] = np.asarray(obs).reshape(batch, -1)
+            x[i, :batch, : self.n_inputs[i]] = self.policies[i]._saturate(x[i, :batch, : self.n_inputs[i]], copy=False)
         if batch == 1:
             x[:, 1] = x[:, 0]
         last = len(self._weights) - 1

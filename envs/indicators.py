@@ -64,11 +64,20 @@ _INPUT_SCALES = {
     **{name: 30.0 for name in NAMES if UNITS[name] == "km/h"},
     **{f"D_{lane}{side}": 10.0 for lane, side in NEIGHBOUR_SLOTS},
 }
+#: the gaps to the neighbour cars, the inputs a network may saturate (:func:`gap_input_positions`)
+GAP_INDICATORS: tuple[str, ...] = tuple(f"D_{lane}{side}" for lane, side in NEIGHBOUR_SLOTS)
 #: per indicator (table order), what a network's input divides it by after subtracting :data:`INPUT_OFFSET`
 #: (in the indicator's unit)
 INPUT_SCALE = np.array([_INPUT_SCALES.get(name, 1.0) for name in NAMES])
 #: per indicator (table order), what a network's input subtracts from it (in the indicator's unit)
 INPUT_OFFSET = np.array([90.0 if UNITS[name] == "km/h" else 0.0 for name in NAMES])
+
+
+def gap_input_positions(network: str) -> list[int]:
+    """Where the gaps to other cars (:data:`GAP_INDICATORS`) are in the input of ``network`` (a key of
+    :data:`SUBSETS`), in input order."""
+    names = [NAMES[i] for i in SUBSETS[network]]
+    return [position for position, name in enumerate(names) if name in GAP_INDICATORS]
 
 
 def network_input(values: np.ndarray, indices: np.ndarray) -> np.ndarray:

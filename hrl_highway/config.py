@@ -62,6 +62,7 @@ STAGE_RULES: dict[str, check.Rule] = {
     "select_max_offset": check.optional(check.number(0, strict_minimum=True), "by mean return alone"),
     "select_min_speed": check.optional(check.number(0, strict_minimum=True), "at any speed"),
     "select_max_over_limit": check.optional(check.number(0.0, 1.0), "however long over the limit"),
+    "gap_input_saturation": check.optional(check.number(0, strict_minimum=True), "gap inputs as they are"),
     "log_interval": check.integer(1),
     "env_config": check.optional(check.mapping("a mapping of the env's config keys"), "the env's defaults"),
     "eval_env_config": check.optional(check.mapping("a mapping of the env's config keys"), "env_config as it is"),
@@ -175,6 +176,9 @@ class StageConfig:
         is at least this [km/h] (a driving-in-lane network that stops keeps to the lane centre); ``None``: any
     :param select_max_over_limit: model selection prefers, as with ``select_max_offset``, evaluations that drove
         above the upper speed limit of the car's lane for at most this share of their steps [-]; ``None``: any
+    :param gap_input_saturation: the networks' gap inputs (``D_xy / 10`` m) enter as ``b tanh(x / b)`` with this
+        ``b`` (:class:`~hrl_highway.agents.saturated_inputs.SaturatedInputs`; a network pair learner only);
+        ``None``: as they are
     :param log_interval: learner iterations (updates) between two log dumps to TensorBoard
     :param env_config: config of the env
     :param hyperparams: learner constructor arguments
@@ -196,6 +200,7 @@ class StageConfig:
     select_max_offset: float | None = None
     select_min_speed: float | None = None
     select_max_over_limit: float | None = None
+    gap_input_saturation: float | None = None
     log_interval: int = 10
     env_config: dict[str, Any] = field(default_factory=dict)
     hyperparams: dict[str, Any] = field(default_factory=dict)
@@ -601,6 +606,9 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
         if section.get("select_max_offset") is not None and not hasattr(_env_class(env_id), "lane_index"):
             raise ValueError(f"{key_path}.select_max_offset: got {section['select_max_offset']!r}, allowed: null "
                              f"(only a stage driving in a lane measures its offset from the lane centre)")
+        if section.get("gap_input_saturation") is not None and learner not in ENTROPY_SCHEDULE_LEARNERS:
+            raise ValueError(f"{key_path}.gap_input_saturation: got {section['gap_input_saturation']!r}, allowed for "
+                             f"{learner}: null (only a network pair learner, maneuver_a2c, bounds its gap inputs)")
         env_config = _mapping_or_empty(section, "env_config")
         for key, fixed in entry.fixed_env_config(learner).items():
             if env_config.setdefault(key, fixed) != fixed:
@@ -623,7 +631,7 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
             eval_env_config=eval_env_config,
             **{k: section[k] for k in ("total_timesteps", "n_envs", "vec_env", "checkpoint_freq", "eval_episodes",
                                   "select_freq", "select_episodes", "select_max_offset", "select_min_speed",
-                                  "select_max_over_limit", "log_interval")
+                                  "select_max_over_limit", "gap_input_saturation", "log_interval")
                if k in section},
         )
     return PipelineConfig(profile=path.stem, source=_source(path), seed=data.get("seed", 0), stages=stages,

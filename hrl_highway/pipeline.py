@@ -58,6 +58,7 @@ from tqdm.auto import tqdm
 from hrl_highway.agents import ManeuverA2C, NumpyPolicy
 from hrl_highway.agents.maneuver_a2c import paper_policy_kwargs
 from hrl_highway.agents.policy_store import ManeuverNetworks, load_handover_policy, load_maneuver_policies
+from hrl_highway.agents.saturated_inputs import SaturatedInputs
 from hrl_highway.agents.schedules import LinearToZero
 from hrl_highway.agents.vec_env import make_maneuver_vec_env
 from hrl_highway.config import (
@@ -70,6 +71,7 @@ from hrl_highway.config import (
     load_config,
 )
 from hrl_highway.envs import registry
+from hrl_highway.envs.indicators import gap_input_positions
 from hrl_highway.episodes import masked_model_actor, policy_actor, run_episodes, summarize
 from hrl_highway.evaluation import terminal_width
 from hrl_highway.run_folder import (
@@ -434,6 +436,17 @@ def learner_kwargs(stage: StageConfig) -> dict[str, Any]:
     where the profile does not name ``policy_kwargs`` (``ManeuverA2C``'s own default; the masters' would be SB3's)."""
     hyperparams = _with_schedules(stage.hyperparams)
     hyperparams.setdefault("policy_kwargs", paper_policy_kwargs())
+    if stage.gap_input_saturation is not None:
+        for role, network in zip(registry.ROLES, stage.entry.networks, strict=True):
+            positions = gap_input_positions(network)
+            if positions:
+                own = hyperparams.setdefault(f"{role}_kwargs", {})
+                own["policy_kwargs"] = {
+                    **(own.get("policy_kwargs") or hyperparams["policy_kwargs"]),
+                    "features_extractor_class": SaturatedInputs,
+                    "features_extractor_kwargs": {"saturated_inputs": positions,
+                                                  "saturation": stage.gap_input_saturation},
+                }
     return hyperparams
 
 

@@ -330,3 +330,61 @@ def test_stacked_policies_answer_each_network_alone() -> None:
     assert StackedPolicies.incompatibility([lateral, other]) == "layer sizes differ"
     with pytest.raises(ValueError, match="cannot stack these networks: action spaces differ"):
         StackedPolicies([lateral, NumpyPolicy.from_model(make_model())])
+
+
+def make_saturated_model(obs_shape=(7,), saturated=(4,), saturation=4.0, seed=0) -> A2C:
+    """An A2C whose network bounds the inputs at ``saturated`` with the learners' ``SaturatedInputs``."""
+    from hrl_highway.agents.saturated_inputs import SaturatedInputs
+
+    env = SpacesEnv(spaces.Box(-np.inf, np.inf, obs_shape, np.float32), spaces.Discrete(9))
+    model = A2C("MlpPolicy", env, seed=seed, device="cpu", policy_kwargs=dict(
+        net_arch=dict(pi=[64, 64], vf=[32]), activation_fn=th.nn.ELU, features_extractor_class=SaturatedInputs,
+        features_extractor_kwargs=dict(saturated_inputs=list(saturated), saturation=saturation)))
+    gen = th.Generator().manual_seed(seed)
+    with th.no_grad():
+        for p in model.policy.parameters():
+            p.add_(0.3 * th.randn(p.shape, generator=gen))
+    return model
+
+
+def test_saturated_inputs_act_as_the_sb3_model_from_model_zip_and_npz(tmp_path) -> None:
+    """A network saved with ``SaturatedInputs`` bounds its own inputs in every form: SB3's ``predict``, the numpy
+    export from the model, from the zip and from the npz (format 2) choose the same actions; an input of 20 (a gap
+    of 200 m) acts as one of 4, unlike in the network without the bound."""
+    model = make_saturated_model()
+    obs = random_obs(400, (7,))
+    obs[:, 4] = np.abs(obs[:, 4]) * 7.0  # gaps of 0-60 (0-600 m)
+    expected, _ = model.predict(obs, deterministic=True)
+    model.save(tmp_path / "model.zip")
+    from_model, from_zip = NumpyPolicy.from_model(model), NumpyPolicy.from_zip(tmp_path / "model.zip")
+    from_model.save_npz(tmp_path / "policy.npz")
+    from_npz = NumpyPolicy.load_npz(tmp_path / "policy.npz")
+    for policy in (from_model, from_zip, from_npz):
+        assert policy.saturated_inputs.tolist() == [4] and policy.saturation == 4.0
+        np.testing.assert_array_equal(policy.predict(obs), expected)
+        np.testing.assert_array_equal([policy.predict(o) for o in obs[:20]], expected[:20])
+    assert int(np.load(tmp_path / "policy.npz")["format_version"]) == 2
+    with th.no_grad():
+        features = model.policy.extract_features(th.as_tensor(obs), model.policy.pi_features_extractor).numpy()
+    np.testing.assert_allclose(features[:, 4], 4.0 * np.tanh(obs[:, 4] / 4.0), rtol=1e-6)
+    np.testing.assert_array_equal(features[:, :4], obs[:, :4])
+    far, farther = obs[:1].copy(), obs[:1].copy()
+    far[0, 4], farther[0, 4] = 20.0, 40.0
+    np.testing.assert_allclose(from_npz.logits(far), from_npz.logits(farther), atol=1e-3)  # both nearly 4
+    plain = NumpyPolicy([w.T for w in from_npz._weights_t], from_npz._biases, "elu", nvec=[9], obs_shape=(7,),
+                        discrete=True)  # the same weights without the bound
+    assert not np.allclose(plain.logits(far), plain.logits(farther), atol=1e-3)  # unbounded, 20 and 40 differ
+
+
+def test_stacked_policies_bound_each_network_s_own_inputs() -> None:
+    from hrl_highway.agents.numpy_policy import StackedPolicies
+
+    lateral = NumpyPolicy.from_model(make_model(action_space=spaces.Discrete(9), obs_shape=(6,), seed=3))
+    longitudinal = NumpyPolicy.from_model(make_saturated_model(seed=4))
+    stacked = StackedPolicies([lateral, longitudinal])
+    obs_lat, obs_lon = random_obs(200, (6,), seed=5), random_obs(200, (7,), seed=6)
+    obs_lon[:, 4] = np.abs(obs_lon[:, 4]) * 7.0
+    actions = stacked.predict([obs_lat, obs_lon])
+    np.testing.assert_array_equal(actions[0], lateral.predict(obs_lat))
+    np.testing.assert_array_equal(actions[1], longitudinal.predict(obs_lon))
+    assert obs_lon[:, 4].max() > 20.0  # the caller's observations are not changed in place

@@ -22,7 +22,7 @@ from stable_baselines3.common.save_util import load_from_zip_file
 
 import hrl_highway
 import hrl_highway.envs  # noqa: F401
-from hrl_highway.agents import MaskableA2C
+from hrl_highway.agents import MaskableA2C, NumpyPolicy
 from hrl_highway.cli import main
 from hrl_highway.config import STAGES, load_config
 from hrl_highway.failures import FAILURES
@@ -496,3 +496,40 @@ def test_an_entropy_schedule_of_the_profile_reaches_the_maneuver_learner():
     assert model.longitudinal.ent_coef == pytest.approx(0.05) and model.longitudinal.ent_coef_schedule is schedule
     assert model.lateral.ent_coef_schedule is None
     model.env.close()
+
+
+def test_gap_input_saturation_is_trained_into_the_network_and_kept_by_its_exports(tmp_path):
+    """``gap_input_saturation: 4.0``: the acceleration network of driving in lane (whose input has a gap, D_LF)
+    learns with :class:`SaturatedInputs` on that input, the steering network (no gap) without it; the run folder's
+    numpy export bounds the same input, and the policy the evaluation loads acts as the SB3 network."""
+    from hrl_highway.agents.saturated_inputs import SaturatedInputs
+    from hrl_highway.envs.indicators import gap_input_positions
+    from hrl_highway.run_folder import load_stage_policy, recorded_env_config
+
+    run_dir = tmp_path / "runs"
+    assert main(["train", "lane_keeping_left", "--profile", "smoke", "--run-dir", str(run_dir), "--no-progress",
+                 "--set", "lane_keeping_left.gap_input_saturation=4.0"]) == 0
+    folder = run_dir / "lane_keeping_left"
+    longitudinal, lateral = A2C.load(folder / "longitudinal.zip"), A2C.load(folder / "lateral.zip")
+    extractor = longitudinal.policy.pi_features_extractor
+    assert isinstance(extractor, SaturatedInputs) and extractor.saturated_inputs == gap_input_positions("lk_left_ap")
+    assert extractor.saturation == 4.0 and type(lateral.policy.pi_features_extractor).__name__ == "FlattenExtractor"
+    assert yaml.safe_load((folder / "config.yaml").read_text())["stage"]["gap_input_saturation"] == 4.0
+    exported = NumpyPolicy.load_npz(folder / "longitudinal.npz")
+    assert exported.saturated_inputs.tolist() == [4] and exported.saturation == 4.0
+    policy = load_stage_policy(run_dir, "lane_keeping_left")
+    env = gym.make("hrl_highway/LaneKeeping-v0", config=recorded_env_config(run_dir, "lane_keeping_left"))
+    obs, _ = env.reset(seed=5)
+    for _ in range(40):
+        action = policy(obs)
+        assert action[1] == longitudinal.predict(obs["longitudinal"], deterministic=True)[0]
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+
+
+def test_gap_input_saturation_is_refused_for_a_learner_without_network_pairs(tmp_path):
+    profile = tmp_path / "bad.yaml"
+    profile.write_text(yaml.safe_dump({"base": "smoke", "stages": {"master": {"gap_input_saturation": 4.0}}}))
+    with pytest.raises(ValueError, match=r"master\.gap_input_saturation: got 4\.0, allowed for maskable_a2c: null"):
+        load_config(profile)
