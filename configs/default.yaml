@@ -14,6 +14,10 @@ stages:
     # (docs/decisions.md#d24)
     select_max_offset: 0.3
     select_min_speed: 100.0    # km/h, the lane's lower limit: a network that stops keeps to the centre too
+    select_max_over_limit: 0.01   # and that drove above 120 km/h for at most 1 % of their steps (docs/decisions.md#d27)
+    # beyond the paper: the AP-Net's gap input enters as 4 tanh(D / 40 m), not D / 10 m: unbounded, a leader 150-200 m
+    # ahead outweighed the car's own speed and the networks ran to 150 km/h behind it (docs/decisions.md#d27)
+    gap_input_saturation: 4.0
     # the lateral reward pays for the lane centre, not the paper's 1 anywhere in the lane (docs/decisions.md#d3)
     env_config: {centring: 0.5}
     hyperparams:
