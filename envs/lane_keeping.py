@@ -41,13 +41,12 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
             # [km/h] range of the random start speed; None: the lane's limits. Beyond the paper: in a driving task
             # a lane change hands the car over at the source lane's speed (up to 120 km/h into the right lane)
             "start_speed": None,
-            # [cars/km/lane] range of each episode's random traffic density; None: traffic_density. Beyond the
-            # paper: at the profile's density a leader is nearly always within sensing range, and networks trained
-            # only there never learn the lane's speed limit on a free road (docs/decisions.md#d27)
+            # [cars/km/lane] range of each episode's random traffic density; None: traffic_density (beyond the
+            # paper; tried against the networks' overshoot of the speed limit, not in the profile: docs/decisions.md#d27)
             "traffic_density_range": None,
             # [s] beyond the paper: the longitudinal reward judges the speed reached after this long at a positive
-            # acceleration (0: the current speed, the paper's), so that the increments that overshoot the upper
-            # limit are paid for when they are chosen, not seconds later (docs/decisions.md#d27)
+            # acceleration (0: the current speed, the paper's); tried against the overshoot of the upper limit, not in
+            # the profile (docs/decisions.md#d27)
             "speed_lookahead": 0.0,
         })
         return config
