@@ -58,7 +58,8 @@ PROTOCOLS: dict[str, dict[str, Any]] = {
 #: columns of ``tasks.csv``, one row per driving task
 TASK_COLUMNS = (
     "policy", "mask", "protocol", "task", "seed", "noise_scale", "reached_destination", "collision", "outcome",
-    "failure", "driving_time_s", "mean_speed_kmh", "over_speed_limit_share", "total_reward", "lane_changes",
+    "failure", "driving_time_s", "mean_speed_kmh", "over_speed_limit_share", "max_over_speed_limit_kmh",
+    "total_reward", "lane_changes",
     "high_speed_lane_share", "overtook", "steps",
     "decisions", "lane_change_attempts", "lane_change_timeouts", "lane_change_failures", "discourteous_lane_changes",
     *COURTESY_KEYS, "start_lane", "destination_lane", "destination_distance_m",
@@ -70,7 +71,7 @@ HANDOVER_STEPS: int = LaneChangeEnv.default_config()["handover_steps"]
 MANEUVER_COLUMNS = (
     "stage", "episode", "seed", "noise_scale", "steps", "collision", "lane_departure", "clean", "success",
     "courteous_success", "failure", *COURTESY_KEYS, "lane_change_duration_s", "mean_speed_kmh",
-    "over_speed_limit_share", "mean_abs_offset_m", "return",
+    "over_speed_limit_share", "max_over_speed_limit_kmh", "mean_abs_offset_m", "return",
 )
 #: indicators (noise-free) kept per 40 Hz step in ``traces.csv``: the ego car and its four neighbours
 TRACE_INDICATORS = ("delta", "V", "A", "D_M", "D_LF", "V_LF", "D_LB", "V_LB", "D_RF", "V_RF", "D_RB", "V_RB", "D_D")
@@ -190,6 +191,11 @@ def over_speed_limit(sim) -> bool:
     return sim.vehicle.u / KMH > sim.lane_limits_kmh[sim.current_lane()][1]
 
 
+def speed_over_limit(sim) -> float:
+    """By how much [km/h] the ego car of ``sim`` drives faster than the upper speed limit of its lane (0 within it)."""
+    return max(0.0, sim.vehicle.u / KMH - sim.lane_limits_kmh[sim.current_lane()][1])
+
+
 # ---------------------------------------------------------------------- one driving task, one maneuver episode
 @dataclass
 class TaskSetting:
@@ -222,6 +228,7 @@ class _Tracer:
         self.lanes: list[int] = []
         self.speeds: list[float] = []
         self.over_limit = 0  # steps over the speed limit of the car's lane
+        self.max_over_limit = 0.0  # [km/h] the most it drove above that limit
         self.rewards: list[float] = []
         self.rows: list[dict[str, Any]] = []
         self.maneuver = ""  # the stage that drove the last step
@@ -232,6 +239,7 @@ class _Tracer:
         self.lanes.append(lane)
         self.speeds.append(sim.vehicle.u * 3.6)
         self.over_limit += over_speed_limit(sim)
+        self.max_over_limit = max(self.max_over_limit, speed_over_limit(sim))
         self.rewards.append(float(reward))
         if self.keep:
             indicators = sim.indicators()
@@ -299,6 +307,7 @@ def drive_task(env: gym.Env, actor: Actor, setting: TaskSetting) -> tuple[dict, 
         "driving_time_s": sim.steps / frequency,
         "mean_speed_kmh": float(np.mean(tracer.speeds)),
         "over_speed_limit_share": tracer.over_limit / len(tracer.speeds),
+        "max_over_speed_limit_kmh": tracer.max_over_limit,
         "total_reward": float(np.sum(tracer.rewards)),
         "lane_changes": int(np.count_nonzero(np.diff(np.concatenate([[start_lane], lanes])))),
         "high_speed_lane_share": float(np.mean(lanes == LEFT)),
@@ -338,7 +347,7 @@ def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, epi
     """
     obs, _ = env.reset(seed=seed)
     sim = env.unwrapped
-    total, speeds, offsets, steps, completed_at, over = 0.0, [], [], 0, None, 0
+    total, speeds, offsets, steps, completed_at, over, most = 0.0, [], [], 0, None, 0, 0.0
     keeping = getattr(sim, "lane_index", None)  # driving in lane: the lane whose centre it should keep
     while True:
         obs, reward, terminated, truncated, info = env.step(policy(obs))
@@ -346,6 +355,7 @@ def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, epi
         steps += 1
         speeds.append(float(info["speed"]) * 3.6)
         over += over_speed_limit(sim)
+        most = max(most, speed_over_limit(sim))
         if keeping is not None:
             offsets.append(abs(sim.vehicle.y - sim.road.lane_center(keeping)))
         if completed_at is None and info.get("completed"):
@@ -365,6 +375,7 @@ def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, epi
         **{k: info[k] if lane_change else "" for k in COURTESY_KEYS},
         "lane_change_duration_s": "" if completed_at is None else completed_at / frequency,
         "mean_speed_kmh": float(np.mean(speeds)), "over_speed_limit_share": over / steps,
+        "max_over_speed_limit_kmh": most,
         "mean_abs_offset_m": float(np.mean(offsets)) if offsets else "",
         "return": total,
     }

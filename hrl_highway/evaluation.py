@@ -217,6 +217,10 @@ def _mean(values: Sequence[float]) -> float:
     return float(np.mean(values)) if len(values) else float("nan")
 
 
+def _most(values: Sequence[float]) -> float:
+    return float(np.max(np.asarray(values, dtype=float))) if len(values) else float("nan")
+
+
 def summarize_tasks(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per policy and protocol: tasks, rates and means (driving time over the tasks that reached the destination)."""
     groups: dict[tuple[str, str, str], list[dict]] = {}
@@ -237,6 +241,8 @@ def summarize_tasks(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "mean_speed_kmh": _mean([r["mean_speed_kmh"] for r in group]),
             "over_speed_limit_share": _mean([r["over_speed_limit_share"] for r in group
                                              if r.get("over_speed_limit_share", "") != ""]),  # "": rows of before
+            "max_over_speed_limit_kmh": _most([r["max_over_speed_limit_kmh"] for r in group
+                                               if r.get("max_over_speed_limit_kmh", "") != ""]),
             "total_reward": _mean([r["total_reward"] for r in group]),
             "lane_changes": _mean([r["lane_changes"] for r in group]),
             "high_speed_lane_share": _mean([r["high_speed_lane_share"] for r in group]),
@@ -296,6 +302,8 @@ def summarize_maneuvers(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "mean_speed_kmh": _mean([r["mean_speed_kmh"] for r in group]),
             "over_speed_limit_share": _mean([r["over_speed_limit_share"] for r in group
                                              if r.get("over_speed_limit_share", "") != ""]),  # "": rows of before
+            "max_over_speed_limit_kmh": _most([r["max_over_speed_limit_kmh"] for r in group
+                                               if r.get("max_over_speed_limit_kmh", "") != ""]),
             "mean_abs_offset_m": _mean([r["mean_abs_offset_m"] for r in group if r.get("mean_abs_offset_m", "") != ""]),
             "courteous_success_rate": _mean([r["courteous_success"] for r in group if r["courteous_success"] != ""])
             if successes else float("nan"),
@@ -407,12 +415,12 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
 
 
 TASK_TABLE = ("policy", "mask", "protocol", "tasks", "reached_rate", "collision_rate", "driving_time_s_reached",
-              "mean_speed_kmh", "over_speed_limit_share", "total_reward", "lane_changes", "high_speed_lane_share", "overtook_rate",
+              "mean_speed_kmh", "over_speed_limit_share", "max_over_speed_limit_kmh", "total_reward", "lane_changes", "high_speed_lane_share", "overtook_rate",
               "lane_change_attempts",
               "lane_change_success_rate", "lane_change_failure_rate", "courteous_lane_change_rate")
 MANEUVER_TABLE = ("stage", "episodes", "steps", "clean_rate", "collision_rate", "lane_departure_rate",
                   "success_rate", "courteous_success_rate", "lane_change_duration_s", "mean_speed_kmh",
-                  "over_speed_limit_share", "mean_abs_offset_m")
+                  "over_speed_limit_share", "max_over_speed_limit_kmh", "mean_abs_offset_m")
 #: the failure tables: the group's columns, then one count per class of :data:`~hrl_highway.failures.FAILURES`
 TASK_FAILURE_TABLE = ("policy", "mask", "protocol", "tasks", *FAILURES)
 MANEUVER_FAILURE_TABLE = ("stage", "episodes", *FAILURES)

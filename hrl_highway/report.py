@@ -66,6 +66,11 @@ def _code(text: str) -> str:
     return "```\n" + text + "\n```"
 
 
+def _kmh(excess: float) -> str:
+    """The most a policy drove over the limit, ``+N km/h`` ("n/a" for evaluations from before the column)."""
+    return "n/a" if excess != excess else f"+{excess:.0f} km/h"
+
+
 def _noise_at(rows: list[dict[str, Any]], network: str, m: float) -> dict[str, Any] | None:
     return next((r for r in rows if r["network"] == network and float(r["noise_scale"]) == m), None)
 
@@ -183,7 +188,9 @@ def headline(evaluation: dict[str, Any]) -> dict[str, str]:
             row[f"H-RL {protocol}: reached / collisions"] = f"{_pct(h['reached_rate'])} / {_pct(h['collision_rate'])}"
             row[f"H-RL {protocol}: fast lane / as in the paper"] = (
                 f"{_pct(h['high_speed_lane_share'])} / {_pct(h.get('overtook_rate', float('nan')))}")
-            row[f"H-RL {protocol}: time over the speed limit"] = _pct(h.get("over_speed_limit_share", float("nan")), 1)
+            row[f"H-RL {protocol}: time over the speed limit / at most"] = (
+                f"{_pct(h.get('over_speed_limit_share', float('nan')), 1)} / "
+                f"{_kmh(h.get('max_over_speed_limit_kmh', float('nan')))}")
         if f:
             row[f"flat {protocol}: reached / collisions"] = f"{_pct(f['reached_rate'])} / {_pct(f['collision_rate'])}"
         pair = evaluation.get("hrl_vs_flat", {}).get(protocol)
@@ -193,12 +200,15 @@ def headline(evaluation: dict[str, Any]) -> dict[str, str]:
                                                         else ""))
     for m in evaluation.get("maneuvers", []):
         if registry.STAGES[m["stage"]].keeps_lane:
-            row[f"{m['stage']}: clean / offset / over the limit"] = (
+            row[f"{m['stage']}: clean / offset / over the limit / at most"] = (
                 f"{_pct(m['clean_rate'])} / {m['mean_abs_offset_m']:.2f} m / "
-                f"{_pct(m.get('over_speed_limit_share', float('nan')), 1)}")
+                f"{_pct(m.get('over_speed_limit_share', float('nan')), 1)} / "
+                f"{_kmh(m.get('max_over_speed_limit_kmh', float('nan')))}")
         else:
-            row[f"{m['stage']}: success / courteous"] = (f"{_pct(m['success_rate'])} / "
-                                                         f"{_pct(m['courteous_success_rate'])}")
+            row[f"{m['stage']}: success / courteous / over the limit / at most"] = (
+                f"{_pct(m['success_rate'])} / {_pct(m['courteous_success_rate'])} / "
+                f"{_pct(m.get('over_speed_limit_share', float('nan')), 1)} / "
+                f"{_kmh(m.get('max_over_speed_limit_kmh', float('nan')))}")
     return row
 
 

@@ -26,6 +26,7 @@ def test_task_figures_against_a_hand_computed_drive():
     speeds = [float(t["V"]) for t in trace]
     assert row["mean_speed_kmh"] == pytest.approx(np.mean(speeds), rel=1e-6)
     assert row["over_speed_limit_share"] == pytest.approx(np.mean([v > 100.0 for v in speeds]))  # right lane: 100
+    assert row["max_over_speed_limit_kmh"] == pytest.approx(max(0.0, max(speeds) - 100.0), abs=1e-6)
     assert {t["lane"] for t in trace} == {"right"} and {t["maneuver"] for t in trace} == {"lane_keeping_right"}
 
 
@@ -89,6 +90,8 @@ def test_time_over_the_speed_limit_of_the_lane(start_kmh, share):
                                                         "duration": 20, "traffic_density": 0.0})
     row = maneuver_episode(env, lambda obs: np.zeros(2, dtype=np.float32), "lane_keeping_left", 0, 0, 0.0)
     assert row["steps"] == 20 and row["over_speed_limit_share"] == share
+    # the most over the limit: after the first step, still about 10 km/h above 120 from 130; nothing from 110
+    assert row["max_over_speed_limit_kmh"] == (pytest.approx(10.0, abs=0.1) if share else 0.0)
     record = run_episodes("hrl_highway/LaneKeeping-v0", {"lane": "right", "start_speed": [110.0, 110.0],
                                                          "duration": 20, "traffic_density": 0.0},
                           lambda obs, env: np.zeros(2, dtype=np.float32), 1)[0]

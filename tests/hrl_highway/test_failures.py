@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from hrl_highway.evaluation import summarize_maneuvers, summarize_tasks
@@ -66,3 +67,14 @@ def test_summaries_count_failures_per_class_and_the_courteous_changes():
     summary = summarize_maneuvers(episodes)[0]
     assert summary["success_rate"] == pytest.approx(2 / 3) and summary["courteous_success_rate"] == pytest.approx(1 / 3)
     assert failure_counts(episodes)["side_lane_change"] == 1 == summary["failures"]["side_lane_change"]
+
+
+def test_summaries_keep_the_most_over_the_speed_limit_and_read_rows_without_it():
+    """``max_over_speed_limit_kmh``: the worst episode's, from CSV strings too; rows of older evaluations (without
+    the column, or empty) give no figure."""
+    episode = {"stage": "lane_keeping_left", "steps": 10, "collision": False, "lane_departure": False, "clean": True,
+               "success": "", "courteous_success": "", "failure": "", "lane_change_duration_s": "",
+               "mean_speed_kmh": 110.0, "mean_abs_offset_m": 0.1}
+    rows = [{**episode, "max_over_speed_limit_kmh": value} for value in (0.0, "7.5", 2.0, "")]
+    assert summarize_maneuvers(rows)[0]["max_over_speed_limit_kmh"] == 7.5
+    assert np.isnan(summarize_maneuvers([episode])[0]["max_over_speed_limit_kmh"])

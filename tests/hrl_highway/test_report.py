@@ -130,7 +130,7 @@ def test_report_tables_the_headline_figures_of_every_training_seed(smoke_run, tm
     expected = f"{100 * hrl['reached_rate']:.0f} % / {100 * hrl['collision_rate']:.0f} %"
     assert cells[2] == expected
     assert cells[1] == cells[2]  # the same networks on the same evaluation seeds
-    assert any(line.startswith("| lane_change_left: success / courteous |") for line in text.splitlines())
+    assert any(line.startswith("| lane_change_left: success / courteous / over the limit / at most |") for line in text.splitlines())
 
 
 def test_a_run_folders_seed_is_its_masters_or_else_that_of_a_stage_it_holds(tmp_path):
