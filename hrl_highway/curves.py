@@ -98,7 +98,7 @@ DEFAULT_EPOCHS = 4.0
 POINTS_PER_EPOCH = 50
 #: Settings of a run that must match for a finished run to be reused
 RUN_KEYS: tuple[str, ...] = ("stage", "n_envs", "seed", "profile", "env_id", "env_config", "hyperparams", "vec_env",
-                             "updates", "updates_per_epoch", "log_interval", "handover")
+                             "updates", "updates_per_epoch", "log_interval", "handover", "gap_input_saturation")
 #: Updates per second of a run, (stage kind, n_envs) -> speed, for :func:`estimated_seconds`. Measured on the
 #: 2-core development machine with a ``make train-all`` running beside it: the first 300 or 2000 updates of a run
 #: of the default profile, ``ManeuverA2C(...).learn(updates * n_envs * 10, log_interval=50)``, 32 envs on the
@@ -205,7 +205,8 @@ def _settings(config: StageConfig, n_envs: int, seed: int, profile: str, epochs:
     layout = vec_env or (config.vec_env if n_envs > 1 else "dummy")
     return {
         "stage": stage, "n_envs": n_envs, "seed": seed, "profile": profile, "env_id": config.env_id,
-        "env_config": full_env_config, "hyperparams": config.hyperparams, "vec_env": layout,
+        "env_config": full_env_config, "hyperparams": config.hyperparams, "gap_input_saturation":
+        config.gap_input_saturation, "vec_env": layout,
         "n_steps": int(config.hyperparams.get("n_steps", 10)), "epochs": epochs, "updates": updates,
         "updates_per_epoch": updates_per_epoch, "log_interval": max(1, round(updates_per_epoch / POINTS_PER_EPOCH)),
         "handover": handover,

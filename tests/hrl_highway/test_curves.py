@@ -237,3 +237,21 @@ def test_cli_trains_what_is_missing_then_plots_and_prints_the_table(tmp_path, ca
     assert (tmp_path / "again.png").is_file()
     with pytest.raises(SystemExit):
         main(["curves", "--stages", "master"])
+
+
+def test_a_run_records_its_gap_input_saturation_so_a_run_made_without_it_is_not_reused(tmp_path):
+    """The default profile's left driving in lane bounds its gap input (D27): a finished run of it recorded before
+    (no ``gap_input_saturation`` in ``run.json``) is another network and is refused, naming the key."""
+    from hrl_highway.config import load_config
+
+    pipeline = load_config("default")
+    run = curves._settings(pipeline.stages["lane_keeping_left"], 1, 0, "default", 0.01, 1000, None, None, None)
+    assert run["gap_input_saturation"] == 4.0
+    right = curves._settings(pipeline.stages["lane_keeping_right"], 1, 0, "default", 0.01, 1000, None, None, None)
+    assert right["gap_input_saturation"] is None
+    folder = curves.run_folder(tmp_path, "lane_keeping_left", 1, 0)
+    folder.mkdir(parents=True)
+    (folder / curves.RUN_FILE).write_text(json.dumps({k: v for k, v in run.items() if k != "gap_input_saturation"}))
+    (folder / DONE).write_text("{}")
+    with pytest.raises(ValueError, match=r"made with other settings \(gap_input_saturation differ\)"):
+        run_curves(tmp_path, stages=("lane_keeping_left",), seeds=[0], settings=(1,), epochs=0.01, updates_per_epoch=1000)
