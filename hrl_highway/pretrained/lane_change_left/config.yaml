@@ -14,6 +14,9 @@ stage:
   select_freq: 150000
   select_episodes: 50
   select_max_offset: null
+  select_min_speed: null
+  select_max_over_limit: null
+  gap_input_saturation: null
   log_interval: 10
   env_config:
     noise_scale: 1.0

@@ -14,6 +14,9 @@ stage:
   select_freq: 150000
   select_episodes: 5
   select_max_offset: 0.3
+  select_min_speed: 100.0
+  select_max_over_limit: 0.01
+  gap_input_saturation: 4.0
   log_interval: 10
   env_config:
     noise_scale: 1.0

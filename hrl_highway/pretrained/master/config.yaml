@@ -1,9 +1,7 @@
 profile: default
 source: configs/default.yaml
 seed: 0
-overrides:
-- master.env_config.lane_keeping_duration=10
-- master.env_config.destination_approach=550.0
+overrides: []
 stage:
   name: master
   env_id: hrl_highway/ManeuverSelection-v0
@@ -17,14 +15,16 @@ stage:
   select_episodes: 20
   select_max_offset: null
   select_min_speed: null
+  select_max_over_limit: null
+  gap_input_saturation: null
   log_interval: 10
   env_config:
     mask: safe
+    lane_keeping_duration: 10
     lane_reward_interval: 5
     destination_approach: 550.0
     approach_ego_braking: 4.0
     reward_scale: 0.01
-    lane_keeping_duration: 10
   hyperparams:
     learning_rate: 0.0003
     n_steps: 64
