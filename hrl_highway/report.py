@@ -288,16 +288,16 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     curves_summary = None
     curves_note = f"No training curves yet: `make curves` (`hrl-highway curves --out {curves_dir}`) trains them."
     if curves_dir.is_dir():
-        runs = load_curves(curves_dir)
-        if runs:
-            plot_curves(runs, out / "curves.png")
+        curve_runs = load_curves(curves_dir)
+        if curve_runs:
+            plot_curves(curve_runs, out / "curves.png")
             images.insert(0, ("curves.png", "training curves, 32 learners vs 1"))
-            curves_summary = final_table(runs)
-            seeds = sorted({run.seed for run in runs})
-            epochs = sorted({run.info.get("epochs") for run in runs})
+            curves_summary = final_table(curve_runs)
+            seeds = sorted({run.seed for run in curve_runs})
+            epochs = sorted({run.info.get("epochs") for run in curve_runs})
             cwd = f"{Path.cwd().resolve()}/"  # runs recorded before their paths were made relative
-            handovers = sorted({run.info["handover"].replace(cwd, "") for run in runs if run.info.get("handover")})
-            curves_note = (f"{len(runs)} finished runs in `{display_path(curves_dir)}`: seeds {seeds}, epochs {epochs} of 1000 "
+            handovers = sorted({run.info["handover"].replace(cwd, "") for run in curve_runs if run.info.get("handover")})
+            curves_note = (f"{len(curve_runs)} finished runs in `{display_path(curves_dir)}`: seeds {seeds}, epochs {epochs} of 1000 "
                            f"updates (32 learners: 320k env steps per epoch, 1 learner: 10k); lane changes hand "
                            f"over to {'; '.join(handovers) or '-'}. Command: `hrl-highway curves --out {display_path(curves_dir)} "
                            f"--seeds {len(seeds)} --epochs {epochs[-1]:g}` (the default, 3 seeds x 4 epochs, "

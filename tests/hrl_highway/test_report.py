@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -117,10 +118,11 @@ def test_report_tables_the_headline_figures_of_every_training_seed(smoke_run, tm
     config = yaml.safe_load((other / "master" / "config.yaml").read_text())
     (other / "master" / "config.yaml").write_text(yaml.safe_dump({**config, "seed": 1}))
     out = tmp_path / "report"
-    path = build_report(smoke_run, out, curves_dir=out / "no-curves", tasks=2, maneuver_episodes=1,
+    curves = Path(__file__).parent / "data" / "curves_before_pipeline"  # finished curve runs beside the seeds
+    path = build_report(smoke_run, out, curves_dir=curves, tasks=2, maneuver_episodes=1,
                         noise_episodes=1, workers=1, seed_runs=(other,))
     text = path.read_text()
-    assert "## Training seeds" in text
+    assert "## Training seeds" in text and "No training curves yet" not in text and (out / "curves.png").is_file()
     header = next(line for line in text.splitlines() if line.startswith("| figure |"))
     assert "seed 0" in header and "seed 1 (`" in header and "runs_seed1" in header
     seed1 = json.loads((out / "data" / "runs_seed1" / "evaluation.json").read_text())
