@@ -69,6 +69,9 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
                 # beyond the paper: the episode starts only where the master's safety mask would allow this change
                 # (lane_change_safety.gap_acceptable on the target lane); traffic is redrawn until it does
                 "start_in_acceptable_gap": False,
+                # beyond the paper: the ego car starts up to this far left or right of its lane's centre (uniform), as a
+                # driving-in-lane policy hands it over in a task; 0: on the centre line
+                "start_offset": 0.0,  # [m]
             }
         )
         return config
@@ -80,6 +83,7 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         rules["handover_steps"] = check.integer(1)
         rules["courteous_success"] = check.boolean()
         rules["start_in_acceptable_gap"] = check.boolean()
+        rules["start_offset"] = check.number(0.0, 1.0)
         return rules
 
     @property
@@ -105,6 +109,12 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
             super()._reset()
             draws += 1
         self.start_draws = draws
+        offset = self.config["start_offset"]
+        if offset > 0.0:  # drawn only then, so that the scenes without it stay those of before
+            ego = self.vehicle
+            ego.y += float(self.np_random.uniform(-offset, offset))
+            ego._sync()
+            self.refresh()
         policy = self.config["handover_policy"]
         self.handover_policy = policy if policy is not None else LaneKeepingController(
             LANE_NAMES[self.TARGET_LANE], lane_width=self.config["lane_width"])

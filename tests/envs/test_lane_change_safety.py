@@ -187,3 +187,25 @@ def test_a_lane_change_started_in_an_acceptable_gap_starts_where_the_safety_mask
     assert redrawn > 0  # dense traffic: some first draws were redrawn
     with pytest.raises(ValueError, match="start_in_acceptable_gap"):
         gym.make(env_id, config={"start_in_acceptable_gap": "yes"})
+
+
+@pytest.mark.parametrize("env_id", ["hrl_highway/LaneChangeLeft-v0", "hrl_highway/LaneChangeRight-v0"])
+def test_a_lane_change_started_off_centre_starts_within_the_offset_in_the_same_traffic(env_id):
+    shifted = gym.make(env_id, config={"start_offset": 0.5})
+    plain = gym.make(env_id)
+    offsets = []
+    for seed in range(20):
+        shifted.reset(seed=seed)
+        plain.reset(seed=seed)
+        world, reference = shifted.unwrapped, plain.unwrapped
+        offset = world.vehicle.y - world.road.lane_center(world.SOURCE_LANE)
+        offsets.append(offset)
+        assert abs(offset) <= 0.5
+        assert world.traffic.x.tolist() == reference.traffic.x.tolist()  # drawn after the traffic
+        # the indicators see the shifted car: its distance to the left edge line moved by the offset
+        assert world.indicators()["D_L"] - reference.indicators()["D_L"] == pytest.approx(offset)
+    assert min(offsets) < -0.1 and max(offsets) > 0.1  # both sides drawn
+    with pytest.raises(ValueError, match="start_offset"):
+        gym.make(env_id, config={"start_offset": -0.1})
+    with pytest.raises(ValueError, match="start_offset"):
+        gym.make(env_id, config={"start_offset": 1.5})
