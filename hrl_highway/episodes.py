@@ -71,7 +71,8 @@ HANDOVER_STEPS: int = LaneChangeEnv.default_config()["handover_steps"]
 MANEUVER_COLUMNS = (
     "stage", "episode", "seed", "noise_scale", "steps", "collision", "lane_departure", "clean", "success",
     "courteous_success", "failure", *COURTESY_KEYS, "lane_change_duration_s", "mean_speed_kmh",
-    "over_speed_limit_share", "max_over_speed_limit_kmh", "mean_abs_offset_m", "return",
+    "over_speed_limit_share", "max_over_speed_limit_kmh", "max_speed_up_over_limit_kmh", "mean_abs_offset_m",
+    "return",
 )
 #: indicators (noise-free) kept per 40 Hz step in ``traces.csv``: the ego car and its four neighbours
 TRACE_INDICATORS = ("delta", "V", "A", "D_M", "D_LF", "V_LF", "D_LB", "V_LB", "D_RF", "V_RF", "D_RB", "V_RB", "D_D")
@@ -191,9 +192,15 @@ def over_speed_limit(sim) -> bool:
     return sim.vehicle.u / KMH > sim.lane_limits_kmh[sim.current_lane()][1]
 
 
-def speed_over_limit(sim) -> float:
-    """By how much [km/h] the ego car of ``sim`` drives faster than the upper speed limit of its lane (0 within it)."""
-    return max(0.0, sim.vehicle.u / KMH - sim.lane_limits_kmh[sim.current_lane()][1])
+def speed_over_limit(sim, start_kmh: float = 0.0) -> float:
+    """By how much [km/h] the ego car of ``sim`` drives faster than the upper speed limit of its lane (0 within it).
+
+    :param start_kmh: with the car's speed at the episode's start, by how much it drives faster than both that
+        limit and its start: the excess of its own making. A car that starts above the limit (the right lane's
+        scenario starts at up to 120 km/h, as a right lane change hands it over) is not over it by its own doing
+        until it speeds up (docs/decisions.md#d27).
+    """
+    return max(0.0, sim.vehicle.u / KMH - max(sim.lane_limits_kmh[sim.current_lane()][1], start_kmh))
 
 
 # ---------------------------------------------------------------------- one driving task, one maneuver episode
@@ -347,7 +354,8 @@ def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, epi
     """
     obs, _ = env.reset(seed=seed)
     sim = env.unwrapped
-    total, speeds, offsets, steps, completed_at, over, most = 0.0, [], [], 0, None, 0, 0.0
+    total, speeds, offsets, steps, completed_at, over, most, sped_up = 0.0, [], [], 0, None, 0, 0.0, 0.0
+    start_kmh = sim.vehicle.u / KMH
     keeping = getattr(sim, "lane_index", None)  # driving in lane: the lane whose centre it should keep
     while True:
         obs, reward, terminated, truncated, info = env.step(policy(obs))
@@ -356,6 +364,7 @@ def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, epi
         speeds.append(float(info["speed"]) * 3.6)
         over += over_speed_limit(sim)
         most = max(most, speed_over_limit(sim))
+        sped_up = max(sped_up, speed_over_limit(sim, start_kmh))
         if keeping is not None:
             offsets.append(abs(sim.vehicle.y - sim.road.lane_center(keeping)))
         if completed_at is None and info.get("completed"):
@@ -375,7 +384,7 @@ def maneuver_episode(env: gym.Env, policy: Callable[[Any], Any], stage: str, epi
         **{k: info[k] if lane_change else "" for k in COURTESY_KEYS},
         "lane_change_duration_s": "" if completed_at is None else completed_at / frequency,
         "mean_speed_kmh": float(np.mean(speeds)), "over_speed_limit_share": over / steps,
-        "max_over_speed_limit_kmh": most,
+        "max_over_speed_limit_kmh": most, "max_speed_up_over_limit_kmh": sped_up,
         "mean_abs_offset_m": float(np.mean(offsets)) if offsets else "",
         "return": total,
     }

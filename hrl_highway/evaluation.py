@@ -304,6 +304,8 @@ def summarize_maneuvers(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                                              if r.get("over_speed_limit_share", "") != ""]),  # "": rows of before
             "max_over_speed_limit_kmh": _most([r["max_over_speed_limit_kmh"] for r in group
                                                if r.get("max_over_speed_limit_kmh", "") != ""]),
+            "max_speed_up_over_limit_kmh": _most([r["max_speed_up_over_limit_kmh"] for r in group
+                                                  if r.get("max_speed_up_over_limit_kmh", "") != ""]),
             "mean_abs_offset_m": _mean([r["mean_abs_offset_m"] for r in group if r.get("mean_abs_offset_m", "") != ""]),
             "courteous_success_rate": _mean([r["courteous_success"] for r in group if r["courteous_success"] != ""])
             if successes else float("nan"),
@@ -420,7 +422,8 @@ TASK_TABLE = ("policy", "mask", "protocol", "tasks", "reached_rate", "collision_
               "lane_change_success_rate", "lane_change_failure_rate", "courteous_lane_change_rate")
 MANEUVER_TABLE = ("stage", "episodes", "steps", "clean_rate", "collision_rate", "lane_departure_rate",
                   "success_rate", "courteous_success_rate", "lane_change_duration_s", "mean_speed_kmh",
-                  "over_speed_limit_share", "max_over_speed_limit_kmh", "mean_abs_offset_m")
+                  "over_speed_limit_share", "max_over_speed_limit_kmh", "max_speed_up_over_limit_kmh",
+                  "mean_abs_offset_m")
 #: the failure tables: the group's columns, then one count per class of :data:`~hrl_highway.failures.FAILURES`
 TASK_FAILURE_TABLE = ("policy", "mask", "protocol", "tasks", *FAILURES)
 MANEUVER_FAILURE_TABLE = ("stage", "episodes", *FAILURES)

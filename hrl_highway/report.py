@@ -200,10 +200,12 @@ def headline(evaluation: dict[str, Any]) -> dict[str, str]:
                                                         else ""))
     for m in evaluation.get("maneuvers", []):
         if registry.STAGES[m["stage"]].keeps_lane:
-            row[f"{m['stage']}: clean / offset / over the limit / at most"] = (
+            # "sped up": over both the limit and the start speed (the right lane starts at up to 120 km/h)
+            row[f"{m['stage']}: clean / offset / over the limit / at most / sped up over it"] = (
                 f"{_pct(m['clean_rate'])} / {m['mean_abs_offset_m']:.2f} m / "
                 f"{_pct(m.get('over_speed_limit_share', float('nan')), 1)} / "
-                f"{_kmh(m.get('max_over_speed_limit_kmh', float('nan')))}")
+                f"{_kmh(m.get('max_over_speed_limit_kmh', float('nan')))} / "
+                f"{_kmh(m.get('max_speed_up_over_limit_kmh', float('nan')))}")
         else:
             row[f"{m['stage']}: success / courteous / over the limit / at most"] = (
                 f"{_pct(m['success_rate'])} / {_pct(m['courteous_success_rate'])} / "

@@ -96,3 +96,17 @@ def test_time_over_the_speed_limit_of_the_lane(start_kmh, share):
                                                          "duration": 20, "traffic_density": 0.0},
                           lambda obs, env: np.zeros(2, dtype=np.float32), 1)[0]
     assert record["over_speed_limit_share"] == 1.0 and summarize([record])["over_speed_limit_share"] == 1.0
+
+
+@pytest.mark.parametrize(("start_kmh", "acceleration", "over", "sped_up"),
+                         [(130.0, 4, 10.0, 0.0), (130.0, 8, 29.7, 19.7), (110.0, 8, 9.7, 9.7), (110.0, 4, 0.0, 0.0)])
+def test_speeding_up_over_the_limit_is_measured_from_the_start_speed_when_that_is_above_it(
+        start_kmh, acceleration, over, sped_up):
+    """``max_speed_up_over_limit_kmh``: the excess over both the lane's limit (left: 120 km/h) and the start speed.
+    Holding 130 km/h is 10 over the limit but none of the car's own doing; raising the acceleration increment every
+    step for 2 s (index 8) adds about 19.7 km/h, over the limit from 110 and over the start from 130."""
+    env = gym.make("hrl_highway/LaneKeeping-v0", config={"lane": "left", "start_speed": [start_kmh, start_kmh],
+                                                        "duration": 80, "traffic_density": 0.0})
+    row = maneuver_episode(env, lambda obs: np.array([4, acceleration]), "lane_keeping_left", 0, 0, 0.0)
+    assert row["max_over_speed_limit_kmh"] == pytest.approx(over, abs=0.05)
+    assert row["max_speed_up_over_limit_kmh"] == pytest.approx(sped_up, abs=0.05)

@@ -78,3 +78,6 @@ def test_summaries_keep_the_most_over_the_speed_limit_and_read_rows_without_it()
     rows = [{**episode, "max_over_speed_limit_kmh": value} for value in (0.0, "7.5", 2.0, "")]
     assert summarize_maneuvers(rows)[0]["max_over_speed_limit_kmh"] == 7.5
     assert np.isnan(summarize_maneuvers([episode])[0]["max_over_speed_limit_kmh"])
+    rows = [{**episode, "max_speed_up_over_limit_kmh": value} for value in (0.0, "3.5", 1.0, "")]
+    assert summarize_maneuvers(rows)[0]["max_speed_up_over_limit_kmh"] == 3.5
+    assert np.isnan(summarize_maneuvers([episode])[0]["max_speed_up_over_limit_kmh"])
