@@ -52,6 +52,7 @@ VEC_ENVS = ("multi", "batched", "subproc", "dummy")
 #: Stage keys with their rules; ``env_config`` and ``hyperparams`` are checked separately.
 STAGE_RULES: dict[str, check.Rule] = {
     "total_timesteps": check.integer(1),
+    "max_timesteps": check.optional(check.integer(1), "total_timesteps, never more"),
     "n_envs": check.integer(1),
     "vec_env": check.choice(*VEC_ENVS),
     "learner": check.choice(*LEARNERS),
@@ -68,6 +69,8 @@ STAGE_RULES: dict[str, check.Rule] = {
     "eval_env_config": check.optional(check.mapping("a mapping of the env's config keys"), "env_config as it is"),
     "hyperparams": check.optional(check.mapping("a mapping of the learner's arguments"), "the learner's defaults"),
 }
+#: the bounds of model selection (``StageConfig``'s ``select_max_offset`` and the like)
+SELECTION_BOUNDS = ("select_max_offset", "select_min_speed", "select_max_over_limit")
 TOP_RULES: dict[str, check.Rule] = {"seed": check.integer(0), "base": check.anything(), "stages": check.anything()}
 
 _POSITIVE = check.number(0, strict_minimum=True)
@@ -163,6 +166,10 @@ class StageConfig:
         :class:`~hrl_highway.agents.semi_mdp.SemiMDPMaskableA2C`) or ``"maskable_ppo"`` (sb3-contrib's
         ``MaskablePPO``, which discounts per decision)
     :param total_timesteps: training budget [env steps, all envs together; master steps for the master]
+    :param max_timesteps: train on past ``total_timesteps``, ``select_freq`` env steps at a time, while no
+        selection evaluation has met the stage's bounds (``select_max_offset``, ``select_min_speed``,
+        ``select_max_over_limit``), up to this many env steps (docs/decisions.md#d29); ``None``: never past
+        ``total_timesteps``
     :param n_envs: parallel envs (the paper's parallel learners)
     :param vec_env: vector-env layout
     :param checkpoint_freq: env steps between checkpoints
@@ -191,6 +198,7 @@ class StageConfig:
     env_id: str
     learner: str
     total_timesteps: int
+    max_timesteps: int | None = None
     n_envs: int = 32
     vec_env: str = "multi"
     checkpoint_freq: int = 500_000
@@ -606,6 +614,8 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
         if section.get("select_max_offset") is not None and not hasattr(_env_class(env_id), "lane_index"):
             raise ValueError(f"{key_path}.select_max_offset: got {section['select_max_offset']!r}, allowed: null "
                              f"(only a stage driving in a lane measures its offset from the lane centre)")
+        if section.get("max_timesteps") is not None:
+            _check_extension(key_path, section)
         if section.get("gap_input_saturation") is not None and learner not in ENTROPY_SCHEDULE_LEARNERS:
             raise ValueError(f"{key_path}.gap_input_saturation: got {section['gap_input_saturation']!r}, allowed for "
                              f"{learner}: null (only a network pair learner, maneuver_a2c, bounds its gap inputs)")
@@ -629,13 +639,42 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
             env_config=env_config,
             hyperparams=hyperparams,
             eval_env_config=eval_env_config,
-            **{k: section[k] for k in ("total_timesteps", "n_envs", "vec_env", "checkpoint_freq", "eval_episodes",
+            **{k: section[k] for k in ("total_timesteps", "max_timesteps", "n_envs", "vec_env", "checkpoint_freq", "eval_episodes",
                                   "select_freq", "select_episodes", "select_max_offset", "select_min_speed",
                                   "select_max_over_limit", "gap_input_saturation", "log_interval")
                if k in section},
         )
     return PipelineConfig(profile=path.stem, source=_source(path), seed=data.get("seed", 0), stages=stages,
                           overrides=overrides)
+
+
+def _check_extension(key_path: str, section: Mapping[str, Any]) -> None:
+    """``max_timesteps`` needs a model selection with a bound to decide on, at least ``total_timesteps``, and
+    constant rates: a ``lin_`` schedule decays to 0 over the budget of each ``learn`` call, so it would start over
+    with every extension."""
+    maximum, total = section["max_timesteps"], section["total_timesteps"]
+    if maximum < total:
+        raise ValueError(f"{key_path}.max_timesteps: got {maximum!r}, allowed: null or at least total_timesteps "
+                         f"({total!r})")
+    if not section.get("select_freq") or all(section.get(k) is None for k in SELECTION_BOUNDS):
+        raise ValueError(f"{key_path}.max_timesteps: got {maximum!r}, allowed: null (training past total_timesteps "
+                         f"waits for an evaluation within the selection's bounds: it needs select_freq > 0 and one of "
+                         f"{', '.join(SELECTION_BOUNDS)})")
+    for key, value in _flat_items(section.get("hyperparams") or {}):
+        if linear_schedule_start(value) is not None:
+            raise ValueError(f"{key_path}.max_timesteps: got {maximum!r}, allowed: null while hyperparams.{key} is a "
+                             f"schedule ({value!r}: it would start over with every extension)")
+
+
+def _flat_items(mapping: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    """The leaves of nested mappings as (``dotted.key``, value)."""
+    items: list[tuple[str, Any]] = []
+    for key, value in mapping.items():
+        if isinstance(value, Mapping):
+            items += _flat_items(value, f"{prefix}{key}.")
+        else:
+            items.append((f"{prefix}{key}", value))
+    return items
 
 
 def _source(path: Path) -> str:

@@ -331,6 +331,11 @@ class BestModelSelection(PeriodicCallback):
         clean = entry.get("crash_rate", 1.0) == 0.0 and entry.get("lane_departure_rate", 1.0) == 0.0
         return (1 + self.admissible(entry)) if clean else 0
 
+    def within_bounds(self) -> bool:
+        """Whether the best evaluation so far is clean and meets the stage's bounds (:meth:`rank` 2): what training
+        past ``total_timesteps`` waits for (``StageConfig.max_timesteps``)."""
+        return self.best is not None and self.rank(self.best) == 2
+
     def better(self, entry: dict[str, Any]) -> bool:
         """Whether an evaluation beats the best so far: a higher tier (:meth:`rank`) wins, then the higher mean
         return, the later on a tie: the same evidence for a model trained longer (`docs/decisions.md#d12`)."""
@@ -617,14 +622,23 @@ def _learn(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, progress
         if remaining:
             model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=False,
                         tb_log_name=stage.name, log_interval=stage.log_interval)
+        # the final model, evaluated and checkpointed like the others
+        if selection is not None:
+            selection.init_callback(model)
+            selection.fire()
+            # past the budget while no evaluation met the bounds, an evaluation's interval at a time: learn()
+            # continues the rollouts where they stopped, so the steps are those of one longer learn() call
+            while (stage.max_timesteps is not None and not selection.within_bounds()
+                   and model.num_timesteps < stage.max_timesteps):
+                model.learn(min(stage.select_freq, stage.max_timesteps - model.num_timesteps),
+                            callback=CallbackList(callbacks), reset_num_timesteps=False, tb_log_name=stage.name,
+                            log_interval=stage.log_interval)
+                selection.init_callback(model)
+                selection.fire()
     except KeyboardInterrupt:
         checkpoint.save_interrupted()
         model.get_env().close()
         raise
-    # the final model, evaluated and checkpointed like the others
-    if selection is not None:
-        selection.init_callback(model)
-        selection.fire()
     save_checkpoint(model, folder / "checkpoints", selection)
     if selection is None:
         save_model(model, folder)

@@ -533,3 +533,75 @@ def test_gap_input_saturation_is_refused_for_a_learner_without_network_pairs(tmp
     profile.write_text(yaml.safe_dump({"base": "smoke", "stages": {"master": {"gap_input_saturation": 4.0}}}))
     with pytest.raises(ValueError, match=r"master\.gap_input_saturation: got 4\.0, allowed for maskable_a2c: null"):
         load_config(profile)
+
+
+def _train_smoke_lane_keeping(run_dir, *overrides, selection_class=None):
+    from hrl_highway.pipeline import train_stage
+
+    profile = load_config("smoke", overrides=list(overrides))
+    return train_stage(profile.stages["lane_keeping_left"], profile, run_dir, progress=False,
+                       selection_class=selection_class)
+
+
+def test_a_stage_trains_past_its_budget_as_one_longer_run_while_no_evaluation_meets_the_bounds(tmp_path):
+    """``max_timesteps``: with an offset bound no network meets (1 um), the stage trains on past its 320 steps, an
+    evaluation's 160 at a time, to 640; its evaluations, weights and selection are those of a stage given 640 steps
+    from the start."""
+    bound = "lane_keeping_left.select_max_offset=1.0e-6"
+    extended = _train_smoke_lane_keeping(tmp_path / "extended", bound, "lane_keeping_left.max_timesteps=640")
+    longer = _train_smoke_lane_keeping(tmp_path / "longer", bound, "lane_keeping_left.total_timesteps=640")
+    assert extended["timesteps"] == longer["timesteps"] == 640
+    history = selection_of(tmp_path / "extended" / "lane_keeping_left")["history"]
+    assert [entry["step"] for entry in history] == [160, 320, 480, 640]
+    assert history == selection_of(tmp_path / "longer" / "lane_keeping_left")["history"]
+    assert extended["weights"] == longer["weights"] and extended["selected_step"] == longer["selected_step"]
+
+
+def test_a_stage_stops_at_its_budget_once_an_evaluation_meets_the_bounds(tmp_path):
+    from hrl_highway.pipeline import BestModelSelection
+
+    class Met(BestModelSelection):  # as if the evaluation at 160 steps had met the bounds
+        def within_bounds(self) -> bool:
+            return self.best is not None
+
+    done = _train_smoke_lane_keeping(tmp_path, "lane_keeping_left.select_max_offset=1.0e-6",
+                                     "lane_keeping_left.max_timesteps=640", selection_class=Met)
+    assert done["timesteps"] == 320
+    assert [entry["step"] for entry in selection_of(tmp_path / "lane_keeping_left")["history"]] == [160, 320]
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    (["lane_keeping_left.max_timesteps=100"], r"max_timesteps: got 100, allowed: null or at least total_timesteps"),
+    (["lane_keeping_left.max_timesteps=640"], r"max_timesteps: got 640, allowed: null \(training past total_timesteps"
+                                              r" waits for an evaluation within the selection's bounds"),
+    (["lane_keeping_left.max_timesteps=640", "lane_keeping_left.select_max_offset=0.3",
+      "lane_keeping_left.hyperparams={longitudinal_kwargs: {ent_coef: lin_0.05}}"],
+     r"max_timesteps: got 640, allowed: null while hyperparams\.longitudinal_kwargs\.ent_coef is a schedule"),
+])
+def test_training_past_the_budget_is_refused_without_bounds_or_with_a_schedule(overrides, message):
+    with pytest.raises(ValueError, match=message):
+        load_config("smoke", overrides=overrides)
+
+
+def test_a_stage_killed_past_its_budget_resumes_the_extension(tmp_path):
+    """Killed at the evaluation of step 480, past its 320 steps, and resumed from its checkpoint at 320: it trains on
+    to 640, with one evaluation per 160 steps, none of the discarded branch, and selects among them. (A resumed run
+    starts its envs anew, so its weights are not those of an uninterrupted run.)"""
+    profile = tmp_path / "extended.yaml"
+    profile.write_text(yaml.safe_dump({"base": "smoke", "stages": {RESUME_STAGE: {
+        "select_max_offset": 1.0e-6, "max_timesteps": 640}}}))
+    command = [sys.executable, "-m", "hrl_highway.cli", "train", RESUME_STAGE, "--profile", str(profile),
+               "--run-dir", str(tmp_path / "runs"), "--no-progress"]
+    env = {k: v for k, v in os.environ.items() if k != KILL_VARIABLE}
+    killed = subprocess.run(command, capture_output=True, text=True, timeout=300,
+                            env={**env, KILL_VARIABLE: "evaluation:480"})
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    discarded = selection_of(tmp_path / "runs" / RESUME_STAGE)["history"][-1]
+    assert discarded["step"] == 480
+    resumed = subprocess.run(command, capture_output=True, text=True, timeout=300, env=env)
+    assert resumed.returncode == 0, resumed.stderr
+    folder = tmp_path / "runs" / RESUME_STAGE
+    done, selection = json.loads((folder / "done.json").read_text()), selection_of(folder)
+    assert done["timesteps"] == 640 and [entry["step"] for entry in selection["history"]] == [160, 320, 480, 640]
+    assert selection["history"][2]["weights"] != discarded["weights"]
+    assert done["weights"] == selection["best"]["weights"] == pair_digest(folder)
