@@ -5,6 +5,9 @@ base: paper
 stages:
   lane_keeping_left:
     total_timesteps: 1200000   # below the paper's 1.6M; 1M already drove full episodes (docs/decisions.md#d1)
+    # beyond the paper: while no selection evaluation met the bounds below, train on, 150k steps at a time, up to
+    # twice the budget (docs/decisions.md#d29)
+    max_timesteps: 2400000
     checkpoint_freq: 200000
     # model selection (not in the paper): A2C at a constant learning rate does not settle, so the best of
     # periodic evaluations on their own seeds is kept (docs/decisions.md#d2)
@@ -26,6 +29,7 @@ stages:
       longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}
   lane_keeping_right:
     total_timesteps: 1200000   # as the left lane
+    max_timesteps: 2400000     # as the left lane
     checkpoint_freq: 200000
     select_freq: 150000        # as the left lane
     select_episodes: 5
