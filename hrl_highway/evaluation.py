@@ -70,6 +70,7 @@ from hrl_highway.run_folder import (
     load_stage_policy,
     missing_stages,
     recorded_env_config,
+    recorded_seed,
     write_atomic,
 )
 from hrl_highway.stats import mean_ci95
@@ -398,6 +399,7 @@ def evaluate(run_dir: Path | None = None, out: Path = Path("eval"), tasks: int =
         "command": command or shlex.join(sys.argv),
         "policies_from": "shipped (hrl_highway/pretrained)" if shipped else display_path(folder),
         "git_revision": revision,
+        "training_seed": recorded_seed(folder),  # the report's per-seed table, also once the run folder is gone
         "settings": {"tasks": tasks, "protocols": list(protocols), "policies": list(policies),
                      "maneuver_episodes": maneuver_episodes, "maneuvers": list(maneuvers),
                      "noise_scale": noise_scale, "seed": seed, "overrides": overrides, "masks": masks,

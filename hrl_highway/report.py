@@ -21,8 +21,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from hrl_highway import figures
 from hrl_highway.agents.policy_store import pretrained_folder
 from hrl_highway.curve_figures import final_table, load_curves, plot_curves
@@ -40,7 +38,7 @@ from hrl_highway.evaluation import (
 )
 from hrl_highway.failures import failure_table_rows
 from hrl_highway.noise import noise_sensitivity
-from hrl_highway.run_folder import display_path, read_json, recorded_env_config, write_atomic
+from hrl_highway.run_folder import display_path, read_json, recorded_env_config, recorded_seed, write_atomic
 from hrl_highway.tables import format_table, markdown_from_text, markdown_table
 
 #: the flat baseline, the driving-task policy H-RL is compared with
@@ -164,15 +162,11 @@ def _noise_table(rows: list[dict[str, Any]], scales: tuple[float, ...] = (0, 1, 
     return "\n".join(markdown_table(["network", *(f"M = {m:g}" for m in scales)], table))
 
 
-def _run_seed(folder: Path) -> Any:
-    """The training seed of a run folder's stages: its master's ``config.yaml``, else the first stage's with one (a
-    folder holding only some stages), ``"?"`` if unknown."""
-    stages = [registry.option_stage().name, *(name for name in registry.STAGES if not registry.STAGES[name].option_policy)]
-    for stage in stages:
-        path = folder / stage / "config.yaml"
-        if path.is_file():
-            return (yaml.safe_load(path.read_text()) or {}).get("seed", "?")
-    return "?"
+def _run_seed(folder: Path, evaluation: dict[str, Any]) -> Any:
+    """The training seed of a run: its folder's record (:func:`~hrl_highway.run_folder.recorded_seed`), else the one its
+    evaluation recorded (a run folder of another machine, whose evaluation the report keeps), ``"?"`` if unknown."""
+    seed = recorded_seed(folder)
+    return evaluation.get("training_seed", "?") if seed is None else seed
 
 
 def headline(evaluation: dict[str, Any]) -> dict[str, str]:
@@ -259,7 +253,7 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
     evaluation = read_json(data / "evaluation.json")
     noise_info = read_json(data / "noise.json")
     runs = [("shipped" if run_dir is None else display_path(run_dir),
-             _run_seed(pretrained_folder() if run_dir is None else Path(run_dir)), evaluation)]
+             _run_seed(pretrained_folder() if run_dir is None else Path(run_dir), evaluation), evaluation)]
     for extra in map(Path, seed_runs):
         extra_data = data / extra.name
         own = recorded_env_config(extra, registry.option_stage().name).get("mask", "lanes")
@@ -269,7 +263,8 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
                      masks=extra_masks, traces=False,
                      command=f"hrl-highway eval --run-dir {display_path(extra)} --tasks {tasks} --maneuver-episodes "
                              f"{maneuver_episodes} --masks {','.join(extra_masks)} --seed {seed} --out {extra_data}")
-        runs.append((display_path(extra), _run_seed(extra), read_json(extra_data / "evaluation.json")))
+        extra_evaluation = read_json(extra_data / "evaluation.json")
+        runs.append((display_path(extra), _run_seed(extra, extra_evaluation), extra_evaluation))
     masks = evaluation["settings"].get("masks") or [None]
     all_task_rows = figures.read_csv(data / "tasks.csv")
     # the figures and claims: the flat baseline and the masters under the first (the master's own) mask

@@ -294,6 +294,17 @@ def model_file(stage: registry.Stage) -> str:
     return MASTER_FILE if stage.option_policy else f"{SINGLE_NETWORK}.zip"
 
 
+def recorded_seed(run_dir: Path) -> int | None:
+    """The training seed of a run folder's stages: its master's ``config.yaml``, else the first stage's with one (a
+    folder holding only some stages), ``None`` without any."""
+    stages = [registry.option_stage().name, *(name for name in registry.STAGES if not registry.STAGES[name].option_policy)]
+    for stage in stages:
+        path = Path(run_dir) / stage / "config.yaml"
+        if path.is_file():
+            return (yaml.safe_load(path.read_text()) or {}).get("seed")
+    return None
+
+
 def recorded_env_config(run_dir: Path, stage: str) -> dict[str, Any]:
     """The env config a stage is evaluated with (its ``config.yaml``: ``env_config`` updated by
     ``eval_env_config``), or ``{}`` without one."""

@@ -133,17 +133,24 @@ def test_report_tables_the_headline_figures_of_every_training_seed(smoke_run, tm
     assert cells[2] == expected
     assert cells[1] == cells[2]  # the same networks on the same evaluation seeds
     assert any(line.startswith("| lane_change_left: success / courteous / over the limit / at most |") for line in text.splitlines())
+    assert seed1["training_seed"] == 1
+    shutil.rmtree(other)  # a run of another machine: the report keeps its column from the recorded evaluation
+    text = build_report(smoke_run, out, curves_dir=curves, tasks=2, maneuver_episodes=1, noise_episodes=1, workers=1,
+                        seed_runs=(other,)).read_text()
+    assert "seed 1 (`" in next(line for line in text.splitlines() if line.startswith("| figure |"))
+    assert next(line for line in text.splitlines() if line.startswith("| H-RL paper: reached / collisions |")) == row
 
 
-def test_a_run_folders_seed_is_its_masters_or_else_that_of_a_stage_it_holds(tmp_path):
+def test_a_run_folders_seed_is_its_masters_or_else_that_of_a_stage_it_holds_or_else_its_evaluations(tmp_path):
     import yaml
 
     from hrl_highway.report import _run_seed
 
-    assert _run_seed(tmp_path) == "?"
+    assert _run_seed(tmp_path, {}) == "?"
+    assert _run_seed(tmp_path, {"training_seed": 3}) == 3  # the folder is gone, its evaluation kept the seed
     (tmp_path / "flat").mkdir()
     (tmp_path / "flat" / "config.yaml").write_text(yaml.safe_dump({"seed": 1}))
-    assert _run_seed(tmp_path) == 1  # a folder of further seeds holding the flat baseline only
+    assert _run_seed(tmp_path, {"training_seed": 3}) == 1  # a folder of further seeds holding the flat baseline only
     (tmp_path / "master").mkdir()
     (tmp_path / "master" / "config.yaml").write_text(yaml.safe_dump({"seed": 2}))
-    assert _run_seed(tmp_path) == 2
+    assert _run_seed(tmp_path, {}) == 2
