@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,9 @@ from hrl_highway.noise import noise_sensitivity
 from hrl_highway.run_folder import display_path, read_json, recorded_env_config, recorded_seed, write_atomic
 from hrl_highway.tables import format_table, markdown_from_text, markdown_table
 
+#: the training curves' note and final table as the report drew them (``data/`` of the report), kept for a report
+#: written where their runs are not
+CURVES_RECORD = "curves.json"
 #: the flat baseline, the driving-task policy H-RL is compared with
 BASELINE = registry.BASELINE_POLICY
 
@@ -299,6 +303,16 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
                            f"over to {'; '.join(handovers) or '-'}. Command: `hrl-highway curves --out {display_path(curves_dir)} "
                            f"--seeds {len(seeds)} --epochs {epochs[-1]:g}` (the default, 3 seeds x 4 epochs, "
                            "takes about an hour).")
+            write_atomic(data / CURVES_RECORD, json.dumps(
+                {"written": time.strftime("%Y-%m-%d"), "note": curves_note, "summary": curves_summary}, indent=2) + "\n")
+    if curves_summary is None and (data / CURVES_RECORD).is_file() and (out / "curves.png").is_file():
+        # the runs are not here (another machine's `runs/`): the figure and table the report drew from them
+        record = read_json(data / CURVES_RECORD)
+        curves_summary = record["summary"]
+        curves_note = (f"{record['note']} Recorded {record['written']} (`{display_path(data / CURVES_RECORD)}` and "
+                       f"`curves.png`); those runs are not in `{display_path(curves_dir)}` here, and `make curves` "
+                       "trains them again.")
+        images.insert(0, ("curves.png", "training curves, 32 learners vs 1"))
     lines = [
         "# Reproduction report",
         "",

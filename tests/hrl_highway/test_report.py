@@ -139,6 +139,13 @@ def test_report_tables_the_headline_figures_of_every_training_seed(smoke_run, tm
                         seed_runs=(other,)).read_text()
     assert "seed 1 (`" in next(line for line in text.splitlines() if line.startswith("| figure |"))
     assert next(line for line in text.splitlines() if line.startswith("| H-RL paper: reached / collisions |")) == row
+    table = text[text.index("Final normalised reward per network"):text.index("## Figures")]
+    # the curve runs are not here either: the report keeps the table and the figure it drew from them, and says so
+    text = build_report(smoke_run, out, curves_dir=tmp_path / "no_curves", tasks=2, maneuver_episodes=1,
+                        noise_episodes=1, workers=1).read_text()
+    assert "No training curves yet" not in text and "those runs are not in" in text
+    assert text[text.index("Final normalised reward per network"):text.index("## Figures")] == table
+    assert "![training curves, 32 learners vs 1](curves.png)" in text
 
 
 def test_a_run_folders_seed_is_its_masters_or_else_that_of_a_stage_it_holds_or_else_its_evaluations(tmp_path):
