@@ -63,6 +63,7 @@ STAGE_RULES: dict[str, check.Rule] = {
     "select_max_offset": check.optional(check.number(0, strict_minimum=True), "by mean return alone"),
     "select_min_speed": check.optional(check.number(0, strict_minimum=True), "at any speed"),
     "select_max_over_limit": check.optional(check.number(0.0, 1.0), "however long over the limit"),
+    "select_max_speed_up": check.optional(check.number(0.0), "however far over the limit"),
     "gap_input_saturation": check.optional(check.number(0, strict_minimum=True), "gap inputs as they are"),
     "log_interval": check.integer(1),
     "env_config": check.optional(check.mapping("a mapping of the env's config keys"), "the env's defaults"),
@@ -70,7 +71,7 @@ STAGE_RULES: dict[str, check.Rule] = {
     "hyperparams": check.optional(check.mapping("a mapping of the learner's arguments"), "the learner's defaults"),
 }
 #: the bounds of model selection (``StageConfig``'s ``select_max_offset`` and the like)
-SELECTION_BOUNDS = ("select_max_offset", "select_min_speed", "select_max_over_limit")
+SELECTION_BOUNDS = ("select_max_offset", "select_min_speed", "select_max_over_limit", "select_max_speed_up")
 TOP_RULES: dict[str, check.Rule] = {"seed": check.integer(0), "base": check.anything(), "stages": check.anything()}
 
 _POSITIVE = check.number(0, strict_minimum=True)
@@ -168,7 +169,7 @@ class StageConfig:
     :param total_timesteps: training budget [env steps, all envs together; master steps for the master]
     :param max_timesteps: train on past ``total_timesteps``, ``select_freq`` env steps at a time, while no
         selection evaluation has met the stage's bounds (``select_max_offset``, ``select_min_speed``,
-        ``select_max_over_limit``), up to this many env steps (docs/decisions.md#d29); ``None``: never past
+        ``select_max_over_limit``, ``select_max_speed_up``), up to this many env steps (docs/decisions.md#d29); ``None``: never past
         ``total_timesteps``
     :param n_envs: parallel envs (the paper's parallel learners)
     :param vec_env: vector-env layout
@@ -183,6 +184,10 @@ class StageConfig:
         is at least this [km/h] (a driving-in-lane network that stops keeps to the lane centre); ``None``: any
     :param select_max_over_limit: model selection prefers, as with ``select_max_offset``, evaluations that drove
         above the upper speed limit of the car's lane for at most this share of their steps [-]; ``None``: any
+    :param select_max_speed_up: model selection prefers, as with ``select_max_offset``, evaluations none of whose
+        episodes drove faster than both the upper speed limit of the car's lane and the episode's start speed by more
+        than this [km/h] (``max_speed_up_over_limit_kmh``: an excess of the car's own doing, however short;
+        docs/decisions.md#d30); ``None``: any
     :param gap_input_saturation: the networks' gap inputs (``D_xy / 10`` m) enter as ``b tanh(x / b)`` with this
         ``b`` (:class:`~hrl_highway.agents.saturated_inputs.SaturatedInputs`; a network pair learner only);
         ``None``: as they are
@@ -208,6 +213,7 @@ class StageConfig:
     select_max_offset: float | None = None
     select_min_speed: float | None = None
     select_max_over_limit: float | None = None
+    select_max_speed_up: float | None = None
     gap_input_saturation: float | None = None
     log_interval: int = 10
     env_config: dict[str, Any] = field(default_factory=dict)
@@ -641,7 +647,8 @@ def load_config(profile: str | Path, overrides: Sequence[str] = (), seed: int | 
             eval_env_config=eval_env_config,
             **{k: section[k] for k in ("total_timesteps", "max_timesteps", "n_envs", "vec_env", "checkpoint_freq", "eval_episodes",
                                   "select_freq", "select_episodes", "select_max_offset", "select_min_speed",
-                                  "select_max_over_limit", "gap_input_saturation", "log_interval")
+                                  "select_max_over_limit", "select_max_speed_up", "gap_input_saturation",
+                                  "log_interval")
                if k in section},
         )
     return PipelineConfig(profile=path.stem, source=_source(path), seed=data.get("seed", 0), stages=stages,

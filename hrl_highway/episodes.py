@@ -102,7 +102,8 @@ def run_episodes(
     :param seed: seed of the first episode
     :return: per episode: ``return``, ``length`` (env steps), ``duration_s`` (simulated), ``crashed``,
         ``lane_departure``, ``mean_speed_kmh``, ``over_speed_limit_share`` (of the env steps; the options env's at
-        the end of each decision), for driving in lane ``mean_abs_offset_m`` (from the lane centre, per env step,
+        the end of each decision), ``max_speed_up_over_limit_kmh`` (the most the car drove above both its lane's
+        upper limit and its start speed, :func:`speed_over_limit`, at the same steps), for driving in lane ``mean_abs_offset_m`` (from the lane centre, per env step,
         as :func:`maneuver_episode`'s) and, where the env reports them, ``success``,
         ``reached_destination``
     """
@@ -113,13 +114,15 @@ def run_episodes(
     records = []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
-        total, length, speeds, offsets, over = 0.0, 0, [], [], 0
+        total, length, speeds, offsets, over, sped_up = 0.0, 0, [], [], 0, 0.0
+        start_kmh = simulation_env(env).vehicle.u / KMH
         while True:
             obs, reward, terminated, truncated, info = env.step(actor(obs, env))
             total += float(reward)
             length += 1
             speeds.append(float(info["speed"]) * 3.6)
             over += over_speed_limit(world)
+            sped_up = max(sped_up, speed_over_limit(world, start_kmh))
             if keeping is not None:
                 offsets.append(abs(sim.vehicle.y - sim.road.lane_center(keeping)))
             if terminated or truncated:
@@ -133,6 +136,7 @@ def run_episodes(
             "lane_departure": bool(info.get("lane_departure", False)),
             "mean_speed_kmh": float(np.mean(speeds)),
             "over_speed_limit_share": over / length,
+            "max_speed_up_over_limit_kmh": sped_up,
         }
         if keeping is not None:
             record["mean_abs_offset_m"] = float(np.mean(offsets))
@@ -154,6 +158,8 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, float]:
             summary[f"mean_{key}" if not key.startswith("mean") else key] = float(np.mean([r[key] for r in records]))
     if all("over_speed_limit_share" in r for r in records):  # a share of steps, averaged over the episodes
         summary["over_speed_limit_share"] = float(np.mean([r["over_speed_limit_share"] for r in records]))
+    if all("max_speed_up_over_limit_kmh" in r for r in records):  # the worst episode's
+        summary["max_speed_up_over_limit_kmh"] = float(max(r["max_speed_up_over_limit_kmh"] for r in records))
     for key in ("crashed", "lane_departure", "success", "reached_destination"):
         values = [r[key] for r in records if key in r]
         if values:

@@ -62,6 +62,7 @@ from hrl_highway.agents.saturated_inputs import SaturatedInputs
 from hrl_highway.agents.schedules import LinearToZero
 from hrl_highway.agents.vec_env import make_maneuver_vec_env
 from hrl_highway.config import (
+    SELECTION_BOUNDS,
     STAGES,
     PipelineConfig,
     StageConfig,
@@ -208,7 +209,8 @@ class BestModelSelection(PeriodicCallback):
     step and the :func:`weights_digest` of the weights it evaluated. A stage with ``select_max_offset`` keeps
     the highest mean return among the clean evaluations (no collision, no departure) that drove within that mean
     offset from the lane centre (:meth:`better`), with ``select_min_speed`` at least that mean speed, and with
-    ``select_max_over_limit`` at most that share of steps over the lane's speed limit: the return alone hardly
+    ``select_max_over_limit`` at most that share of steps over the lane's speed limit, with ``select_max_speed_up``
+    never faster than that over the limit and the episode's start speed: the return alone hardly
     sees the offset, a network that stops keeps to the centre, and one that speeds now and then still earns most; while none does, the best
     clean one, and while none is clean, the best return (docs/decisions.md#d24).
 
@@ -312,21 +314,21 @@ class BestModelSelection(PeriodicCallback):
         return entry
 
     def admissible(self, entry: dict[str, Any]) -> bool:
-        """Whether an evaluation meets the stage's ``select_max_offset``, ``select_min_speed`` and
-        ``select_max_over_limit`` (always, without them)."""
-        bound, slowest, speeding = (self.stage.select_max_offset, self.stage.select_min_speed,
-                                    self.stage.select_max_over_limit)
-        return ((bound is None or entry.get("mean_abs_offset_m", math.inf) <= bound)
-                and (slowest is None or entry.get("mean_speed_kmh", 0.0) >= slowest)
-                and (speeding is None or entry.get("over_speed_limit_share", 1.0) <= speeding))
+        """Whether an evaluation meets the stage's ``select_max_offset``, ``select_min_speed``,
+        ``select_max_over_limit`` and ``select_max_speed_up`` (always, without them)."""
+        stage = self.stage
+        checks = ((stage.select_max_offset, lambda bound: entry.get("mean_abs_offset_m", math.inf) <= bound),
+                  (stage.select_min_speed, lambda bound: entry.get("mean_speed_kmh", 0.0) >= bound),
+                  (stage.select_max_over_limit, lambda bound: entry.get("over_speed_limit_share", 1.0) <= bound),
+                  (stage.select_max_speed_up, lambda bound: entry.get("max_speed_up_over_limit_kmh", math.inf) <= bound))
+        return all(bound is None or meets(bound) for bound, meets in checks)
 
     def rank(self, entry: dict[str, Any]) -> int:
         """An evaluation's tier: with any of the bounds of :meth:`admissible`, 2 for one whose episodes were all
         clean (no collision, no lane departure) and that meets them, 1 for a clean one that does not, 0 for one
         that crashed or departed; a bound must not make a network that crashes beat one that does not
         (docs/decisions.md#d24). Without a bound every evaluation is in tier 0: the return alone decides."""
-        if (self.stage.select_max_offset is None and self.stage.select_min_speed is None
-                and self.stage.select_max_over_limit is None):
+        if all(getattr(self.stage, bound) is None for bound in SELECTION_BOUNDS):
             return 0
         clean = entry.get("crash_rate", 1.0) == 0.0 and entry.get("lane_departure_rate", 1.0) == 0.0
         return (1 + self.admissible(entry)) if clean else 0

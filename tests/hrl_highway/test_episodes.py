@@ -110,3 +110,18 @@ def test_speeding_up_over_the_limit_is_measured_from_the_start_speed_when_that_i
     row = maneuver_episode(env, lambda obs: np.array([4, acceleration]), "lane_keeping_left", 0, 0, 0.0)
     assert row["max_over_speed_limit_kmh"] == pytest.approx(over, abs=0.05)
     assert row["max_speed_up_over_limit_kmh"] == pytest.approx(sped_up, abs=0.05)
+
+
+@pytest.mark.parametrize(("start_kmh", "acceleration"), [(130.0, 4), (130.0, 8), (110.0, 8), (110.0, 4)])
+def test_model_selections_episodes_measure_the_speed_up_as_the_evaluation_does(start_kmh, acceleration):
+    """``run_episodes`` (model selection's episodes) records the same ``max_speed_up_over_limit_kmh`` as
+    :func:`maneuver_episode`, and :func:`summarize` keeps the worst episode's."""
+    config = {"lane": "left", "start_speed": [start_kmh, start_kmh], "duration": 80, "traffic_density": 0.0}
+    row = maneuver_episode(gym.make("hrl_highway/LaneKeeping-v0", config=config),
+                           lambda obs: np.array([4, acceleration]), "lane_keeping_left", 0, 0, 0.0)
+    records = run_episodes("hrl_highway/LaneKeeping-v0", {**config, "noise_scale": 0.0},
+                           lambda obs, env: np.array([4, acceleration]), 1)
+    assert records[0]["max_speed_up_over_limit_kmh"] == row["max_speed_up_over_limit_kmh"]
+    faster = {**records[0], "max_speed_up_over_limit_kmh": row["max_speed_up_over_limit_kmh"] + 3.0}
+    assert summarize([records[0], faster, records[0]])["max_speed_up_over_limit_kmh"] == pytest.approx(
+        row["max_speed_up_over_limit_kmh"] + 3.0)

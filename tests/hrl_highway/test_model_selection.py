@@ -125,3 +125,26 @@ def test_selection_episodes_measure_the_offset_as_the_maneuver_evaluation_does()
     keep_going = policy_actor(lambda obs: np.array([4, 4]))  # no change of steering or acceleration
     changes = run_episodes("hrl_highway/LaneChangeLeft-v0", {"duration": 40}, keep_going, 1, seed=5)
     assert "mean_abs_offset_m" not in changes[0] and "mean_abs_offset_m" not in summarize(changes)
+
+
+def test_a_network_that_speeds_up_over_the_limit_in_one_episode_is_not_kept_over_one_that_never_does(tmp_path):
+    """The shipped right driving in lane (D25) sped up from 87 to 117 km/h behind a far leader in 7 of 100 episodes
+    and kept within its 100 km/h otherwise: its share of steps over the limit was 1 %, which ``select_max_over_limit``
+    does not tell from braking after a fast start. With ``select_max_speed_up`` an evaluation whose worst episode sped
+    up over the limit by more than that [km/h] is preferred only while no clean one keeps within it; without the
+    bound the return decides. The bound also counts for training on past the budget (``within_bounds``)."""
+    runs = ((1, 9000.0, 17.3), (2, 8800.0, 0.4), (3, 9100.0, 5.0))
+    for speeding, kept, done in ((None, 3, True), (2.0, 2, True), (0.1, 3, False)):
+        stage = StageConfig(name="lane_keeping_right", env_id="hrl_highway/LaneKeeping-v0", learner="maneuver_a2c",
+                            total_timesteps=10, select_max_offset=0.3, select_max_speed_up=speeding)
+        chooser = BestModelSelection(stage, tmp_path, tmp_path, every=5, episodes=1, seed=0)
+        for step, mean_return, sped_up in runs:
+            record = {**entry(step, mean_return, 0.1), "max_speed_up_over_limit_kmh": sped_up}
+            if chooser.better(record):
+                chooser.best = record
+        assert chooser.best["step"] == kept
+        assert chooser.within_bounds() is done
+    missing = StageConfig(name="lane_keeping_right", env_id="hrl_highway/LaneKeeping-v0", learner="maneuver_a2c",
+                          total_timesteps=10, select_max_speed_up=2.0)
+    # an evaluation recorded before the statistic existed meets no such bound
+    assert not BestModelSelection(missing, tmp_path, tmp_path, every=5, episodes=1, seed=0).admissible(entry(1, 1.0, 0.1))
