@@ -628,11 +628,13 @@ def _learn(stage: StageConfig, pipeline: PipelineConfig, run_dir: Path, progress
         if selection is not None:
             selection.init_callback(model)
             selection.fire()
-            # past the budget while no evaluation met the bounds, an evaluation's interval at a time: learn()
-            # continues the rollouts where they stopped, so the steps are those of one longer learn() call
+            # past the budget while no evaluation met the bounds, to the next multiple of the evaluations'
+            # interval at a time: learn() continues the rollouts where they stopped, so the steps, and the
+            # evaluations (at the first rollout at or past each multiple), are those of one longer learn() call
             while (stage.max_timesteps is not None and not selection.within_bounds()
                    and model.num_timesteps < stage.max_timesteps):
-                model.learn(min(stage.select_freq, stage.max_timesteps - model.num_timesteps),
+                following = (model.num_timesteps // stage.select_freq + 1) * stage.select_freq
+                model.learn(min(following, stage.max_timesteps) - model.num_timesteps,
                             callback=CallbackList(callbacks), reset_num_timesteps=False, tb_log_name=stage.name,
                             log_interval=stage.log_interval)
                 selection.init_callback(model)

@@ -557,6 +557,22 @@ def test_a_stage_trains_past_its_budget_as_one_longer_run_while_no_evaluation_me
     assert extended["weights"] == longer["weights"] and extended["selected_step"] == longer["selected_step"]
 
 
+def test_training_past_the_budget_evaluates_where_one_longer_run_does_when_rollouts_do_not_divide_the_interval(
+        tmp_path):
+    """Rollouts of 20 steps (2 envs x 10) and evaluations every 150 steps: one longer run evaluates at the first
+    rollout at or past each multiple (160, 300, 460, 600) and at its end (760); training past the budget of 300 to
+    750 evaluates at the same steps, once each (learning 150 steps at a time evaluated at 600 inside and again at
+    620, where the longer run does not)."""
+    settings = ("lane_keeping_left.select_min_speed=500.0", "lane_keeping_left.select_freq=150")  # never met
+    extended = _train_smoke_lane_keeping(tmp_path / "extended", *settings, "lane_keeping_left.total_timesteps=300",
+                                         "lane_keeping_left.max_timesteps=750")
+    longer = _train_smoke_lane_keeping(tmp_path / "longer", *settings, "lane_keeping_left.total_timesteps=750")
+    history = selection_of(tmp_path / "extended" / "lane_keeping_left")["history"]
+    assert [entry["step"] for entry in history] == [160, 300, 460, 600, 760]
+    assert history == selection_of(tmp_path / "longer" / "lane_keeping_left")["history"]
+    assert extended["weights"] == longer["weights"] and extended["timesteps"] == longer["timesteps"] == 760
+
+
 def test_a_stage_stops_at_its_budget_once_an_evaluation_meets_the_bounds(tmp_path):
     from hrl_highway.pipeline import BestModelSelection
 
