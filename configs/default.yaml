@@ -32,14 +32,12 @@ stages:
     max_timesteps: 2400000     # as the left lane
     checkpoint_freq: 200000
     select_freq: 150000        # as the left lane
-    select_episodes: 50        # the speed-up below shows in about 1 episode of 15 (docs/decisions.md#d30)
+    select_episodes: 5
     select_max_offset: 0.3     # as the left lane
     select_min_speed: 60.0     # km/h, this lane's lower limit
-    select_max_speed_up: 2.0   # km/h: never sped up past 100 km/h and its start by more (docs/decisions.md#d30)
     # beyond the paper: start at 60-120 km/h, not only within the lane's limits: a right lane change hands the car
-    # over at the left lane's speed (docs/decisions.md#d25); the speed reward judges the speed 1 s ahead while
-    # accelerating: with the paper's, the car sped up to 117 km/h behind a slower leader far ahead (docs/decisions.md#d30)
-    env_config: {centring: 0.5, start_speed: [60.0, 120.0], speed_lookahead: 1.0}   # centring as the left lane
+    # over at the left lane's speed (docs/decisions.md#d25)
+    env_config: {centring: 0.5, start_speed: [60.0, 120.0]}   # centring as the left lane
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}   # as the left lane
   lane_change_right:
