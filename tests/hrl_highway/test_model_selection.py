@@ -25,6 +25,23 @@ def entry(step, mean_return, offset, crash_rate=0.0, lane_departure_rate=0.0):
             "lane_departure_rate": lane_departure_rate}
 
 
+def bounded_selection(tmp_path, lane="left", **bounds):
+    """A driving-in-lane stage's selection with ``bounds`` (``select_max_over_limit=0.01`` and the like)."""
+    stage = StageConfig(name=f"lane_keeping_{lane}", env_id="hrl_highway/LaneKeeping-v0", learner="maneuver_a2c",
+                        total_timesteps=10, **bounds)
+    return BestModelSelection(stage, tmp_path, tmp_path, every=5, episodes=1, seed=0)
+
+
+def keep_best(chooser, runs, statistic):
+    """Offer ``(step, mean return, value of statistic)`` evaluations (clean, 0.1 m off the centre) in order; the
+    step kept."""
+    for step, mean_return, value in runs:
+        record = {**entry(step, mean_return, 0.1), statistic: value}
+        if chooser.better(record):
+            chooser.best = record
+    return chooser.best["step"]
+
+
 @pytest.mark.parametrize(("bound", "kept"), [(None, 2), (0.3, 3), (0.05, 2)])
 def test_the_best_return_among_the_evaluations_within_the_offset_bound(tmp_path, bound, kept):
     """Evaluations 1-4: a centred one, a better-paid one 0.6 m off, a centred one paid less than that, a worse
@@ -67,14 +84,8 @@ def test_a_network_that_speeds_is_not_kept_over_one_within_the_limit(tmp_path):
     of its steps is preferred only while no clean one keeps within it; without the bound the return decides."""
     runs = ((1, 9000.0, 0.12), (2, 8800.0, 0.004), (3, 9100.0, 0.05))
     for speeding, kept in ((None, 3), (0.01, 2)):
-        stage = StageConfig(name="lane_keeping_left", env_id="hrl_highway/LaneKeeping-v0", learner="maneuver_a2c",
-                            total_timesteps=10, select_max_over_limit=speeding)
-        chooser = BestModelSelection(stage, tmp_path, tmp_path, every=5, episodes=1, seed=0)
-        for step, mean_return, share in runs:
-            record = {**entry(step, mean_return, 0.1), "over_speed_limit_share": share}
-            if chooser.better(record):
-                chooser.best = record
-        assert chooser.best["step"] == kept
+        assert keep_best(bounded_selection(tmp_path, select_max_over_limit=speeding), runs,
+                         "over_speed_limit_share") == kept
 
 
 def test_a_network_that_crashes_is_not_kept_over_a_clean_one_for_keeping_to_the_centre(tmp_path):
@@ -135,16 +146,8 @@ def test_a_network_that_speeds_up_over_the_limit_in_one_episode_is_not_kept_over
     bound the return decides. The bound also counts for training on past the budget (``within_bounds``)."""
     runs = ((1, 9000.0, 17.3), (2, 8800.0, 0.4), (3, 9100.0, 5.0))
     for speeding, kept, done in ((None, 3, True), (2.0, 2, True), (0.1, 3, False)):
-        stage = StageConfig(name="lane_keeping_right", env_id="hrl_highway/LaneKeeping-v0", learner="maneuver_a2c",
-                            total_timesteps=10, select_max_offset=0.3, select_max_speed_up=speeding)
-        chooser = BestModelSelection(stage, tmp_path, tmp_path, every=5, episodes=1, seed=0)
-        for step, mean_return, sped_up in runs:
-            record = {**entry(step, mean_return, 0.1), "max_speed_up_over_limit_kmh": sped_up}
-            if chooser.better(record):
-                chooser.best = record
-        assert chooser.best["step"] == kept
+        chooser = bounded_selection(tmp_path, "right", select_max_offset=0.3, select_max_speed_up=speeding)
+        assert keep_best(chooser, runs, "max_speed_up_over_limit_kmh") == kept
         assert chooser.within_bounds() is done
-    missing = StageConfig(name="lane_keeping_right", env_id="hrl_highway/LaneKeeping-v0", learner="maneuver_a2c",
-                          total_timesteps=10, select_max_speed_up=2.0)
     # an evaluation recorded before the statistic existed meets no such bound
-    assert not BestModelSelection(missing, tmp_path, tmp_path, every=5, episodes=1, seed=0).admissible(entry(1, 1.0, 0.1))
+    assert not bounded_selection(tmp_path, "right", select_max_speed_up=2.0).admissible(entry(1, 1.0, 0.1))
