@@ -179,6 +179,9 @@ class TwoLaneHighwayEnv(AbstractEnv):
                 "steering_limit": 10.0,  # [deg] bound of the front-wheel angle
                 "acceleration_limits": [-6.0, 3.0],  # [m/s^2] bounds of the acceleration state
                 "max_speed": 150.0,  # [km/h] top speed of the ego car
+                # [1/s] k of the ego car's speed limiter (beyond the paper): its acceleration is cut to at most
+                # max(0, k (v_upper - u)), v_upper the upper limit of the lane its centre is in; 0: none (the paper)
+                "speed_limiter": 0.0,
                 "start_lane": "random",  # "left" | "right" | "random"
                 "destination_lane": "random",  # "left" | "right" | "random" | "same" (as the start)
                 "destination_distance": [500.0, 1000.0],  # [m] ahead of the start
@@ -213,6 +216,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
                 "steering_limit": check.number(0.0, 45.0, strict_minimum=True),
                 "acceleration_limits": check.interval(strict=True),
                 "max_speed": check.number(30.0, 300.0),
+                "speed_limiter": check.number(0.0, 10.0),
                 "start_lane": check.choice("left", "right", "random"),
                 "destination_lane": check.choice("left", "right", "random", "same"),
                 "destination_distance": check.interval(minimum=0.0),
@@ -252,6 +256,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
         c = self.config
         self.dt = 1.0 / c["simulation_frequency"]
         self.lane_limits_kmh = (tuple(c["speed_limits"]["left"]), tuple(c["speed_limits"]["right"]))
+        self.speed_limiter_gain = float(c["speed_limiter"])
         self.bounds_low, self.bounds_high = true_bounds(
             lane_width=c["lane_width"],
             sensing_range=c["sensing_range"],
@@ -412,11 +417,25 @@ class TwoLaneHighwayEnv(AbstractEnv):
         yield from ()
 
     def _advance(self) -> None:
-        """One simulation step of the world with the ego car's current actuator states."""
+        """One simulation step of the world with the ego car's current actuator states (after its speed limiter)."""
+        if self.speed_limiter_gain > 0.0:
+            self._limit_speed()
         self.traffic.step(self.dt, self.vehicle)
         self.vehicle.step(self.dt)
         self.steps += 1
         self._scan()
+
+    def _limit_speed(self) -> None:
+        """The ego car's speed limiter (config ``speed_limiter``, beyond the paper): like a car's speed limiter it cuts
+        the drive and never brakes. The acceleration state is cut to ``max(0, k (v_upper - u))``, so that the car
+        approaches its lane's upper limit and cannot pass it by accelerating (``k dt <= 1``), while it may coast
+        above the limit (a start or a change into the slower lane) and brake as it will."""
+        ego = self.vehicle
+        upper = self.lane_limits_kmh[self.current_lane()][1] * KMH
+        cap = self.speed_limiter_gain * (upper - ego.u)
+        cap = cap if cap > 0.0 else 0.0
+        if ego.acceleration > cap:
+            ego.acceleration = cap
 
     def _scan(self) -> None:
         """Find the ego car's neighbours and check for a collision with them."""
