@@ -21,10 +21,13 @@ stages:
     # beyond the paper: the AP-Net's gap input enters as 4 tanh(D / 40 m), not D / 10 m: unbounded, a leader 150-200 m
     # ahead outweighed the car's own speed and the networks ran to 150 km/h behind it (docs/decisions.md#d27)
     gap_input_saturation: 4.0
-    # the lateral reward pays for the lane centre, not the paper's 1 anywhere in the lane (docs/decisions.md#d3);
-    # beyond the paper, in every stage: the ego car's speed limiter cuts its drive at its lane's upper limit, so a
-    # network cannot speed past it, as the right lane's did behind a far leader (docs/decisions.md#d31)
-    env_config: {centring: 0.5, speed_limiter: 1.0}
+    # the lateral reward pays for the lane centre, not the paper's 1 anywhere in the lane (docs/decisions.md#d3)
+    env_config: {centring: 0.5}
+    # beyond the paper: every evaluation (and the master's training) drives the car with a speed limiter that cuts its
+    # drive at its lane's upper limit, so a network cannot speed past it, as the right lane's did behind a far leader;
+    # the networks that choose increments train without it: with it they learned to lean on it and crashed
+    # (docs/decisions.md#d31)
+    eval_env_config: {speed_limiter: 1.0}
     hyperparams:
       # AP-Net: entropy weight 0.05, so it learns to brake for a slower leader (docs/decisions.md#d4); discount
       # 0.995 per 40 Hz step, a 5 s horizon that covers braking to the right lane's limits (docs/decisions.md#d5)
@@ -39,7 +42,8 @@ stages:
     select_min_speed: 60.0     # km/h, this lane's lower limit
     # beyond the paper: start at 60-120 km/h, not only within the lane's limits: a right lane change hands the car
     # over at the left lane's speed (docs/decisions.md#d25)
-    env_config: {centring: 0.5, start_speed: [60.0, 120.0], speed_limiter: 1.0}   # centring, limiter as the left lane
+    env_config: {centring: 0.5, start_speed: [60.0, 120.0]}   # centring as the left lane
+    eval_env_config: {speed_limiter: 1.0}   # as the left lane
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}   # as the left lane
   lane_change_right:
@@ -49,8 +53,8 @@ stages:
     select_episodes: 50        # 10 kept a network that crossed the line in 12 % of changes (docs/decisions.md#d23)
     # beyond the paper: start only where the master's safety mask would allow the change (docs/decisions.md#d8),
     # and a success must also be courteous to the new follower (docs/decisions.md#d9)
-    # (the speed limiter as driving in lane)
-    env_config: {start_in_acceptable_gap: true, courteous_success: true, speed_limiter: 1.0}
+    env_config: {start_in_acceptable_gap: true, courteous_success: true}
+    eval_env_config: {speed_limiter: 1.0}   # as driving in lane (docs/decisions.md#d31)
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}   # as driving in lane (docs/decisions.md#d22)
   lane_change_left:
@@ -58,7 +62,8 @@ stages:
     checkpoint_freq: 200000
     select_freq: 150000        # as the right lane change
     select_episodes: 50        # as the right lane change
-    env_config: {start_in_acceptable_gap: true, courteous_success: true, speed_limiter: 1.0}   # as the right lane change
+    env_config: {start_in_acceptable_gap: true, courteous_success: true}   # as the right lane change
+    eval_env_config: {speed_limiter: 1.0}   # as driving in lane
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
   master:
@@ -76,7 +81,9 @@ stages:
       # beyond the paper: a lane change only when MOBIL's safety criterion holds for the new follower and the ego
       # car, with time gaps of at least 1 s; configs/paper.yaml keeps the paper's lanes mask (docs/decisions.md#d14)
       mask: safe
-      speed_limiter: 1.0       # as the maneuvers (docs/decisions.md#d31)
+      # the car of the maneuvers' evaluations, with its speed limiter: the master learns over the maneuvers as they
+      # are evaluated and deployed (docs/decisions.md#d31)
+      speed_limiter: 1.0
       # 0.25 s of driving in lane per decision (the env's default: 1 s; the paper decides at 40 Hz): the master sees
       # the gaps of the lane it heads for four times as often (docs/decisions.md#d16)
       lane_keeping_duration: 10
@@ -107,12 +114,12 @@ stages:
     # between 16 % and 94 % of paper-protocol tasks reached (docs/decisions.md#d21)
     select_freq: 100000
     select_episodes: 30
-    eval_env_config: {start_lane: right, destination_lane: same, destination_distance: [800.0, 1000.0]}
+    # its evaluations with the speed limiter, as the maneuvers' (docs/decisions.md#d31)
+    eval_env_config: {start_lane: right, destination_lane: same, destination_distance: [800.0, 1000.0], speed_limiter: 1.0}
     env_config:
       # the lane rewards per 10 m driven instead of per time: per time the flat policy, which sets its own speed,
       # earns most by dawdling in the high-speed lane (docs/decisions.md#d18)
       lane_reward_distance: 10.0
-      speed_limiter: 1.0       # the same car as H-RL's (docs/decisions.md#d31)
     hyperparams:
       # a discount whose horizon covers the task: 0.999 per step (25 s, some 750 m at 110 km/h; docs/decisions.md#d18)
       gamma: 0.999

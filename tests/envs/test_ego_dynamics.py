@@ -138,3 +138,38 @@ def test_random_start_is_inside_the_lane_limits_and_in_a_safe_gap():
         assert not env.vehicle.crashed
     speeds = [make(LANE_KEEPING, seed=s, lane="right").indicators()["V"] for s in range(20)]
     assert min(speeds) >= 60.0 and max(speeds) <= 100.0 and np.std(speeds) > 5.0
+
+
+def full_throttle(env, steps):
+    """Ask for the largest acceleration increment for ``steps`` steps; the fastest speed reached [km/h]."""
+    fastest = 0.0
+    for _ in range(steps):
+        env.step([4, 8])
+        fastest = max(fastest, env.vehicle.u * 3.6)
+    return fastest
+
+
+def test_speed_limiter_keeps_the_car_from_accelerating_past_its_lanes_upper_limit():
+    limited = lone_ego(speed=90.0 / 3.6, speed_limiter=1.0)  # the right lane: 60-100 km/h
+    assert full_throttle(limited, 800) <= 100.0
+    assert limited.vehicle.u * 3.6 > 99.0  # it approaches the limit
+    unlimited = lone_ego(speed=90.0 / 3.6)
+    assert full_throttle(unlimited, 800) > 130.0  # the paper's car: no limiter
+
+
+def test_speed_limiter_follows_the_lane_the_car_is_in():
+    env = lone_ego(speed=90.0 / 3.6, speed_limiter=1.0)
+    env.vehicle.y = env.road.lane_center(0)  # now in the left lane: 100-120 km/h
+    env.refresh()
+    assert 119.0 < full_throttle(env, 1200) <= 120.0
+
+
+def test_speed_limiter_cuts_the_drive_above_the_limit_but_never_brakes():
+    env = lone_ego(speed=110.0 / 3.6, speed_limiter=1.0)  # 10 km/h over the right lane's limit
+    for _ in range(10):
+        env.step([4, 8])
+    assert env.vehicle.acceleration == 0.0  # no drive above the limit: it coasts
+    assert env.vehicle.u * 3.6 == pytest.approx(110.0)
+    for _ in range(10):
+        env.step([4, 0])  # braking is the driver's, and untouched
+    assert env.vehicle.acceleration == pytest.approx(-2.0)
