@@ -179,8 +179,9 @@ class TwoLaneHighwayEnv(AbstractEnv):
                 "steering_limit": 10.0,  # [deg] bound of the front-wheel angle
                 "acceleration_limits": [-6.0, 3.0],  # [m/s^2] bounds of the acceleration state
                 "max_speed": 150.0,  # [km/h] top speed of the ego car
-                # [1/s] k of the ego car's speed limiter (beyond the paper): its acceleration is cut to at most
-                # max(0, k (v_upper - u)), v_upper the upper limit of the lane its centre is in; 0: none (the paper)
+                # [1/s] k of the ego car's speed limiter (beyond the paper, docs/decisions.md#d31): its acceleration
+                # is cut to at most max(0, k (v_upper - u)), v_upper the upper limit of the lane its centre is in;
+                # 0: none (the paper)
                 "speed_limiter": 0.0,
                 "start_lane": "random",  # "left" | "right" | "random"
                 "destination_lane": "random",  # "left" | "right" | "random" | "same" (as the start)
