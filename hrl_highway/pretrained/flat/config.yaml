@@ -7,12 +7,18 @@ stage:
   env_id: hrl_highway/DrivingTask-v0
   learner: ppo
   total_timesteps: 4000000
+  max_timesteps: null
   n_envs: 32
   vec_env: multi
   checkpoint_freq: 500000
   eval_episodes: 20
   select_freq: 100000
   select_episodes: 30
+  select_max_offset: null
+  select_min_speed: null
+  select_max_over_limit: null
+  select_max_speed_up: null
+  gap_input_saturation: null
   log_interval: 10
   env_config:
     noise_scale: 1.0
@@ -33,3 +39,4 @@ stage:
     destination_distance:
     - 800.0
     - 1000.0
+    speed_limiter: 1.0

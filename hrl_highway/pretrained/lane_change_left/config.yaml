@@ -7,6 +7,7 @@ stage:
   env_id: hrl_highway/LaneChangeLeft-v0
   learner: maneuver_a2c
   total_timesteps: 600000
+  max_timesteps: null
   n_envs: 32
   vec_env: multi
   checkpoint_freq: 200000
@@ -16,6 +17,7 @@ stage:
   select_max_offset: null
   select_min_speed: null
   select_max_over_limit: null
+  select_max_speed_up: null
   gap_input_saturation: null
   log_interval: 10
   env_config:
@@ -29,4 +31,5 @@ stage:
     ent_coef: 0.01
     longitudinal_kwargs:
       ent_coef: 0.05
-  eval_env_config: {}
+  eval_env_config:
+    speed_limiter: 1.0

@@ -7,6 +7,7 @@ stage:
   env_id: hrl_highway/LaneChangeRight-v0
   learner: maneuver_a2c
   total_timesteps: 600000
+  max_timesteps: null
   n_envs: 32
   vec_env: multi
   checkpoint_freq: 200000
@@ -15,6 +16,9 @@ stage:
   select_episodes: 50
   select_max_offset: null
   select_min_speed: null
+  select_max_over_limit: null
+  select_max_speed_up: null
+  gap_input_saturation: null
   log_interval: 10
   env_config:
     noise_scale: 1.0
@@ -28,4 +32,5 @@ stage:
     longitudinal_kwargs:
       ent_coef: 0.05
       gamma: 0.995
-  eval_env_config: {}
+  eval_env_config:
+    speed_limiter: 1.0

@@ -7,6 +7,7 @@ stage:
   env_id: hrl_highway/LaneKeeping-v0
   learner: maneuver_a2c
   total_timesteps: 1200000
+  max_timesteps: 2400000
   n_envs: 32
   vec_env: multi
   checkpoint_freq: 200000
@@ -16,6 +17,7 @@ stage:
   select_max_offset: 0.3
   select_min_speed: 100.0
   select_max_over_limit: 0.01
+  select_max_speed_up: null
   gap_input_saturation: 4.0
   log_interval: 10
   env_config:
@@ -30,4 +32,5 @@ stage:
     longitudinal_kwargs:
       ent_coef: 0.05
       gamma: 0.995
-  eval_env_config: {}
+  eval_env_config:
+    speed_limiter: 1.0

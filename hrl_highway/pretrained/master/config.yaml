@@ -7,6 +7,7 @@ stage:
   env_id: hrl_highway/ManeuverSelection-v0
   learner: maskable_ppo
   total_timesteps: 200000
+  max_timesteps: null
   n_envs: 32
   vec_env: batched
   checkpoint_freq: 25000
@@ -16,10 +17,12 @@ stage:
   select_max_offset: null
   select_min_speed: null
   select_max_over_limit: null
+  select_max_speed_up: null
   gap_input_saturation: null
   log_interval: 10
   env_config:
     mask: safe
+    speed_limiter: 1.0
     lane_keeping_duration: 10
     lane_reward_interval: 5
     destination_approach: 550.0
