@@ -453,11 +453,11 @@ class NumpyPolicy:
         kernels, on some CPUs, up to a few dozen rows), and each kernel sums the products in its own order. So
         a float32 computation accumulates its products in float64 and rounds each layer's result to float32
         (:func:`_accumulated_product`): the kernels' float64 sums differ by a few float64 units, far below
-        float32's resolution, and round to the same float32. A batch of one row is evaluated as two copies of
-        it (the matrix-matrix kernel).
+        float32's resolution, and round to the same float32. That holds for the matrix-vector kernel of a single
+        row too: the shipped networks gave the same logits for 160,000 random observations multiplied alone and as
+        two copies of themselves, and one row alone costs a quarter of two (OpenBLAS packs the whole weight matrix
+        for a matrix-matrix product; 16 against 60 us for a 256 x 256 layer on the 2-core machine).
         """
-        if x.shape[0] == 1:
-            return self._forward(np.concatenate([x, x]))[:1]
         last = len(self._weights_t) - 1
         for i, (w, b) in enumerate(zip(self._products, self._biases, strict=True)):
             x = _accumulated_product(x, w, self.dtype)
@@ -513,8 +513,8 @@ class StackedPolicies:
     product per network. The networks must have the same hidden sizes, activation, action space and dtype; their
     inputs may differ in size (the first layer's weights are padded with zero rows, and so are the inputs).
 
-    As in :meth:`NumpyPolicy._forward`, the products are accumulated in float64 and one observation is evaluated as
-    two copies of it, so that a row's actions are the same whatever the batch it comes in.
+    As in :meth:`NumpyPolicy._forward`, the products are accumulated in float64, so that a row's actions are the
+    same whatever the batch it comes in, one row alone included.
 
     :param policies: the networks
     :raises ValueError: naming what differs if the networks cannot be stacked (see :meth:`incompatibility`)
@@ -565,20 +565,17 @@ class StackedPolicies:
             computed alone up to the rounding of the stacked product
         """
         batch = len(observations[0])
-        rows = max(batch, 2)
-        x = np.zeros((len(self.policies), rows, self._width), dtype=self.dtype)
+        x = np.zeros((len(self.policies), batch, self._width), dtype=self.dtype)
         for i, obs in enumerate(observations):
             x[i, :batch, : self.n_inputs[i]] = np.asarray(obs).reshape(batch, -1)
             x[i, :batch, : self.n_inputs[i]] = self.policies[i]._saturate(x[i, :batch, : self.n_inputs[i]], copy=False)
-        if batch == 1:
-            x[:, 1] = x[:, 0]
         last = len(self._weights) - 1
         for j, (w, b) in enumerate(zip(self._weights, self._biases, strict=True)):
             x = _accumulated_product(x, w, self.dtype)
             x += b
             if j < last:
                 x = _activate(x, self.activation, self.elu_alpha)
-        return x[:, :batch].argmax(axis=2).astype(np.int64, copy=False)
+        return x.argmax(axis=2).astype(np.int64, copy=False)
 
 
 def _check_spaces(observation_space: Any, action_space: Any) -> None:

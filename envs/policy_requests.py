@@ -14,8 +14,8 @@ action back, and *return* the step's ``(observation, reward, terminated, truncat
   (stand-in controllers) are called one observation at a time.
 
 The physics is the env's own in both cases; a batched answer equals the single answers row by row
-(:class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` never multiplies a single row, whose BLAS path rounds
-differently), so an env gives the same trajectory driven either way.
+(:class:`~hrl_highway.agents.numpy_policy.NumpyPolicy` accumulates its products in float64 and rounds each layer
+to float32, whatever BLAS kernel the batch's size selects), so an env gives the same trajectory driven either way.
 """
 
 from __future__ import annotations
