@@ -21,9 +21,17 @@ from hrl_highway.stage_processes import JobFailed, run_when_ready
 NEEDS = {"a1": (), "b1": (), "a2": ("a1",), "b2": ("b1",), "top": ("a2", "b2"), "free": ()}
 
 
-def recording(folder: Path, seconds: float = 0.2, fail: str | None = None):
+def recording(folder: Path, seconds: float = 0.2, fail: str | None = None, meet: tuple[str, ...] = ()):
+    """A job that records when it starts and ends. A job named in ``meet`` also waits (up to 60 s) until another
+    job of ``meet`` has started, so that jobs which may run side by side do, however slowly processes start on a
+    loaded machine."""
+
     def target(job: str) -> None:
         (folder / f"{job}.start").write_text(repr(time.time()))
+        others = [folder / f"{other}.start" for other in meet if other != job]
+        deadline = time.time() + 60.0
+        while job in meet and not any(path.exists() for path in others) and time.time() < deadline:
+            time.sleep(0.01)
         time.sleep(seconds)
         if job == fail:
             raise RuntimeError(f"{job} fails on purpose")
@@ -38,7 +46,9 @@ def times(folder: Path, job: str) -> tuple[float, float]:
 
 @pytest.mark.parametrize("workers", [1, 2, 3])
 def test_a_job_starts_after_what_it_needs_and_never_more_than_workers_run(tmp_path, workers):
-    finished = run_when_ready(list(NEEDS), NEEDS, recording(tmp_path), workers, log=None)
+    # the first two jobs without needs wait for each other when two may run: they then overlap for sure
+    meet = ("a1", "b1") if workers > 1 else ()
+    finished = run_when_ready(list(NEEDS), NEEDS, recording(tmp_path, meet=meet), workers, log=None)
 
     assert sorted(finished) == sorted(NEEDS)
     spans = {job: times(tmp_path, job) for job in NEEDS}
