@@ -405,18 +405,32 @@ class TrafficFlow:
         lo = self.sensing_range + 10.0
         hi = (self.window[0] if behind else self.window[1]) + self.SPAWN_MARGIN
         sign = -1.0 if behind else 1.0
-        for distance in self.np_random.uniform(lo, hi, self.SPAWN_TRIES):
-            if self._try_spawn(lane, ego.x + sign * float(distance), v_des):
-                return True
-        return False
+        return self._spawn_at_first_safe_spot(lane, ego.x + sign * self.np_random.uniform(lo, hi, self.SPAWN_TRIES),
+                                              v_des)
 
-    def _try_spawn(self, lane: int, x: float, v_des: float) -> bool:
-        """Insert a car at ``x`` (no faster than its future leader) if the spot is safe."""
-        leader, _ = self.neighbours(lane, x)
-        v = min(v_des, float(self.v[leader])) if leader >= 0 else v_des
-        if not self._is_safe_spot(lane, x, v):
+    def _spawn_at_first_safe_spot(self, lane: int, xs: np.ndarray, v_des: float) -> bool:
+        """Insert a car (no faster than its future leader) at the first of the candidate spots ``xs`` where it keeps
+        gaps of at least :meth:`safe_gap` to its future leader and follower; True if it was inserted. The candidates
+        are checked together, each with :meth:`safe_gap`'s arithmetic."""
+        sl = self._lane_slices[lane]
+        lane_x, lane_v = self.x[sl], self.v[sl]
+        n = len(lane_x)
+        k = lane_x.searchsorted(xs)
+        has_front, has_back = k < n, k > 0
+        front, back = np.minimum(k, n - 1), np.maximum(k - 1, 0)
+        v = np.where(has_front, np.minimum(v_des, lane_v[front]), v_des) if n else np.full(len(xs), v_des)
+        safe = np.ones(len(xs), dtype=bool)
+        if n:
+            front_v, back_v = lane_v[front], lane_v[back]
+            excess_front = np.maximum(v - front_v, 0.0)
+            excess_back = np.maximum(back_v - v, 0.0)
+            safe &= ~has_front | ~(lane_x[front] - xs - CAR_LENGTH < 5.0 + 1.2 * v + excess_front * excess_front / 6.0)
+            safe &= ~has_back | ~(xs - lane_x[back] - CAR_LENGTH < 5.0 + 1.2 * back_v + excess_back * excess_back / 6.0)
+        first = np.flatnonzero(safe)
+        if not len(first):
             return False
-        self._insert(lane, x, v, v_des)
+        i = int(first[0])
+        self._insert(lane, float(xs[i]), float(v[i]), v_des)
         return True
 
     def _keep_neighbours(self, lane: int, ego) -> None:
@@ -431,16 +445,8 @@ class TrafficFlow:
             if j >= 0 and abs(self.x[j] - ego.x) < 0.85 * reach:
                 continue
             v_des = self._desired_speed(lane)
-            for distance in reach * self.np_random.uniform(0.5, 0.85, self.SPAWN_TRIES):
-                if self._try_spawn(lane, ego.x + sign * float(distance), v_des):
-                    break
-
-    def _is_safe_spot(self, lane: int, x: float, v: float) -> bool:
-        """Whether a car at ``x`` driving ``v`` keeps safe gaps to its future leader and follower."""
-        front, back = self.neighbours(lane, x)
-        if front >= 0 and self.x[front] - x - CAR_LENGTH < self.safe_gap(v, float(self.v[front])):
-            return False
-        return not (back >= 0 and x - self.x[back] - CAR_LENGTH < self.safe_gap(float(self.v[back]), v))
+            self._spawn_at_first_safe_spot(lane, ego.x + sign * (reach * self.np_random.uniform(0.5, 0.85, self.SPAWN_TRIES)),
+                                           v_des)
 
     # ------------------------------------------------------------------ queries
     def neighbours(self, lane: int, x: float) -> tuple[int, int]:

@@ -121,3 +121,25 @@ def test_driving_in_lane_draws_each_episode_s_density_from_its_range():
         fixed.reset(seed=seed)
         fixed_counts.add(fixed.traffic.cars_per_lane)
     assert fixed_counts == {6}  # 12 cars/km on the 500 m window
+
+
+def test_a_new_car_enters_at_the_first_candidate_spot_with_safe_gaps_no_faster_than_its_leader():
+    from hrl_highway.envs.road import TwoLaneHighway
+    from hrl_highway.envs.traffic import TrafficFlow
+
+    flow = TrafficFlow(TwoLaneHighway(), np.random.default_rng(0))
+    flow.set_cars(lanes=[0, 0, 1], xs=[0.0, 200.0, 50.0], speeds=[30.0, 20.0, 25.0])
+    v_des = 33.0
+    # 10 m behind the car at 200 m (unsafe), then 100 m: 95 m behind it, 95 m ahead of the car at 0 m
+    assert flow._spawn_at_first_safe_spot(0, np.array([190.0, 100.0, 150.0]), v_des)
+    lane = flow.lane_slice(0)
+    np.testing.assert_array_equal(flow.x[lane], [0.0, 100.0, 200.0])
+    assert flow.v[lane][1] == 20.0 and flow.v_des[lane][1] == v_des  # its leader's speed, below its desired one
+    # at 100 m the follower at 30 m/s needs 5 + 1.2 * 30 + 10^2 / 6 = 57.7 m behind a car at 20 m/s: 52.5 m is short
+    flow.set_cars(lanes=[0, 0], xs=[0.0, 300.0], speeds=[30.0, 20.0])
+    assert not flow._spawn_at_first_safe_spot(0, np.array([57.5, 297.0]), v_des)
+    assert len(flow.x) == 2
+    assert flow._spawn_at_first_safe_spot(0, np.array([57.5, 62.8]), v_des) and 62.8 in flow.x.tolist()
+    # an empty lane takes the first candidate at the desired speed
+    assert flow._spawn_at_first_safe_spot(1, np.array([-40.0, 0.0]), v_des)
+    assert flow.x[flow.lane_slice(1)].tolist() == [-40.0] and flow.v[flow.lane_slice(1)].tolist() == [v_des]
