@@ -18,7 +18,9 @@ and the pipeline gives each lane change its run's own networks.
 Rewards (SPEC section 4), lateral and longitudinal alike: +100 on success, -100 on failure —
 the handover failing, a collision before completion, or the centre crossing the far-side line
 (the outer edge of the source lane) before completion — and -0.5 for every other step. Both
-networks observe the lane change's 17 indicators.
+networks observe the lane change's 17 indicators. Beyond the paper, config ``completion_acceleration_cost`` lowers
+the longitudinal reward of the last step after completion by that much per m/s^2 of the acceleration state the change
+hands over.
 """
 
 from __future__ import annotations
@@ -72,6 +74,11 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
                 # beyond the paper: the ego car starts up to this far left or right of its lane's centre (uniform), as a
                 # driving-in-lane policy hands it over in a task; 0: on the centre line
                 "start_offset": 0.0,  # [m]
+                # beyond the paper: the longitudinal reward of the step that ends the episode after completion is
+                # lowered by this much per m/s^2 of the acceleration state at completion (its absolute value), so that
+                # the change hands over an acceleration the new lane's policy can take (docs/decisions.md#d33);
+                # 0: the paper's reward
+                "completion_acceleration_cost": 0.0,  # [reward per m/s^2]
             }
         )
         return config
@@ -84,6 +91,7 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         rules["courteous_success"] = check.boolean()
         rules["start_in_acceptable_gap"] = check.boolean()
         rules["start_offset"] = check.number(0.0, 1.0)
+        rules["completion_acceleration_cost"] = check.number(0.0, 100.0)
         return rules
 
     @property
@@ -121,6 +129,7 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
         self._handover_observation = IndicatorObservation(self, *registry.STAGES[self.stage.handover].networks)
         self.status = RUNNING
         self.completed = False
+        self.completion_acceleration = 0.0
         self.handover_steps_driven = 0
         self.far_side_crossing = False
         self.courtesy = LaneChangeCourtesy(self.TARGET_LANE)
@@ -151,6 +160,7 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
             self.status = FAILURE
         elif self._crossed_middle():
             self.completed = True
+            self.completion_acceleration = self.vehicle.acceleration
             safe = yield from self._hand_over()
             courteous = self.courtesy.courteous or not self.config["courteous_success"]
             self.status = SUCCESS if safe and courteous else FAILURE
@@ -175,7 +185,9 @@ class LaneChangeEnv(TwoLaneHighwayEnv):
 
     def _rewards(self, action) -> dict[str, float]:
         r = {RUNNING: -0.5, SUCCESS: 100.0, FAILURE: -100.0}[self.status]
-        return {"lateral": r, "longitudinal": r}
+        handed_over = r if not self.completed else r - self.config["completion_acceleration_cost"] * abs(
+            self.completion_acceleration)
+        return {"lateral": r, "longitudinal": handed_over}
 
     def _is_terminated(self) -> bool:
         return self.status != RUNNING

@@ -48,6 +48,10 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
             # acceleration (0: the current speed, the paper's); tried against the overshoot of the upper limit, not in
             # the profile (docs/decisions.md#d27)
             "speed_lookahead": 0.0,
+            # [m/s^2] range of the random acceleration state at the start; None: 0 (the paper's). Beyond the paper: a
+            # lane change hands the car over with the acceleration state it ended with, the right change near the
+            # -6 m/s^2 limit (docs/decisions.md#d32)
+            "start_acceleration": None,
         })
         return config
 
@@ -59,7 +63,22 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
         rules["start_speed"] = check.optional(check.interval(minimum=0.0), "the lane's limits")
         rules["traffic_density_range"] = check.optional(_density_range, "traffic_density")
         rules["speed_lookahead"] = check.number(0.0, 10.0)
+        rules["start_acceleration"] = check.optional(check.interval(), "0, the paper's start")
         return rules
+
+    def configure(self, config: dict | None) -> None:
+        super().configure(config)  # checks each key on its own
+        start, limits = self.config["start_acceleration"], self.config["acceleration_limits"]
+        if start is not None and not limits[0] <= start[0] <= start[1] <= limits[1]:
+            raise ValueError(f"config key 'start_acceleration': got {start!r}, allowed: None or a pair within "
+                             f"acceleration_limits {limits!r}")
+
+    def _reset(self) -> None:
+        super()._reset()
+        if self.config["start_acceleration"] is not None:  # drawn only then: the scenes without it stay as before
+            lo, hi = self.config["start_acceleration"]
+            self.vehicle.acceleration = float(self.np_random.uniform(lo, hi))
+            self.refresh()
 
     @property
     def networks(self) -> tuple[str, str]:

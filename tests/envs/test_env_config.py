@@ -167,6 +167,31 @@ def test_lane_keeping_starts_within_start_speed_else_within_the_lanes_limits():
     assert wide.min() >= 100.0 - 1e-9 and wide.max() <= 120.0 + 1e-9 and wide.max() - wide.min() > 10.0
 
 
+@pytest.mark.parametrize("value", [[1.0, -1.0], [-7.0, 0.0], [0.0, 3.5], -2.0])
+def test_lane_keeping_start_acceleration_is_none_or_a_range_within_the_acceleration_limits(value):
+    with pytest.raises(ValueError, match="'start_acceleration'.*allowed: None"):
+        gym.make(LANE_KEEPING, config={"start_acceleration": value})
+
+
+def test_lane_keeping_starts_with_an_acceleration_state_within_start_acceleration_and_the_same_traffic():
+    def starts(config):
+        env = gym.make(LANE_KEEPING, config={"lane": "right", **config})
+        out = []
+        for seed in range(30):
+            obs, _ = env.reset(seed=seed)
+            sim = env.unwrapped
+            out.append((sim.vehicle.acceleration, sim.vehicle.u, sim.traffic.x.copy()))
+        return out
+
+    paper, drawn = starts({}), starts({"start_acceleration": [-6.0, -2.0]})
+    assert all(a == 0.0 for a, _, _ in paper)
+    accelerations = np.array([a for a, _, _ in drawn])
+    assert accelerations.min() >= -6.0 and accelerations.max() <= -2.0 and np.ptp(accelerations) > 2.0
+    # drawn after the scene: the ego car's speed and the traffic are those of the paper's start
+    for (_, u0, x0), (_, u1, x1) in zip(paper, drawn, strict=True):
+        assert u0 == u1 and np.array_equal(x0, x1)
+
+
 def test_lane_key_belongs_only_to_lane_keeping():
     with pytest.raises(ValueError, match="unknown config key.*lane"):
         gym.make(DRIVING_TASK, config={"lane": "left"})

@@ -121,6 +121,33 @@ def test_lane_change_success_after_completion_and_handover(env_id, start_y, head
     assert info["lane"] == target and not info["lane_departure"]
 
 
+@pytest.mark.parametrize("outcome", ["success", "handover_failure"])
+def test_completion_acceleration_cost_lowers_only_the_longitudinal_end_reward(outcome):
+    """The acceleration state at completion costs the AP-Net's end reward, per m/s^2 of its absolute value; the
+    lateral reward and the steps before completion stay the paper's."""
+    cost, acceleration = 4.0, -3.5
+    handover = LaneKeepingController("left") if outcome == "success" else (lambda obs: [8, 4])
+    env = make(LANE_CHANGE_LEFT, noise_scale=0.0, handover_policy=handover, completion_acceleration_cost=cost)
+    scene(env, FAR, ego_y=0.5 * W + 0.02, ego_speed=25.0)
+    env.vehicle.psi = math.radians(-3.0)
+    env.vehicle.acceleration = acceleration  # KEEP adds no increment: the state at completion
+    _, _, terminated, _, info = env.step(KEEP)
+    end = 100.0 if outcome == "success" else -100.0
+    assert terminated and info["completed"] and info["success"] is (outcome == "success")
+    assert env.completion_acceleration == pytest.approx(acceleration)
+    assert info["rewards"] == {"lateral": end, "longitudinal": pytest.approx(end - cost * abs(acceleration))}
+    # before completion nothing changes
+    env = make(LANE_CHANGE_LEFT, noise_scale=0.0, completion_acceleration_cost=cost)
+    scene(env, FAR, ego_lane=1, ego_speed=25.0)
+    env.vehicle.acceleration = acceleration
+    assert env.step(KEEP)[4]["rewards"] == {"lateral": -0.5, "longitudinal": -0.5}
+
+
+def test_completion_acceleration_cost_is_checked_at_construction():
+    with pytest.raises(ValueError, match="completion_acceleration_cost"):
+        make(LANE_CHANGE_LEFT, completion_acceleration_cost=-1.0)
+
+
 def test_lane_change_handover_failure_is_minus_100():
     def veer_left(obs):
         assert obs["lateral"].shape == (6,) and obs["longitudinal"].shape == (7,)  # lk_left subsets
