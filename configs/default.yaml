@@ -41,8 +41,9 @@ stages:
     select_max_offset: 0.3     # as the left lane
     select_min_speed: 60.0     # km/h, this lane's lower limit
     # beyond the paper: start at 60-120 km/h, not only within the lane's limits: a right lane change hands the car
-    # over at the left lane's speed (docs/decisions.md#d25)
-    env_config: {centring: 0.5, start_speed: [60.0, 120.0]}   # centring as the left lane
+    # over at the left lane's speed (docs/decisions.md#d25), and with the acceleration state it ended with, near full
+    # braking (docs/decisions.md#d34)
+    env_config: {centring: 0.5, start_speed: [60.0, 120.0], start_acceleration: [-6.0, 3.0]}   # centring as the left lane
     eval_env_config: {speed_limiter: 1.0}   # as the left lane
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}   # as the left lane

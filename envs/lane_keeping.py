@@ -50,7 +50,7 @@ class LaneKeepingEnv(TwoLaneHighwayEnv):
             "speed_lookahead": 0.0,
             # [m/s^2] range of the random acceleration state at the start; None: 0 (the paper's). Beyond the paper: a
             # lane change hands the car over with the acceleration state it ended with, the right change near the
-            # -6 m/s^2 limit (docs/decisions.md#d32)
+            # -6 m/s^2 limit (docs/decisions.md#d32, #d34)
             "start_acceleration": None,
         })
         return config

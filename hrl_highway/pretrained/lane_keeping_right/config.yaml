@@ -1,7 +1,8 @@
 profile: default
 source: configs/default.yaml
 seed: 0
-overrides: []
+overrides:
+- lane_keeping_right.env_config.start_acceleration=[-6.0, 3.0]
 stage:
   name: lane_keeping_right
   env_id: hrl_highway/LaneKeeping-v0
@@ -26,6 +27,9 @@ stage:
     start_speed:
     - 60.0
     - 120.0
+    start_acceleration:
+    - -6.0
+    - 3.0
     lane: right
   hyperparams:
     learning_rate: 0.0001

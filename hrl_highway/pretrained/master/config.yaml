@@ -1,7 +1,8 @@
 profile: default
 source: configs/default.yaml
 seed: 0
-overrides: []
+overrides:
+- lane_keeping_right.env_config.start_acceleration=[-6.0, 3.0]
 stage:
   name: master
   env_id: hrl_highway/ManeuverSelection-v0
