@@ -77,20 +77,30 @@ def imposed_decelerations(world, lane: int, model=None) -> tuple[float, float]:
 
 
 def gap_acceptable(world, lane: int, min_time_gap: float | None = None,
-                   ego_braking_bound: float = MAX_BRAKING_IMPOSED) -> bool:
+                   ego_braking_bound: float = MAX_BRAKING_IMPOSED, opening_time_gap: float | None = None) -> bool:
     """MOBIL's safety criterion for a change into ``lane`` (module docstring), for the new follower and the
-    ego car; both time gaps must also be at least ``min_time_gap`` (default :data:`MASK_TIME_GAP`).
+    ego car; both time gaps must also be at least ``min_time_gap`` (default :data:`MASK_TIME_GAP`), or
+    ``opening_time_gap`` where the gap opens: behind a new follower slower than the ego car, ahead of a new
+    leader faster than it.
 
     :param ego_braking_bound: [m/s^2] the strongest braking the ego car may need behind its new leader (the
         new follower's bound is always :data:`MAX_BRAKING_IMPOSED`)
+    :param opening_time_gap: [s] the smallest time gap accepted where the gap opens; default: ``min_time_gap``
+        (the 1 s margin is for gaps that shrink while the car moves over; an opening gap needs no more than the
+        courteous :data:`MIN_TIME_GAP`, docs/decisions.md#d35)
     """
     ego, traffic = world.vehicle, world.traffic
     front, back, gap_ahead, gap_behind = _neighbour_gaps(world, lane)
     min_time_gap = MASK_TIME_GAP if min_time_gap is None else min_time_gap
-    if back >= 0 and gap_behind < min_time_gap * max(float(traffic.v[back]), 0.1):
-        return False
-    if front >= 0 and gap_ahead < min_time_gap * max(ego.u, 0.1):
-        return False
+    opening_time_gap = min_time_gap if opening_time_gap is None else opening_time_gap
+    if back >= 0:
+        need = opening_time_gap if traffic.v[back] < ego.u else min_time_gap
+        if gap_behind < need * max(float(traffic.v[back]), 0.1):
+            return False
+    if front >= 0:
+        need = opening_time_gap if traffic.v[front] > ego.u else min_time_gap
+        if gap_ahead < need * max(ego.u, 0.1):
+            return False
     follower, ego_braking = imposed_decelerations(world, lane)
     return follower <= MAX_BRAKING_IMPOSED and ego_braking <= ego_braking_bound
 

@@ -90,7 +90,12 @@ from hrl_highway.envs import validation as check
 from hrl_highway.envs.driving_task import DrivingTaskEnv
 from hrl_highway.envs.indicators import SUBSETS, box, network_input
 from hrl_highway.envs.lane_change import LaneChangeEnv
-from hrl_highway.envs.lane_change_safety import MAX_BRAKING_IMPOSED, LaneChangeCourtesy, gap_acceptable
+from hrl_highway.envs.lane_change_safety import (
+    MASK_TIME_GAP,
+    MAX_BRAKING_IMPOSED,
+    LaneChangeCourtesy,
+    gap_acceptable,
+)
 from hrl_highway.envs.policy_requests import PolicyRequest, StepRequests, drive
 from hrl_highway.envs.road import LANE_NAMES, LEFT, RIGHT
 
@@ -154,7 +159,8 @@ class ManeuverSelectionEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 40}
     #: this env's own config keys; all others belong to the driving task
     OWN_KEYS = ("maneuver_policies", "lane_keeping_duration", "lane_change_timeout", "lane_change_handover_steps",
-                "gamma", "reward_scale", "mask", "destination_approach", "approach_ego_braking")
+                "gamma", "reward_scale", "mask", "mask_opening_time_gap", "destination_approach",
+                "approach_ego_braking")
     #: values of config ``mask``: the paper's lane availability, or that and the gap-acceptance test
     MASKS = ("lanes", "safe")
 
@@ -190,6 +196,9 @@ class ManeuverSelectionEnv(gym.Env):
                 # which lane changes action_masks() allows: "lanes" (the paper: the one towards the other lane)
                 # or "safe" (that one only if it passes MOBIL's safety criterion, lane_change_safety.gap_acceptable)
                 "mask": "lanes",
+                # [s] with mask "safe", the smallest time gap accepted where the gap opens (behind a new follower
+                # slower than the ego car, ahead of a new leader faster than it); elsewhere 1 s (beyond the paper)
+                "mask_opening_time_gap": MASK_TIME_GAP,
                 # [m] within this distance of the destination the master may only head for the destination's
                 # lane: a change away from it is masked, and so is driving in lane while the change towards it is
                 # allowed (a route planner's lane constraint, beyond the paper); 0 = off (the paper)
@@ -214,6 +223,7 @@ class ManeuverSelectionEnv(gym.Env):
                 "gamma": _gamma_rule,
                 "reward_scale": check.number(0.0, strict_minimum=True),
                 "mask": check.choice(*cls.MASKS),
+                "mask_opening_time_gap": check.number(0.0),
                 "destination_approach": check.number(0.0),
                 "approach_ego_braking": check.number(0.0),
             }
@@ -272,7 +282,8 @@ class ManeuverSelectionEnv(gym.Env):
         if self.config["mask"] == "safe":
             returning = in_approach and target == task.destination_lane
             bound = self.config["approach_ego_braking"] if returning else MAX_BRAKING_IMPOSED
-            masks[towards_other] &= gap_acceptable(task, target, ego_braking_bound=bound)
+            masks[towards_other] &= gap_acceptable(task, target, ego_braking_bound=bound,
+                                                   opening_time_gap=self.config["mask_opening_time_gap"])
         if in_approach:
             if lane == task.destination_lane:
                 masks[towards_other] = False

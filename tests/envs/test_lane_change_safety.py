@@ -65,6 +65,39 @@ def test_the_prediction_is_the_traffic_models_and_short_time_gaps_are_refused():
     assert not gap_acceptable(env, LEFT) and gap_acceptable(env, LEFT, min_time_gap=0.5)
 
 
+def test_an_opening_gap_may_be_shorter_than_a_closing_one():
+    env = make(DRIVING_TASK)
+    # a follower 14 m behind at 20 m/s (0.7 s) while the ego car drives 25 m/s: the gap behind opens
+    scene(env, [(LEFT, 150.0, 30.0), (LEFT, -14.0 - CAR, 20.0)], ego_lane=RIGHT, ego_speed=25.0)
+    assert imposed_decelerations(env, LEFT)[0] <= MAX_BRAKING_IMPOSED
+    assert not gap_acceptable(env, LEFT) and gap_acceptable(env, LEFT, opening_time_gap=0.5)
+    assert not gap_acceptable(env, LEFT, opening_time_gap=0.75)  # 0.7 s is under it
+    # the same time gap behind a follower as fast as the ego car closes as the car moves over: refused either way
+    scene(env, [(LEFT, 150.0, 30.0), (LEFT, -17.5 - CAR, 25.0)], ego_lane=RIGHT, ego_speed=25.0)
+    assert not gap_acceptable(env, LEFT, opening_time_gap=0.5) and gap_acceptable(env, LEFT, min_time_gap=0.5)
+    # ahead: a leader 17.5 m ahead (0.7 s at the ego car's 25 m/s) that drives 30 m/s opens the gap, at 25 m/s not
+    scene(env, [(LEFT, 17.5 + CAR, 30.0), (LEFT, -150.0, 25.0)], ego_lane=RIGHT, ego_speed=25.0)
+    assert not gap_acceptable(env, LEFT) and gap_acceptable(env, LEFT, opening_time_gap=0.5)
+    scene(env, [(LEFT, 17.5 + CAR, 25.0), (LEFT, -150.0, 25.0)], ego_lane=RIGHT, ego_speed=25.0)
+    assert not gap_acceptable(env, LEFT, opening_time_gap=0.5)
+
+
+def test_the_safe_masks_opening_time_gap_is_a_config_key():
+    def masks(opening: float | None) -> list[bool]:
+        config = {"maneuver_policies": stand_in_policies(), "start_lane": "right", "mask": "safe"}
+        if opening is not None:
+            config["mask_opening_time_gap"] = opening
+        env = gym.make("hrl_highway/ManeuverSelection-v0", config=config)
+        env.reset(seed=0)
+        scene(env.unwrapped.task, [(LEFT, 150.0, 30.0), (LEFT, -14.0 - CAR, 20.0)], ego_lane=RIGHT, ego_speed=25.0)
+        return env.unwrapped.action_masks().tolist()
+
+    assert masks(None) == masks(1.0) == [True, False, False]  # the default: 1 s, opening or not
+    assert masks(0.5) == [True, True, False]
+    with pytest.raises(ValueError, match="mask_opening_time_gap"):
+        masks(-0.5)
+
+
 def test_the_safe_mask_masks_a_lane_change_into_an_unsafe_gap_and_the_lanes_mask_does_not():
     masks = {}
     for mask in ("lanes", "safe"):
