@@ -82,10 +82,6 @@ stages:
       # beyond the paper: a lane change only when MOBIL's safety criterion holds for the new follower and the ego
       # car, with time gaps of at least 1 s; configs/paper.yaml keeps the paper's lanes mask (docs/decisions.md#d14)
       mask: safe
-      # beyond the paper: where the gap opens (a new follower slower than the ego car, a new leader faster than it) the
-      # mask accepts the courteous 0.5 s time gap instead of 1 s: more changes left, and the way back found sooner,
-      # which lets the approach below begin 50 m later (docs/decisions.md#d35)
-      mask_opening_time_gap: 0.5
       # the car of the maneuvers' evaluations, with its speed limiter: the master learns over the maneuvers as they
       # are evaluated and deployed (docs/decisions.md#d31)
       speed_limiter: 1.0
@@ -95,9 +91,9 @@ stages:
       # the lane rewards per 5 steps instead of the paper's per step, so they no longer dwarf the +200 of reaching
       # the destination (docs/decisions.md#d15)
       lane_reward_interval: 5
-      # beyond the paper: within 500 m of the destination the master may only head for the destination's lane (a
-      # route planner's lane constraint); the safety mask still decides when (docs/decisions.md#d16, #d35)
-      destination_approach: 500.0
+      # beyond the paper: within 550 m of the destination the master may only head for the destination's lane (a
+      # route planner's lane constraint); the safety mask still decides when (docs/decisions.md#d16)
+      destination_approach: 550.0
       approach_ego_braking: 4.0   # [m/s^2] on the way back; IDM brakes up to 5 comfortably (docs/decisions.md#d16)
       reward_scale: 0.01       # option returns of order 1 for PPO's value and entropy weights
     hyperparams:

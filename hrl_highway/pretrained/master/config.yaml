@@ -2,8 +2,7 @@ profile: default
 source: configs/default.yaml
 seed: 0
 overrides:
-- master.env_config.mask_opening_time_gap=0.5
-- master.env_config.destination_approach=500.0
+- lane_keeping_right.env_config.start_acceleration=[-6.0, 3.0]
 stage:
   name: master
   env_id: hrl_highway/ManeuverSelection-v0
@@ -27,10 +26,9 @@ stage:
     speed_limiter: 1.0
     lane_keeping_duration: 10
     lane_reward_interval: 5
-    destination_approach: 500.0
+    destination_approach: 550.0
     approach_ego_braking: 4.0
     reward_scale: 0.01
-    mask_opening_time_gap: 0.5
   hyperparams:
     learning_rate: 0.0003
     n_steps: 64
