@@ -77,7 +77,9 @@ stages:
     total_timesteps: 200000    # 6 epochs of decisions: the paper's curve plateaus after about 10 (docs/decisions.md#d12)
     checkpoint_freq: 25000
     select_freq: 25000         # model selection as the maneuvers
-    select_episodes: 20        # a master episode is cheap (about 35 decisions); one episode is 20 % of 5
+    # 20 episodes could not tell two masters apart (seed 1's differed in 2 of them, and the one kept declined the gaps
+    # its mask allowed); 100 can, at about 40 s per evaluation (docs/decisions.md#d36)
+    select_episodes: 100
     env_config:
       # beyond the paper: a lane change only when MOBIL's safety criterion holds for the new follower and the ego
       # car, with time gaps of at least 1 s; configs/paper.yaml keeps the paper's lanes mask (docs/decisions.md#d14)
