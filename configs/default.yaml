@@ -78,7 +78,7 @@ stages:
     checkpoint_freq: 25000
     select_freq: 25000         # model selection as the maneuvers
     # 20 episodes could not tell two masters apart (seed 1's differed in 2 of them, and the one kept declined the gaps
-    # its mask allowed); 100 can, at about 40 s per evaluation (docs/decisions.md#d36)
+    # its mask allowed); 100 can, at about 30 s per evaluation (docs/decisions.md#d36)
     select_episodes: 100
     env_config:
       # beyond the paper: a lane change only when MOBIL's safety criterion holds for the new follower and the ego

@@ -1,8 +1,7 @@
 profile: default
 source: configs/default.yaml
 seed: 0
-overrides:
-- lane_keeping_right.env_config.start_acceleration=[-6.0, 3.0]
+overrides: []
 stage:
   name: master
   env_id: hrl_highway/ManeuverSelection-v0
@@ -14,7 +13,7 @@ stage:
   checkpoint_freq: 25000
   eval_episodes: 20
   select_freq: 25000
-  select_episodes: 20
+  select_episodes: 100
   select_max_offset: null
   select_min_speed: null
   select_max_over_limit: null
