@@ -247,6 +247,8 @@ def summarize_tasks(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "total_reward": _mean([r["total_reward"] for r in group]),
             "lane_changes": _mean([r["lane_changes"] for r in group]),
             "high_speed_lane_share": _mean([r["high_speed_lane_share"] for r in group]),
+            # the 95 % t-interval's half-width of that mean over the tasks (each task's share one value)
+            "high_speed_lane_share_ci95": mean_ci95([r["high_speed_lane_share"] for r in group])[1],
             "overtook_rate": _mean([r.get("overtook", False) for r in group]),
             "lane_change_attempts": attempts,
             "lane_change_success_rate": 1.0 - (timeouts + failures) / attempts if attempts else float("nan"),

@@ -35,11 +35,13 @@ from hrl_highway.evaluation import (
     add_common_arguments,
     check_writable,
     evaluate,
+    summarize_tasks,
     time_saving_interval,
 )
 from hrl_highway.failures import failure_table_rows
 from hrl_highway.noise import noise_sensitivity
 from hrl_highway.run_folder import display_path, read_json, recorded_env_config, recorded_seed, write_atomic
+from hrl_highway.stats import mean_ci95
 from hrl_highway.tables import format_table, markdown_from_text, markdown_table
 
 #: the training curves' note and final table as the report drew them (``data/`` of the report), kept for a report
@@ -66,6 +68,20 @@ def _pct(value: float, digits: int = 0) -> str:
 
 def _code(text: str) -> str:
     return "```\n" + text + "\n```"
+
+
+def _share(mean: float, half_width: float | None) -> str:
+    """A share and its 95 % interval, ``29.4 % (26.2-32.6 %)``, to a tenth of a point (``29 %`` without an interval)."""
+    if half_width is None or half_width != half_width or mean != mean:
+        return _pct(mean)
+    return f"{100 * mean:.1f} % ({100 * max(mean - half_width, 0.0):.1f}-{100 * min(mean + half_width, 1.0):.1f} %)"
+
+
+def _summarized(evaluation: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """``evaluation`` with its task summary computed again from the ``tasks.csv`` beside it, when there is one: the
+    summary is a function of those rows, and an evaluation recorded before a summary column existed gets it too."""
+    rows = folder / "tasks.csv"
+    return {**evaluation, "tasks": summarize_tasks(figures.read_csv(rows))} if rows.is_file() else evaluation
 
 
 def _kmh(excess: float) -> str:
@@ -113,11 +129,12 @@ def _claims(evaluation: dict[str, Any], noise: list[dict[str, Any]], curves_summ
     hrl = [r for r in tasks if r["policy"] == "hrl" and r["protocol"] == "paper"]
     if hrl:
         changed = sum(1 for r in hrl if r["lane_changes"] >= 2)
-        share = sum(r["high_speed_lane_share"] for r in hrl) / len(hrl)
+        share, half_width = mean_ci95([r["high_speed_lane_share"] for r in hrl])
         claims.append(("H-RL changes to the high-speed lane and back before the destination",
                        "yes (speed 65 -> 118 -> 86 km/h)",
                        f"{changed} of {len(hrl)} tasks with two or more lane changes; "
-                       f"{_pct(share)} of the time in the high-speed lane",
+                       f"{_share(share, half_width)} of the time in the high-speed lane (mean over the tasks, 95 % "
+                       "t-interval)",
                        "hrl-highway eval; traces.csv"))
         flat = [r for r in tasks if r["policy"] == BASELINE and r["protocol"] == "paper"]
         if flat:
@@ -184,8 +201,9 @@ def headline(evaluation: dict[str, Any]) -> dict[str, str]:
         h, f = tasks.get(("hrl", protocol)), tasks.get((BASELINE, protocol))
         if h:
             row[f"H-RL {protocol}: reached / collisions"] = f"{_pct(h['reached_rate'])} / {_pct(h['collision_rate'])}"
-            row[f"H-RL {protocol}: fast lane / as in the paper"] = (
-                f"{_pct(h['high_speed_lane_share'])} / {_pct(h.get('overtook_rate', float('nan')))}")
+            row[f"H-RL {protocol}: fast lane (95 % interval) / as in the paper"] = (
+                f"{_share(h['high_speed_lane_share'], h.get('high_speed_lane_share_ci95'))} / "
+                f"{_pct(h.get('overtook_rate', float('nan')))}")
             row[f"H-RL {protocol}: time over the speed limit / at most"] = (
                 f"{_pct(h.get('over_speed_limit_share', float('nan')), 1)} / "
                 f"{_kmh(h.get('max_over_speed_limit_kmh', float('nan')))}")
@@ -254,7 +272,7 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
         noise_sensitivity(run_dir, data, episodes=noise_episodes, seed=seed, workers=workers,
                           command=f"hrl-highway noise {source} --episodes {noise_episodes} --seed {seed} "
                                   f"--out {data}".replace("  ", " "))
-    evaluation = read_json(data / "evaluation.json")
+    evaluation = _summarized(read_json(data / "evaluation.json"), data)
     noise_info = read_json(data / "noise.json")
     runs = [("shipped" if run_dir is None else display_path(run_dir),
              _run_seed(pretrained_folder() if run_dir is None else Path(run_dir), evaluation), evaluation)]
@@ -267,7 +285,7 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
                      masks=extra_masks, traces=False,
                      command=f"hrl-highway eval --run-dir {display_path(extra)} --tasks {tasks} --maneuver-episodes "
                              f"{maneuver_episodes} --masks {','.join(extra_masks)} --seed {seed} --out {extra_data}")
-        extra_evaluation = read_json(extra_data / "evaluation.json")
+        extra_evaluation = _summarized(read_json(extra_data / "evaluation.json"), extra_data)
         runs.append((display_path(extra), _run_seed(extra, extra_evaluation), extra_evaluation))
     masks = evaluation["settings"].get("masks") or [None]
     all_task_rows = figures.read_csv(data / "tasks.csv")

@@ -12,8 +12,9 @@ from PIL import Image
 
 from hrl_highway import figures
 from hrl_highway.cli import main
+from hrl_highway.evaluation import summarize_tasks
 from hrl_highway.noise import NOISE_COLUMNS
-from hrl_highway.report import build_report
+from hrl_highway.report import build_report, headline
 from hrl_highway.stats import mean_ci95
 
 NETWORKS = ("lane_keeping_left", "lane_keeping_right", "lane_change_left", "lane_change_right", "master")
@@ -134,10 +135,23 @@ def test_report_tables_the_headline_figures_of_every_training_seed(smoke_run, tm
     assert cells[1] == cells[2]  # the same networks on the same evaluation seeds
     assert any(line.startswith("| lane_change_left: success / courteous / over the limit / at most |") for line in text.splitlines())
     assert seed1["training_seed"] == 1
+    shares = [r["high_speed_lane_share"] for r in figures.read_csv(out / "data" / "runs_seed1" / "tasks.csv")
+              if r["policy"] == "hrl" and r["protocol"] == "paper" and r["mask"] == seed1["settings"]["masks"][0]]
+    mean, half = mean_ci95(shares)
+    fast_lane = f"{100 * mean:.1f} % ({100 * max(mean - half, 0):.1f}-{100 * min(mean + half, 1):.1f} %)"
+    fast_row = next(line for line in text.splitlines() if line.startswith("| H-RL paper: fast lane (95 % interval) /"))
+    assert [c.strip() for c in fast_row.strip("|").split("|")][2].startswith(fast_lane + " / ")
     shutil.rmtree(other)  # a run of another machine: the report keeps its column from the recorded evaluation
+    # recorded before the summary had the share's interval: the report summarises its tasks.csv again
+    recorded = json.loads((out / "data" / "runs_seed1" / "evaluation.json").read_text())
+    for summary in recorded["tasks"]:
+        del summary["high_speed_lane_share_ci95"]
+    (out / "data" / "runs_seed1" / "evaluation.json").write_text(json.dumps(recorded))
     text = build_report(smoke_run, out, curves_dir=curves, tasks=2, maneuver_episodes=1, noise_episodes=1, workers=1,
                         seed_runs=(other,)).read_text()
     assert "seed 1 (`" in next(line for line in text.splitlines() if line.startswith("| figure |"))
+    fast_row = next(line for line in text.splitlines() if line.startswith("| H-RL paper: fast lane (95 % interval) /"))
+    assert [c.strip() for c in fast_row.strip("|").split("|")][2].startswith(fast_lane + " / ")
     assert next(line for line in text.splitlines() if line.startswith("| H-RL paper: reached / collisions |")) == row
     table = text[text.index("Final normalised reward per network"):text.index("## Figures")]
     # the curve runs are not here either: the report keeps the table and the figure it drew from them, and says so
@@ -146,6 +160,22 @@ def test_report_tables_the_headline_figures_of_every_training_seed(smoke_run, tm
     assert "No training curves yet" not in text and "those runs are not in" in text
     assert text[text.index("Final normalised reward per network"):text.index("## Figures")] == table
     assert "![training curves, 32 learners vs 1](curves.png)" in text
+
+
+def test_headline_gives_the_fast_lane_share_with_its_interval():
+    base = {"policy": "hrl", "mask": "safe", "protocol": "paper", "reached_destination": True, "collision": False,
+            "driving_time_s": 10.0, "mean_speed_kmh": 80.0, "total_reward": 1.0, "lane_changes": 2,
+            "lane_change_attempts": 2, "lane_change_timeouts": 0, "lane_change_failures": 0, "failure": ""}
+    summary = summarize_tasks([{**base, "high_speed_lane_share": v, "overtook": v > 0.3} for v in (0.2, 0.3, 0.4, 0.5)])
+    # s = sqrt(0.05 / 3), t(0.975, 3) = 3.182446
+    assert summary[0]["high_speed_lane_share_ci95"] == pytest.approx(3.182446 * np.sqrt(0.05 / 3) / 2, rel=1e-6)
+    key = "H-RL paper: fast lane (95 % interval) / as in the paper"
+    assert headline({"settings": {"masks": ["safe"]}, "tasks": summary})[key] == "35.0 % (14.5-55.5 %) / 50 %"
+    one = summarize_tasks([{**base, "high_speed_lane_share": 0.9, "overtook": True},
+                           {**base, "high_speed_lane_share": 1.0, "overtook": True}])
+    assert headline({"settings": {"masks": ["safe"]}, "tasks": one})[key].startswith("95.0 % (31.5-100.0 %)")  # clipped
+    del summary[0]["high_speed_lane_share_ci95"]  # a summary recorded before the interval
+    assert headline({"settings": {"masks": ["safe"]}, "tasks": summary})[key] == "35 % / 50 %"
 
 
 def test_a_run_folders_seed_is_its_masters_or_else_that_of_a_stage_it_holds_or_else_its_evaluations(tmp_path):
