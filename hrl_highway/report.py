@@ -349,7 +349,8 @@ def build_report(run_dir: Path | None = None, out: Path = Path("report"), curves
                             [(c, p, m, f"`{cmd}`") for c, p, m, cmd in claims])
     lines += ["", "## Training seeds", "",
               "The headline figures of every trained run on the same evaluation seeds (H-RL under its master's own "
-              "mask; fast lane = share of the driving time in the high-speed lane; as in the paper = tasks driven to "
+              "mask; fast lane = share of the driving time in the high-speed lane, the mean over the tasks and its 95 % "
+              "t-interval; as in the paper = tasks driven to "
               "the high-speed lane and back, then reached). Commands: "
               + "; ".join(f"`{e['command']}`" for _, _, e in runs) + ".", "", *_seeds_lines(runs)]
     lines += ["", "## Driving tasks", "",
