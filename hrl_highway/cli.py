@@ -2,7 +2,7 @@
 
     hrl-highway train-all [--profile default] [--run-dir runs] [--workers 1] [--force] [--seed N] [--set STAGE.KEY=VALUE ...]
     hrl-highway train STAGE [--profile default] [--run-dir runs] [--force] [--seed N] [--set STAGE.KEY=VALUE ...]
-    hrl-highway bench-env | bench-train | bench-layouts --env-id ID | bench-inference
+    hrl-highway bench-env | bench-train | bench-floor | bench-layouts --env-id ID | bench-inference
     hrl-highway fingerprint [--stages ...] [--layouts multi:1 batched:8] [--steps N] [--seed 123]
     hrl-highway eval [--run-dir DIR] [--tasks 20] [--protocols paper,random] [--out eval]
     hrl-highway video [--policy hrl] [--run-dir DIR | --stand-ins] [--episodes 2] [--out videos]
@@ -23,6 +23,7 @@ import sys
 from hrl_highway import __version__
 from hrl_highway.benchmarks.fingerprint import add_fingerprint_parser
 from hrl_highway.benchmarks.inference import add_bench_inference_parser
+from hrl_highway.benchmarks.learner_floor import add_bench_floor_parser
 from hrl_highway.benchmarks.simulation import add_bench_env_parser
 from hrl_highway.benchmarks.training import add_bench_layouts_parser, add_bench_train_parser
 from hrl_highway.config import available_profiles, profiles_dir
@@ -39,7 +40,7 @@ from hrl_highway.video import add_video_parser
 
 #: every command, in the order of ``--help``: each module that owns a command group adds its parsers (its arguments and
 #: the function it runs, ``args.func``)
-COMMANDS = (add_train_parsers, add_export_parser, add_bench_env_parser, add_bench_train_parser, add_bench_layouts_parser,
+COMMANDS = (add_train_parsers, add_export_parser, add_bench_env_parser, add_bench_train_parser, add_bench_floor_parser, add_bench_layouts_parser,
             add_bench_inference_parser, add_fingerprint_parser, add_eval_parser, add_noise_parser, add_video_parser, add_curves_parser, add_report_parser, add_tune_parser, add_sweep_parser)
 
 
