@@ -160,7 +160,7 @@ class ManeuverSelectionEnv(gym.Env):
     #: this env's own config keys; all others belong to the driving task
     OWN_KEYS = ("maneuver_policies", "lane_keeping_duration", "lane_change_timeout", "lane_change_handover_steps",
                 "gamma", "reward_scale", "mask", "mask_opening_time_gap", "destination_approach",
-                "approach_ego_braking")
+                "approach_ego_braking", "approach_opening_time_gap")
     #: values of config ``mask``: the paper's lane availability, or that and the gap-acceptance test
     MASKS = ("lanes", "safe")
 
@@ -207,6 +207,10 @@ class ManeuverSelectionEnv(gym.Env):
                 # leader for the change towards the destination's lane (elsewhere MOBIL's 2; the new follower's
                 # bound stays 2): the ego car comes from the faster lane and may brake harder to get back
                 "approach_ego_braking": MAX_BRAKING_IMPOSED,
+                # [s] within the approach, the mask: safe's opening time gap for the change towards the destination's
+                # lane (behind a new follower slower than the ego car, ahead of a new leader faster than it);
+                # None: mask_opening_time_gap, as for every other change
+                "approach_opening_time_gap": None,
             }
         )
         return config
@@ -226,6 +230,7 @@ class ManeuverSelectionEnv(gym.Env):
                 "mask_opening_time_gap": check.number(0.0),
                 "destination_approach": check.number(0.0),
                 "approach_ego_braking": check.number(0.0),
+                "approach_opening_time_gap": check.optional(check.number(0.0), "mask_opening_time_gap"),
             }
         )
         return rules
@@ -282,8 +287,10 @@ class ManeuverSelectionEnv(gym.Env):
         if self.config["mask"] == "safe":
             returning = in_approach and target == task.destination_lane
             bound = self.config["approach_ego_braking"] if returning else MAX_BRAKING_IMPOSED
-            masks[towards_other] &= gap_acceptable(task, target, ego_braking_bound=bound,
-                                                   opening_time_gap=self.config["mask_opening_time_gap"])
+            opening = self.config["mask_opening_time_gap"]
+            if returning and self.config["approach_opening_time_gap"] is not None:
+                opening = self.config["approach_opening_time_gap"]
+            masks[towards_other] &= gap_acceptable(task, target, ego_braking_bound=bound, opening_time_gap=opening)
         if in_approach:
             if lane == task.destination_lane:
                 masks[towards_other] = False

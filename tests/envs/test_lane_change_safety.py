@@ -204,6 +204,29 @@ def test_within_the_approach_the_change_back_may_need_harder_braking_of_the_ego_
                                                             "approach_ego_braking": -1.0})
 
 
+def test_within_the_approach_the_change_back_may_have_its_own_opening_time_gap():
+    def masks(distance: float, opening: float | None, follower_speed: float = 20.0) -> list[bool]:
+        config = {"maneuver_policies": stand_in_policies(), "mask": "safe", "destination_approach": 450.0}
+        if opening is not None:
+            config["approach_opening_time_gap"] = opening
+        env = gym.make("hrl_highway/ManeuverSelection-v0", config=config)
+        env.reset(seed=0)
+        task = env.unwrapped.task
+        task.destination_lane = RIGHT
+        x = task.destination_x - distance
+        # a follower 14 m behind in the destination's (right) lane: 0.7 s at 20 m/s, the ego car at 25 m/s
+        scene(task, [(RIGHT, x + 150.0, 25.0), (RIGHT, x - 14.0 - CAR, follower_speed)], ego_x=x, ego_lane=LEFT,
+              ego_speed=25.0)
+        return env.unwrapped.action_masks().tolist()
+
+    assert masks(400.0, None) == [True, False, False]  # the default: the mask's own 1 s
+    assert masks(400.0, 0.5) == [False, False, True]  # the gap opens: 0.7 s pass, and the change back is taken
+    assert masks(500.0, 0.5) == [True, False, False]  # outside the approach the mask's own rule holds
+    assert masks(400.0, 0.5, follower_speed=25.0) == [True, False, False]  # a follower as fast: the gap closes
+    with pytest.raises(ValueError, match="approach_opening_time_gap"):
+        masks(400.0, -1.0)
+
+
 @pytest.mark.parametrize("env_id", ["hrl_highway/LaneChangeLeft-v0", "hrl_highway/LaneChangeRight-v0"])
 def test_a_lane_change_started_in_an_acceptable_gap_starts_where_the_safety_mask_allows_it(env_id):
     gated = gym.make(env_id, config={"start_in_acceptable_gap": True, "traffic_density": 20.0})
