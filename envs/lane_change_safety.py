@@ -80,8 +80,8 @@ def gap_acceptable(world, lane: int, min_time_gap: float | None = None,
                    ego_braking_bound: float = MAX_BRAKING_IMPOSED, opening_time_gap: float | None = None) -> bool:
     """MOBIL's safety criterion for a change into ``lane`` (module docstring), for the new follower and the
     ego car; both time gaps must also be at least ``min_time_gap`` (default :data:`MASK_TIME_GAP`), or
-    ``opening_time_gap`` where the gap opens: behind a new follower slower than the ego car, ahead of a new
-    leader faster than it.
+    ``opening_time_gap`` where the gap opens: behind a new follower slower than the ego car, the target lane's upper limit
+    and the new leader (the speeds the ego car comes down to there), ahead of a new leader faster than it.
 
     :param ego_braking_bound: [m/s^2] the strongest braking the ego car may need behind its new leader (the
         new follower's bound is always :data:`MAX_BRAKING_IMPOSED`)
@@ -94,7 +94,11 @@ def gap_acceptable(world, lane: int, min_time_gap: float | None = None,
     min_time_gap = MASK_TIME_GAP if min_time_gap is None else min_time_gap
     opening_time_gap = min_time_gap if opening_time_gap is None else opening_time_gap
     if back >= 0:
-        need = opening_time_gap if traffic.v[back] < ego.u else min_time_gap
+        # the gap behind opens only while the ego car stays faster than its follower: in the target lane it drives at
+        # most that lane's upper limit (a car back from the faster lane slows down to it) and, in the end, no faster
+        # than its new leader
+        ego_speed = min(ego.u, world.lane_limits_kmh[lane][1] * KMH, float(traffic.v[front]) if front >= 0 else FREE)
+        need = opening_time_gap if traffic.v[back] < ego_speed else min_time_gap
         if gap_behind < need * max(float(traffic.v[back]), 0.1):
             return False
     if front >= 0:

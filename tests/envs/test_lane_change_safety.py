@@ -82,6 +82,19 @@ def test_an_opening_gap_may_be_shorter_than_a_closing_one():
     assert not gap_acceptable(env, LEFT, opening_time_gap=0.5)
 
 
+def test_a_gap_behind_opens_only_below_the_target_lanes_upper_limit():
+    env = make(DRIVING_TASK)
+    upper = env.lane_limits_kmh[RIGHT][1] / 3.6  # [m/s] 100 km/h: the ego car back from the left lane slows to it
+    # the ego car at 32 m/s returns to the right lane; a follower 12 m behind (0.5 s) slower than the lane's limit
+    scene(env, [(RIGHT, 150.0, 25.0), (RIGHT, -12.0 - CAR, upper - 3.0)], ego_lane=LEFT, ego_speed=32.0)
+    assert imposed_decelerations(env, RIGHT)[0] <= MAX_BRAKING_IMPOSED
+    assert gap_acceptable(env, RIGHT, opening_time_gap=0.45)
+    # slower than the ego car but faster than the lane's limit: the gap closes once the ego car is down to the limit
+    scene(env, [(RIGHT, 150.0, 25.0), (RIGHT, -13.5 - CAR, upper + 1.0)], ego_lane=LEFT, ego_speed=32.0)
+    assert imposed_decelerations(env, RIGHT)[0] <= MAX_BRAKING_IMPOSED
+    assert not gap_acceptable(env, RIGHT, opening_time_gap=0.45) and gap_acceptable(env, RIGHT, min_time_gap=0.45)
+
+
 def test_the_safe_masks_opening_time_gap_is_a_config_key():
     def masks(opening: float | None) -> list[bool]:
         config = {"maneuver_policies": stand_in_policies(), "start_lane": "right", "mask": "safe"}
