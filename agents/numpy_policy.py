@@ -124,6 +124,11 @@ class NumpyPolicy:
             raise ValueError(f"saturated inputs {self.saturated_inputs.tolist()} outside an observation of {n_obs}")
         if not self.saturation > 0:
             raise ValueError(f"saturation must be > 0, got {self.saturation}")
+        # consecutive saturated inputs (the usual case: one gap, or neighbours) as a slice, which selects them without
+        # a fancy-index copy and write-back
+        first = int(self.saturated_inputs[0]) if self.saturated_inputs.size else 0
+        consecutive = np.array_equal(self.saturated_inputs, np.arange(first, first + self.saturated_inputs.size))
+        self._saturated_slice = slice(first, first + self.saturated_inputs.size) if consecutive else None
         ends = np.cumsum(self.nvec)
         self._sub_slices = [slice(int(e - n), int(e)) for e, n in zip(ends, self.nvec, strict=True)]
         self._equal_sub_spaces = bool(np.all(self.nvec == self.nvec[0]))
@@ -441,6 +446,10 @@ class NumpyPolicy:
         if copy:
             x = x.copy()
         bound = self.dtype.type(self.saturation)
+        if self._saturated_slice is not None:
+            inputs = x[:, self._saturated_slice]  # a view of x
+            inputs[...] = bound * np.tanh(inputs / bound)
+            return x
         x[:, self.saturated_inputs] = bound * np.tanh(x[:, self.saturated_inputs] / bound)
         return x
 
@@ -567,8 +576,9 @@ class StackedPolicies:
         batch = len(observations[0])
         x = np.zeros((len(self.policies), batch, self._width), dtype=self.dtype)
         for i, obs in enumerate(observations):
-            x[i, :batch, : self.n_inputs[i]] = np.asarray(obs).reshape(batch, -1)
-            x[i, :batch, : self.n_inputs[i]] = self.policies[i]._saturate(x[i, :batch, : self.n_inputs[i]], copy=False)
+            inputs = x[i, :, : self.n_inputs[i]]  # a view: filled and saturated in place
+            inputs[...] = np.asarray(obs).reshape(batch, -1)
+            self.policies[i]._saturate(inputs, copy=False)
         last = len(self._weights) - 1
         for j, (w, b) in enumerate(zip(self._weights, self._biases, strict=True)):
             x = _accumulated_product(x, w, self.dtype)

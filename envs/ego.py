@@ -44,6 +44,10 @@ from highway_env.vehicle.kinematics import Vehicle
 STEERING_INCREMENTS_DEG = np.round(np.arange(-0.8, 0.8001, 0.2), 10)  # [deg per step]
 ACCELERATION_INCREMENTS = np.round(np.arange(-0.2, 0.2001, 0.05), 10)  # [(m/s^2) per step]
 NO_CHANGE = 4  # action index that leaves the actuator state unchanged
+# the increments as Python floats (the same values), for the per-step arithmetic: indexing a numpy array gives numpy
+# scalars, whose arithmetic is the same but slower
+_STEERING_INCREMENTS_RAD = tuple(math.radians(d) for d in STEERING_INCREMENTS_DEG.tolist())
+_ACCELERATION_INCREMENTS = tuple(ACCELERATION_INCREMENTS.tolist())
 EGO_COLOR = (50, 200, 0)  # highway-env's ego green
 
 
@@ -117,11 +121,11 @@ class EgoCar(Vehicle):
     def apply_increments(self, steering_index: int, acceleration_index: int) -> None:
         """Integrate one action into the front-wheel angle and acceleration states (clipped)."""
         limit = self.steering_limit
-        delta = self.steering + math.radians(STEERING_INCREMENTS_DEG[steering_index])
+        delta = self.steering + _STEERING_INCREMENTS_RAD[steering_index]
         self.steering = limit if delta > limit else -limit if delta < -limit else delta
         lo, hi = self.acceleration_limits
-        acc = self.acceleration + ACCELERATION_INCREMENTS[acceleration_index]
-        self.acceleration = hi if acc > hi else lo if acc < lo else float(acc)
+        acc = self.acceleration + _ACCELERATION_INCREMENTS[acceleration_index]
+        self.acceleration = hi if acc > hi else lo if acc < lo else acc
 
     def step(self, dt: float) -> None:
         """Advance the bicycle model by ``dt`` seconds (semi-implicit, see module docstring)."""

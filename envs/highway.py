@@ -78,6 +78,10 @@ class IncrementAction(ActionType):
     @staticmethod
     def indices(action) -> tuple[int, int]:
         """Validate an action and return its two indices; raise ``ValueError`` if it is invalid."""
+        if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind in "iu":
+            i, j = action.tolist()  # the policies' and learners' actions: Python ints at once
+            if 0 <= i < N_STEERING and 0 <= j < N_ACCELERATION:
+                return i, j
         try:
             first, second = action
             i, j = int(first), int(second)

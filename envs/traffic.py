@@ -122,9 +122,9 @@ def toledo_acceleration(
     :return: accelerations [m/s^2]
     """
     g = np.maximum(gap, 0.1)
-    headway = g / np.maximum(v, 0.1)
-    a_free = np.minimum(np.maximum(p.free_flow_sensitivity * (v_des - v), -p.comfort_deceleration), p.max_acceleration)
     vv = np.maximum(v, 0.1)
+    headway = g / vv
+    a_free = np.minimum(np.maximum(p.free_flow_sensitivity * (v_des - v), -p.comfort_deceleration), p.max_acceleration)
     closing = dv < 0.0
     a_cf = np.where(
         closing,
@@ -382,10 +382,9 @@ class TrafficFlow:
         """Remove cars that left the window and spawn new ones to keep the density steady."""
         lo, hi = ego.x - self.window[0], ego.x + self.window[1]
         margin = self.SPAWN_MARGIN
-        if len(self.x):
-            outside = (self.x < lo - margin) | (self.x > hi + margin)
-            if outside.any():
-                self._remove(outside)
+        low, high = lo - margin, hi + margin
+        if len(self.x) and (self.x.min() < low or self.x.max() > high):
+            self._remove((self.x < low) | (self.x > high))
         for lane in (0, 1):
             sl = self.lane_slice(lane)
             xs = self.x[sl]
@@ -411,27 +410,27 @@ class TrafficFlow:
     def _spawn_at_first_safe_spot(self, lane: int, xs: np.ndarray, v_des: float) -> bool:
         """Insert a car (no faster than its future leader) at the first of the candidate spots ``xs`` where it keeps
         gaps of at least :meth:`safe_gap` to its future leader and follower; True if it was inserted. The candidates
-        are checked together, each with :meth:`safe_gap`'s arithmetic."""
+        are checked one after the other, each with :meth:`safe_gap`'s arithmetic, in Python floats (a few candidates:
+        cheaper than numpy calls on arrays of that size, and the same numbers)."""
         sl = self._lane_slices[lane]
         lane_x, lane_v = self.x[sl], self.v[sl]
         n = len(lane_x)
-        k = lane_x.searchsorted(xs)
-        has_front, has_back = k < n, k > 0
-        front, back = np.minimum(k, n - 1), np.maximum(k - 1, 0)
-        v = np.where(has_front, np.minimum(v_des, lane_v[front]), v_des) if n else np.full(len(xs), v_des)
-        safe = np.ones(len(xs), dtype=bool)
-        if n:
-            front_v, back_v = lane_v[front], lane_v[back]
-            excess_front = np.maximum(v - front_v, 0.0)
-            excess_back = np.maximum(back_v - v, 0.0)
-            safe &= ~has_front | ~(lane_x[front] - xs - CAR_LENGTH < 5.0 + 1.2 * v + excess_front * excess_front / 6.0)
-            safe &= ~has_back | ~(xs - lane_x[back] - CAR_LENGTH < 5.0 + 1.2 * back_v + excess_back * excess_back / 6.0)
-        first = np.flatnonzero(safe)
-        if not len(first):
-            return False
-        i = int(first[0])
-        self._insert(lane, float(xs[i]), float(v[i]), v_des)
-        return True
+        for x, k in zip(xs.tolist(), lane_x.searchsorted(xs).tolist(), strict=True):
+            v = v_des
+            if k < n:  # the future leader
+                front_v = lane_v.item(k)
+                v = min(v_des, front_v)
+                excess = max(v - front_v, 0.0)
+                if lane_x.item(k) - x - CAR_LENGTH < 5.0 + 1.2 * v + excess * excess / 6.0:
+                    continue
+            if k > 0:  # the future follower
+                back_v = lane_v.item(k - 1)
+                excess = max(back_v - v, 0.0)
+                if x - lane_x.item(k - 1) - CAR_LENGTH < 5.0 + 1.2 * back_v + excess * excess / 6.0:
+                    continue
+            self._insert(lane, x, v, v_des)
+            return True
+        return False
 
     def _keep_neighbours(self, lane: int, ego) -> None:
         """Spawn a car within the sensing range if the ego car's nearest neighbour ahead or

@@ -388,3 +388,19 @@ def test_stacked_policies_bound_each_network_s_own_inputs() -> None:
     np.testing.assert_array_equal(actions[0], lateral.predict(obs_lat))
     np.testing.assert_array_equal(actions[1], longitudinal.predict(obs_lon))
     assert obs_lon[:, 4].max() > 20.0  # the caller's observations are not changed in place
+
+
+@pytest.mark.parametrize("saturated, as_slice", [((2, 3), True), ((1, 4), False), ((4,), True)])
+def test_saturated_inputs_consecutive_or_not_act_as_the_sb3_model(saturated, as_slice) -> None:
+    """Consecutive saturated inputs are bounded through a slice, others through their indices: both choose SB3's
+    actions, for a batch and one observation at a time, and leave the caller's observations as they were."""
+    model = make_saturated_model(saturated=saturated, seed=7)
+    obs = random_obs(300, (7,), seed=8)
+    obs[:, list(saturated)] = np.abs(obs[:, list(saturated)]) * 7.0
+    given = obs.copy()
+    expected, _ = model.predict(obs, deterministic=True)
+    policy = NumpyPolicy.from_model(model)
+    assert (policy._saturated_slice is not None) == as_slice
+    np.testing.assert_array_equal(policy.predict(obs), expected)
+    np.testing.assert_array_equal([policy.predict(o) for o in obs[:30]], expected[:30])
+    np.testing.assert_array_equal(obs, given)

@@ -1,4 +1,4 @@
-"""Every id passes gymnasium's and SB3's env checkers; observations stay inside their spaces."""
+"""Every id passes gymnasium's and SB3's env checkers; observations stay inside their spaces; actions are validated."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ import pytest
 from env_helpers import DRIVING_TASK, LANE_CHANGE_LEFT, LANE_CHANGE_RIGHT, LANE_KEEPING, SCENARIOS
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+from hrl_highway.envs.highway import IncrementAction
 
 SIZES = {
     (LANE_KEEPING, "left"): (6, 7),
@@ -73,3 +75,28 @@ def test_the_driving_tasks_single_observation_is_the_pairs_input_in_one_box():
             break
     with pytest.raises(ValueError, match=r"config key 'observation'.*'pair' \| 'single'"):
         gym.make(DRIVING_TASK, config={"observation": "box"})
+
+
+@pytest.mark.parametrize(
+    "action, expected",
+    [
+        (np.array([8, 0]), (8, 0)),  # the learners' and policies' int64 arrays
+        (np.array([3, 5], dtype=np.int32), (3, 5)),
+        (np.array([2, 7], dtype=np.uint8), (2, 7)),
+        ([4, 4], (4, 4)),
+        ((np.int64(1), 2), (1, 2)),
+        (np.array([6.0, 1.0]), (6, 1)),  # integral floats, as SB3's predict may hand them
+    ],
+)
+def test_an_action_gives_its_two_indices(action, expected):
+    assert IncrementAction.indices(action) == expected
+
+
+@pytest.mark.parametrize(
+    "action",
+    [np.array([9, 0]), np.array([0, -1]), np.array([-1, 4], dtype=np.int32), np.array([4, 4, 4]), np.array([[4, 4]]),
+     np.array([4.5, 4.0]), [4], "44"],
+)
+def test_an_invalid_action_is_refused_naming_the_space(action):
+    with pytest.raises(ValueError, match=r"MultiDiscrete|two integer indices"):
+        IncrementAction.indices(action)
