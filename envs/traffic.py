@@ -157,6 +157,15 @@ def idm_acceleration(
     return np.minimum(np.maximum(a, -TOLEDO_PARAMETERS.max_deceleration), a_max)
 
 
+def _inserted(values: np.ndarray, position: int, value: float) -> np.ndarray:
+    """``np.insert(values, position, value)`` for a 1-D array and one value, without its generality's overhead."""
+    out = np.empty(len(values) + 1, dtype=values.dtype)
+    out[:position] = values[:position]
+    out[position] = value
+    out[position + 1:] = values[position:]
+    return out
+
+
 class TrafficFlow:
     """All the cars around the ego car, as arrays sorted by ``(lane, x)``.
 
@@ -245,12 +254,12 @@ class TrafficFlow:
     def _insert(self, lane: int, x: float, v: float, v_des: float) -> None:
         sl = self.lane_slice(lane)
         pos = sl.start + int(np.searchsorted(self.x[sl], x))
-        self.x = np.insert(self.x, pos, x)
-        self.v = np.insert(self.v, pos, v)
-        self.a = np.insert(self.a, pos, 0.0)
-        self.v_des = np.insert(self.v_des, pos, v_des)
-        self.lane = np.insert(self.lane, pos, lane)
-        self.ids = np.insert(self.ids, pos, self._next_id)
+        self.x = _inserted(self.x, pos, x)
+        self.v = _inserted(self.v, pos, v)
+        self.a = _inserted(self.a, pos, 0.0)
+        self.v_des = _inserted(self.v_des, pos, v_des)
+        self.lane = _inserted(self.lane, pos, lane)
+        self.ids = _inserted(self.ids, pos, self._next_id)
         self._next_id += 1
         self._reindex()
 

@@ -143,3 +143,17 @@ def test_a_new_car_enters_at_the_first_candidate_spot_with_safe_gaps_no_faster_t
     # an empty lane takes the first candidate at the desired speed
     assert flow._spawn_at_first_safe_spot(1, np.array([-40.0, 0.0]), v_des)
     assert flow.x[flow.lane_slice(1)].tolist() == [-40.0] and flow.v[flow.lane_slice(1)].tolist() == [v_des]
+
+
+def test_inserting_one_value_is_numpy_insert():
+    from hrl_highway.envs.traffic import _inserted
+
+    rng = np.random.default_rng(0)
+    for n in range(4):
+        values, ids = rng.standard_normal(n), np.arange(n, dtype=np.int64)
+        for position in range(n + 1):
+            np.testing.assert_array_equal(_inserted(values, position, 2.5), np.insert(values, position, 2.5))
+            inserted = _inserted(ids, position, 9)
+            assert inserted.dtype == np.int64
+            np.testing.assert_array_equal(inserted, np.insert(ids, position, 9))
+    assert len(values) == 3  # the input is left as it was
