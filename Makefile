@@ -29,8 +29,12 @@ WORKERS ?= 3
 train-all: $(STAMP)
 	$(BIN)/hrl-highway train-all --workers $(WORKERS)
 
+# the suite in pytest-xdist's worker processes, one per core (TEST_WORKERS=0: in this process); the tests'
+# torch keeps to one thread (tests/conftest.py)
+TEST_WORKERS ?= auto
+
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
