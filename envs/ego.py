@@ -62,6 +62,16 @@ class BicycleParameters:
     front_cornering_stiffness: float = -128915.5  # [N/rad] k_f
     rear_cornering_stiffness: float = -85943.6  # [N/rad] k_r
 
+    def steady_state_steering(self, lateral_acceleration: float, speed: float) -> float:
+        """The front-wheel angle [rad] at which the car corners steadily with ``lateral_acceleration`` [m/s^2] at
+        ``speed`` [m/s] (> 0): :math:`\\delta = a_y (L / u^2 + K)`, with the wheelbase :math:`L = l_f + l_r` and the
+        understeer gradient :math:`K = m (l_r / c_f - l_f / c_r) / L` of the linear tyres (:math:`c = -k`, the
+        cornering stiffnesses as positive numbers)."""
+        wheelbase = self.front_axle_to_cg + self.rear_axle_to_cg
+        understeer = self.mass * (self.rear_axle_to_cg / -self.front_cornering_stiffness
+                                  - self.front_axle_to_cg / -self.rear_cornering_stiffness) / wheelbase
+        return lateral_acceleration * (wheelbase / (speed * speed) + understeer)
+
 
 class EgoCar(Vehicle):
     """The controlled car, a highway-env ``Vehicle`` with dynamic bicycle dynamics.

@@ -187,6 +187,11 @@ class TwoLaneHighwayEnv(AbstractEnv):
                 # is cut to at most max(0, k (v_upper - u)), v_upper the upper limit of the lane its centre is in;
                 # 0: none (the paper)
                 "speed_limiter": 0.0,
+                # [m/s^2] the ego car's lateral-acceleration limiter (beyond the paper, docs/decisions.md#d41): its
+                # front-wheel angle is held within the angle of steady cornering at this lateral acceleration and its
+                # speed (at most steering_limit); the linear tyres otherwise give any lateral acceleration asked; 0: none
+                # (the paper)
+                "lateral_acceleration_limit": 0.0,
                 "start_lane": "random",  # "left" | "right" | "random"
                 "destination_lane": "random",  # "left" | "right" | "random" | "same" (as the start)
                 "destination_distance": [500.0, 1000.0],  # [m] ahead of the start
@@ -222,6 +227,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
                 "acceleration_limits": check.interval(strict=True),
                 "max_speed": check.number(30.0, 300.0),
                 "speed_limiter": check.number(0.0, 10.0),
+                "lateral_acceleration_limit": check.number(0.0, 50.0),
                 "start_lane": check.choice("left", "right", "random"),
                 "destination_lane": check.choice("left", "right", "random", "same"),
                 "destination_distance": check.interval(minimum=0.0),
@@ -262,6 +268,7 @@ class TwoLaneHighwayEnv(AbstractEnv):
         self.dt = 1.0 / c["simulation_frequency"]
         self.lane_limits_kmh = (tuple(c["speed_limits"]["left"]), tuple(c["speed_limits"]["right"]))
         self.speed_limiter_gain = float(c["speed_limiter"])
+        self.lateral_acceleration_limit = float(c["lateral_acceleration_limit"])
         self.bounds_low, self.bounds_high = true_bounds(
             lane_width=c["lane_width"],
             sensing_range=c["sensing_range"],
@@ -425,6 +432,8 @@ class TwoLaneHighwayEnv(AbstractEnv):
         """One simulation step of the world with the ego car's current actuator states (after its speed limiter)."""
         if self.speed_limiter_gain > 0.0:
             self._limit_speed()
+        if self.lateral_acceleration_limit > 0.0:
+            self._limit_steering()
         self.traffic.step(self.dt, self.vehicle)
         self.vehicle.step(self.dt)
         self.steps += 1
@@ -441,6 +450,23 @@ class TwoLaneHighwayEnv(AbstractEnv):
         cap = cap if cap > 0.0 else 0.0
         if ego.acceleration > cap:
             ego.acceleration = cap
+
+    #: [m/s] below this speed the lateral-acceleration limiter takes the angle of this speed (steady cornering asks
+    #: for ever larger angles as the speed goes to 0; there the steering limit bounds it anyway)
+    LIMITER_MIN_SPEED = 1.0
+
+    def _limit_steering(self) -> None:
+        """The ego car's lateral-acceleration limiter (config ``lateral_acceleration_limit``, beyond the paper): the
+        front-wheel angle state is held within the angle at which the car would corner steadily with that lateral
+        acceleration at its speed (:meth:`~hrl_highway.envs.ego.BicycleParameters.steady_state_steering`), so that
+        no sequence of increments asks the linear tyres for more; the steering limit still bounds it."""
+        ego = self.vehicle
+        speed = ego.u if ego.u > self.LIMITER_MIN_SPEED else self.LIMITER_MIN_SPEED
+        bound = ego.parameters.steady_state_steering(self.lateral_acceleration_limit, speed)
+        if ego.steering > bound:
+            ego.steering = bound
+        elif ego.steering < -bound:
+            ego.steering = -bound
 
     def _scan(self) -> None:
         """Find the ego car's neighbours and check for a collision with them."""

@@ -173,3 +173,44 @@ def test_speed_limiter_cuts_the_drive_above_the_limit_but_never_brakes():
     for _ in range(10):
         env.step([4, 0])  # braking is the driver's, and untouched
     assert env.vehicle.acceleration == pytest.approx(-2.0)
+
+
+@pytest.mark.parametrize("kmh", [60.0, 120.0])
+@pytest.mark.parametrize("lateral_acceleration", [1.0, 4.0])
+def test_steady_state_steering_corners_at_the_lateral_acceleration_asked(kmh, lateral_acceleration):
+    params = BicycleParameters()
+    car = EgoCar(TwoLaneHighway(), [0.0, 0.0], speed=kmh / 3.6)
+    car.steering = params.steady_state_steering(lateral_acceleration, kmh / 3.6)
+    for _ in range(2000):  # 50 s at 40 Hz: the yaw rate settles
+        car.step(1.0 / 40.0)
+    # steady cornering: the lateral acceleration is the speed times the yaw rate
+    assert car.u * car.yaw_rate == pytest.approx(lateral_acceleration, rel=1e-3)
+
+
+def hard_steer(env, steps):
+    """Ask for the largest steering increment for ``steps`` steps; the largest front-wheel angle [rad] and lateral
+    acceleration [m/s^2] reached (in the car's frame: the lateral speed's change plus speed times yaw rate)."""
+    angle = lateral = 0.0
+    car = env.vehicle
+    for _ in range(steps):
+        v = car.v_lat
+        env.step([8, 4])
+        angle = max(angle, car.steering)
+        lateral = max(lateral, (car.v_lat - v) / env.dt + car.u * car.yaw_rate)
+    return angle, lateral
+
+
+@pytest.mark.parametrize("kmh", [60.0, 120.0])
+def test_lateral_acceleration_limiter_holds_the_steering_within_steady_cornering_at_the_limit(kmh):
+    limited = lone_ego(speed=kmh / 3.6, lateral_acceleration_limit=4.0)
+    angle, lateral = hard_steer(limited, 20)
+    assert angle == pytest.approx(BicycleParameters().steady_state_steering(4.0, kmh / 3.6))
+    assert lateral <= 4.0 * 1.02  # the yaw rate approaches, and hardly overshoots, the steady state
+    free = lone_ego(speed=kmh / 3.6)  # the paper's car: the linear tyres give what is asked
+    free_angle, free_lateral = hard_steer(free, 20)
+    assert free_angle > 2 * angle and free_lateral > 2 * 4.0
+
+
+def test_lateral_acceleration_limit_outside_its_range_is_refused_by_name():
+    with pytest.raises(ValueError, match="lateral_acceleration_limit"):
+        make(LANE_KEEPING, lateral_acceleration_limit=-1.0)
