@@ -21,8 +21,11 @@ stages:
     # beyond the paper: the AP-Net's gap input enters as 4 tanh(D / 40 m), not D / 10 m: unbounded, a leader 150-200 m
     # ahead outweighed the car's own speed and the networks ran to 150 km/h behind it (docs/decisions.md#d27)
     gap_input_saturation: 4.0
-    # the lateral reward pays for the lane centre, not the paper's 1 anywhere in the lane (docs/decisions.md#d3)
-    env_config: {centring: 0.5}
+    # the lateral reward pays for the lane centre, not the paper's 1 anywhere in the lane (docs/decisions.md#d3);
+    # beyond the paper: the front wheels held within steady cornering at 4 m/s^2, for every stage and its evaluations:
+    # the model's linear tyres let the right change steer at 120 km/h as if the car cornered at 43 m/s^2, and it left
+    # the road (docs/decisions.md#d41)
+    env_config: {centring: 0.5, lateral_acceleration_limit: 4.0}
     # beyond the paper: every evaluation (and the master's training) drives the car with a speed limiter that cuts its
     # drive at its lane's upper limit, so a network cannot speed past it, as the right lane's did behind a far leader;
     # the networks that choose increments train without it: with it they learned to lean on it and crashed
@@ -43,7 +46,8 @@ stages:
     # beyond the paper: start at 60-120 km/h, not only within the lane's limits: a right lane change hands the car
     # over at the left lane's speed (docs/decisions.md#d25), and with the acceleration state it ended with, near full
     # braking (docs/decisions.md#d34)
-    env_config: {centring: 0.5, start_speed: [60.0, 120.0], start_acceleration: [-6.0, 3.0]}   # centring as the left lane
+    # centring and the lateral-acceleration limit as the left lane
+    env_config: {centring: 0.5, lateral_acceleration_limit: 4.0, start_speed: [60.0, 120.0], start_acceleration: [-6.0, 3.0]}
     eval_env_config: {speed_limiter: 1.0}   # as the left lane
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}   # as the left lane
@@ -53,17 +57,19 @@ stages:
     select_freq: 150000        # model selection as driving in lane; lane changes are short episodes
     select_episodes: 50        # 10 kept a network that crossed the line in 12 % of changes (docs/decisions.md#d23)
     # beyond the paper: start only where the master's safety mask would allow the change (docs/decisions.md#d8),
-    # and a success must also be courteous to the new follower (docs/decisions.md#d9)
-    env_config: {start_in_acceptable_gap: true, courteous_success: true}
+    # and a success must also be courteous to the new follower (docs/decisions.md#d9); the limiter as driving in lane
+    env_config: {start_in_acceptable_gap: true, courteous_success: true, lateral_acceleration_limit: 4.0}
     eval_env_config: {speed_limiter: 1.0}   # as driving in lane (docs/decisions.md#d31)
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05, gamma: 0.995}   # as driving in lane (docs/decisions.md#d22)
   lane_change_left:
-    total_timesteps: 600000    # as the right lane change
+    # 600k as the right lane change stopped it at 47 of 50 successes with the limiter; its selections at 750k-1.05M
+    # succeeded in 45-50 (docs/decisions.md#d41)
+    total_timesteps: 1050000
     checkpoint_freq: 200000
     select_freq: 150000        # as the right lane change
     select_episodes: 50        # as the right lane change
-    env_config: {start_in_acceptable_gap: true, courteous_success: true}   # as the right lane change
+    env_config: {start_in_acceptable_gap: true, courteous_success: true, lateral_acceleration_limit: 4.0}   # as the right lane change
     eval_env_config: {speed_limiter: 1.0}   # as driving in lane
     hyperparams:
       longitudinal_kwargs: {ent_coef: 0.05}   # as driving in lane
@@ -87,6 +93,7 @@ stages:
       # the car of the maneuvers' evaluations, with its speed limiter: the master learns over the maneuvers as they
       # are evaluated and deployed (docs/decisions.md#d31)
       speed_limiter: 1.0
+      lateral_acceleration_limit: 4.0   # [m/s^2] the maneuvers' car (docs/decisions.md#d41)
       # 0.25 s of driving in lane per decision (the env's default: 1 s; the paper decides at 40 Hz): the master sees
       # the gaps of the lane it heads for four times as often (docs/decisions.md#d16)
       lane_keeping_duration: 10
@@ -123,6 +130,7 @@ stages:
       # the lane rewards per 10 m driven instead of per time: per time the flat policy, which sets its own speed,
       # earns most by dawdling in the high-speed lane (docs/decisions.md#d18)
       lane_reward_distance: 10.0
+      lateral_acceleration_limit: 4.0   # [m/s^2] H-RL's car, so both drive the same car (docs/decisions.md#d41)
     hyperparams:
       # a discount whose horizon covers the task: 0.999 per step (25 s, some 750 m at 110 km/h; docs/decisions.md#d18)
       gamma: 0.999
