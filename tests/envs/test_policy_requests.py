@@ -21,6 +21,7 @@ from hrl_highway.agents.vec_env import (
     prepare_steps,
 )
 from hrl_highway.envs.policy_requests import PolicyRequest, drive, drive_lockstep
+from hrl_highway.run_folder import recorded_env_config
 
 N_ENVS = 6
 
@@ -69,7 +70,9 @@ def lane_change_actions(networks: ManeuverNetworks, obs: dict[str, np.ndarray]) 
 def test_batched_lane_change_hand_overs_give_the_single_env_trajectories(env_id, batch_sizes):
     stage = "lane_change_left" if env_id.endswith("Left-v0") else "lane_change_right"
     driver = ManeuverNetworks(*(load_network(pretrained_folder(), stage, role)[0] for role in ("lateral", "longitudinal")))
-    config = {"start_in_acceptable_gap": True, "handover_policy": load_handover_policy(stage)}  # the shipped networks
+    # the shipped networks, on the car they learned on (its lateral-acceleration limiter, docs/decisions.md#d41)
+    car = {k: v for k, v in recorded_env_config(pretrained_folder(), stage).items() if k == "lateral_acceleration_limit"}
+    config = {"start_in_acceptable_gap": True, "handover_policy": load_handover_policy(stage), **car}
     batched = make_maneuver_vec_env(env_id, n_envs=N_ENVS, n_workers=1, env_kwargs={"config": config}, seed=5,
                                     vec_env="batched")
     singles = [gym.make(env_id, config=config) for _ in range(N_ENVS)]

@@ -23,6 +23,7 @@ stage:
   env_config:
     noise_scale: 1.0
     lane_reward_distance: 10.0
+    lateral_acceleration_limit: 4.0
     observation: single
   hyperparams:
     learning_rate: lin_3.0e-4

@@ -6,7 +6,7 @@ stage:
   name: lane_change_left
   env_id: hrl_highway/LaneChangeLeft-v0
   learner: maneuver_a2c
-  total_timesteps: 600000
+  total_timesteps: 1050000
   max_timesteps: null
   n_envs: 32
   vec_env: multi
@@ -24,6 +24,7 @@ stage:
     noise_scale: 1.0
     start_in_acceptable_gap: true
     courteous_success: true
+    lateral_acceleration_limit: 4.0
   hyperparams:
     learning_rate: 0.0001
     n_steps: 10

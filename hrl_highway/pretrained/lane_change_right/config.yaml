@@ -1,8 +1,7 @@
 profile: default
 source: configs/default.yaml
 seed: 0
-overrides:
-- lane_keeping_right.env_config.start_acceleration=[-6.0, 3.0]
+overrides: []
 stage:
   name: lane_change_right
   env_id: hrl_highway/LaneChangeRight-v0
@@ -25,6 +24,7 @@ stage:
     noise_scale: 1.0
     start_in_acceptable_gap: true
     courteous_success: true
+    lateral_acceleration_limit: 4.0
   hyperparams:
     learning_rate: 0.0001
     n_steps: 10

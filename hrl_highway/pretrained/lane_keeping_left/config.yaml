@@ -23,6 +23,7 @@ stage:
   env_config:
     noise_scale: 1.0
     centring: 0.5
+    lateral_acceleration_limit: 4.0
     lane: left
   hyperparams:
     learning_rate: 0.0001

@@ -1,8 +1,7 @@
 profile: default
 source: configs/default.yaml
 seed: 0
-overrides:
-- lane_keeping_right.env_config.start_acceleration=[-6.0, 3.0]
+overrides: []
 stage:
   name: lane_keeping_right
   env_id: hrl_highway/LaneKeeping-v0
@@ -24,6 +23,7 @@ stage:
   env_config:
     noise_scale: 1.0
     centring: 0.5
+    lateral_acceleration_limit: 4.0
     start_speed:
     - 60.0
     - 120.0

@@ -23,6 +23,7 @@ stage:
   env_config:
     mask: safe
     speed_limiter: 1.0
+    lateral_acceleration_limit: 4.0
     lane_keeping_duration: 10
     lane_reward_interval: 5
     destination_approach: 550.0
