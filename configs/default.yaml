@@ -40,7 +40,8 @@ stages:
     max_timesteps: 2400000     # as the left lane
     checkpoint_freq: 200000
     select_freq: 150000        # as the left lane
-    select_episodes: 5
+    # 20, not the left lane's 5: 5 episodes kept a network of seed 1 that rear-ended in 7 of 100 (docs/decisions.md#d42)
+    select_episodes: 20
     select_max_offset: 0.3     # as the left lane
     select_min_speed: 60.0     # km/h, this lane's lower limit
     # beyond the paper: start at 60-120 km/h, not only within the lane's limits: a right lane change hands the car
